@@ -1,0 +1,138 @@
+"""Result tables: one object rendered to the terminal and written as JSON, CSV or Markdown.
+
+Every ``eval`` and ``reproduce`` command builds a :class:`Table` and lets the CLI print it;
+``--out FILE`` writes it in the format chosen by the file's extension. JSON carries ``data``
+(the structured result with the key names of ``reference/paper_tables.yaml``, ``"measured"``
+beside ``"paper"``); CSV and Markdown carry the rows as shown.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from harvest.errors import HarvestError
+
+OUT_FORMATS = (".json", ".csv", ".md")
+
+
+def fmt(value: Any, digits: int = 2) -> str:
+    """Format a cell: floats to ``digits`` decimals, None/NaN as '-', everything else as str."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "-"
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+@dataclass
+class Table:
+    """A titled table with optional notes and a structured ``data`` payload for JSON."""
+
+    title: str
+    columns: Sequence[str]
+    rows: list[Sequence[Any]]
+    notes: list[str] = field(default_factory=list)
+    data: Any = None
+    digits: int = 2
+
+    def cells(self) -> list[list[str]]:
+        return [[fmt(v, self.digits) for v in row] for row in self.rows]
+
+    def to_terminal(self) -> str:
+        cells = self.cells()
+        widths = [len(c) for c in self.columns]
+        for row in cells:
+            for i, c in enumerate(row):
+                widths[i] = max(widths[i], len(c))
+        def line(values):
+            return "  ".join(v.rjust(w) if i else v.ljust(w) for i, (v, w) in enumerate(zip(values, widths)))
+        out = [self.title, line(list(self.columns)), "  ".join("-" * w for w in widths)]
+        out += [line(r) for r in cells]
+        out += [f"note: {n}" for n in self.notes]
+        return "\n".join(out)
+
+    def to_markdown(self) -> str:
+        cells = self.cells()
+        out = [f"### {self.title}", "", "| " + " | ".join(self.columns) + " |",
+               "|" + "|".join("---" for _ in self.columns) + "|"]
+        out += ["| " + " | ".join(r) + " |" for r in cells]
+        if self.notes:
+            out.append("")
+            out += [f"- {n}" for n in self.notes]
+        return "\n".join(out) + "\n"
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(self.columns)
+        for row in self.rows:
+            writer.writerow(["" if v is None else v for v in row])
+        return buf.getvalue()
+
+    def to_json(self) -> str:
+        payload = self.data if self.data is not None else {
+            "title": self.title,
+            "rows": [dict(zip(self.columns, row)) for row in self.rows],
+        }
+        return json.dumps(payload, indent=2, default=_json_default) + "\n"
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if hasattr(obj, "item"):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def check_out_path(path: str | Path) -> Path:
+    """Validate an ``--out`` table path up front (before any long work)."""
+    path = Path(path)
+    if path.suffix.lower() not in OUT_FORMATS:
+        raise HarvestError(f"unknown output format '{path.suffix}'; use one of {', '.join(OUT_FORMATS)}", path)
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8", newline="") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def write_tables(tables: Table | Sequence[Table], path: str | Path) -> Path:
+    """Write one or several tables to ``path``; the extension picks JSON, CSV or Markdown.
+
+    Several tables go to one JSON object keyed by title, one Markdown file with a section each,
+    or one CSV with a blank line between tables.
+    """
+    path = check_out_path(path)
+    tables = [tables] if isinstance(tables, Table) else list(tables)
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        if len(tables) == 1:
+            text = tables[0].to_json()
+        else:
+            text = json.dumps({t.title: json.loads(t.to_json()) for t in tables}, indent=2) + "\n"
+    elif suffix == ".csv":
+        text = "\n".join(t.to_csv() for t in tables)
+    else:
+        text = "\n".join(t.to_markdown() for t in tables)
+    atomic_write_text(path, text)
+    return path
