@@ -1,0 +1,24 @@
+# SRR-Net defaults (SPEC §2). Every key: unit and reason. Override with --set a.b=value.
+
+model:
+  scale: n            # n | s | m: YOLO11 depth/width/max-channel multipliers (model.py SCALES)
+  variant: srr        # srr | seg | det: srr adds the ripeness branch, det drops masks and ripeness
+  reg_max: 16         # DFL bins per box side (distances 0..15 in stride units), as YOLO11
+  num_masks: 32       # mask prototypes / coefficients per instance, as YOLO11-seg
+  ripeness_max: 1.1   # upper end of the ripeness range (score in [0, 1.1], SPEC §2); head output = sigmoid * this
+
+loss:
+  box: 7.5            # CIoU gain (YOLO11 default)
+  cls: 0.5            # BCE classification gain (YOLO11 default)
+  dfl: 1.5            # distribution focal loss gain (YOLO11 default)
+  mask: 7.5           # mask BCE gain, YOLO11-seg's box gain applied to masks (ultralytics default 7.5)
+  ripeness: 5.0       # L1 gain: MAE on [0, 1.1] is ~10x smaller than a CIoU loss, so lift it near the box term
+  topk: 10            # task-aligned assigner: candidates per GT
+  alpha: 0.5          # assigner: exponent of the class score in the alignment metric
+  beta: 6.0           # assigner: exponent of the IoU in the alignment metric
+
+postprocess:
+  conf: 0.25          # minimum class score kept after decoding (ultralytics predict default)
+  iou: 0.7            # NMS IoU threshold (class-aware), as YOLO11
+  max_det: 300        # detections kept per image after NMS
+  ripe_threshold: 0.8 # ripeness >= this → ripe (SPEC §2 Decision)
