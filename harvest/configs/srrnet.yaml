@@ -22,3 +22,16 @@ postprocess:
   iou: 0.7            # NMS IoU threshold (class-aware), as YOLO11
   max_det: 300        # detections kept per image after NMS
   ripe_threshold: 0.8 # ripeness >= this → ripe (SPEC §2 Decision)
+
+augment:              # training augmentations (harvest/datasets/transforms.py); validation only letterboxes
+  mosaic: 1.0         # probability of a 4-image mosaic: more instances and scales per batch
+  degrees: 0.0        # max rotation, degrees: the arm camera is mounted level, plants grow upright
+  translate: 0.1      # max shift, fraction of the image size
+  scale: 0.5          # scale gain range 1 ± scale: fruit distance to the camera varies
+  shear: 0.0          # max shear, degrees: a fixed pinhole camera does not shear
+  fliplr: 0.5         # probability of a horizontal flip: the bed looks the same mirrored
+  flipud: 0.0         # probability of a vertical flip: off, fruit hang down and the gripper comes from below
+  hsv_h: 0.0          # hue jitter, fraction of the hue circle: OFF because ripeness is read from colour (a hue shift relabels red as orange)
+  hsv_s: 0.7          # saturation gain range 1 ± hsv_s: camera and lighting differences
+  hsv_v: 0.4          # brightness gain range 1 ± hsv_v: day, overcast, LED and night lighting
+  min_area: 8.0       # px² at the output size: smaller visible remnants of clipped instances are dropped

@@ -1,0 +1,196 @@
+"""Safe image reading: size from the header before decoding, truncation checks, RGB out.
+
+Images are read as bytes and decoded with ``cv2.imdecode`` (no path-encoding surprises, one
+read per file). Before decoding, the pixel count is read from the file header (JPEG, PNG, BMP,
+WebP, GIF) and compared with ``MAX_PIXELS``, so a decompression bomb (a tiny file that claims a
+huge image) is refused without allocating it. JPEG and PNG files are also checked for their end
+marker: OpenCV decodes a truncated JPEG with a grey bottom and only a warning, which would
+silently train on half an image.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from harvest.datasets.problems import Problem
+from harvest.errors import HarvestError
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff", ".gif")
+MAX_PIXELS = 178_956_970  # ~ 13k x 13k; far above any camera frame, far below a bomb's claim
+
+
+@dataclass(frozen=True)
+class ImageInfo:
+    """What the header says about an image file.
+
+    Attributes:
+        width, height: pixels (0 when the header could not be read).
+        format: 'jpeg', 'png', 'bmp', 'webp', 'gif' or 'other'.
+    """
+
+    width: int
+    height: int
+    format: str
+
+
+def is_image_file(path: Path) -> bool:
+    return path.suffix.lower() in IMAGE_SUFFIXES
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """Walk the JPEG markers up to the first SOFn frame header; returns (w, h)."""
+    i = 2
+    n = len(data)
+    while i + 4 <= n:
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", data[i + 2:i + 4])
+        if length < 2:
+            return None
+        if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF):
+            if i + 9 > n:
+                return None
+            height, width = struct.unpack(">HH", data[i + 5:i + 9])
+            return width, height
+        i += 2 + length
+    return None
+
+
+def probe_bytes(data: bytes) -> ImageInfo:
+    """Read format and size from the first bytes of an image file (no decoding).
+
+    Returns width = height = 0 when the format is recognised but its header is broken, and
+    format 'other' (size 0) for formats whose header is not parsed here (TIFF).
+    """
+    if data[:3] == b"\xff\xd8\xff":
+        size = _jpeg_size(data)
+        return ImageInfo(*(size or (0, 0)), "jpeg")
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        if len(data) >= 24 and data[12:16] == b"IHDR":
+            width, height = struct.unpack(">II", data[16:24])
+            return ImageInfo(width, height, "png")
+        return ImageInfo(0, 0, "png")
+    if data[:2] == b"BM":
+        if len(data) >= 26:
+            width, height = struct.unpack("<ii", data[18:26])
+            return ImageInfo(abs(width), abs(height), "bmp")
+        return ImageInfo(0, 0, "bmp")
+    if data[:6] in (b"GIF87a", b"GIF89a"):
+        if len(data) >= 10:
+            width, height = struct.unpack("<HH", data[6:10])
+            return ImageInfo(width, height, "gif")
+        return ImageInfo(0, 0, "gif")
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP" and len(data) >= 30:
+        chunk = data[12:16]
+        if chunk == b"VP8 ":
+            width, height = struct.unpack("<HH", data[26:30])
+            return ImageInfo(width & 0x3FFF, height & 0x3FFF, "webp")
+        if chunk == b"VP8L":
+            bits = int.from_bytes(data[21:25], "little")
+            return ImageInfo((bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1, "webp")
+        if chunk == b"VP8X":
+            return ImageInfo(int.from_bytes(data[24:27], "little") + 1,
+                             int.from_bytes(data[27:30], "little") + 1, "webp")
+    return ImageInfo(0, 0, "other")
+
+
+def _truncated(data: bytes, fmt: str) -> bool:
+    if fmt == "jpeg":
+        # trailing zero padding after EOI is common (some cameras); the EOI marker must be there
+        return not data.rstrip(b"\x00").endswith(b"\xff\xd9")
+    if fmt == "png":
+        return b"IEND" not in data[-32:]
+    return False
+
+
+def inspect_image(path: str | Path, max_pixels: int = MAX_PIXELS,
+                  decode: bool = False) -> tuple[ImageInfo | None, list[Problem]]:
+    """Check one image file without trusting it.
+
+    Reads the header and the end of the file; with ``decode=True`` also decodes it (slow,
+    catches corrupt image data that a valid header and end marker hide).
+
+    Returns:
+        (info, problems): ``info`` is None when the file cannot be used; every problem skips the image.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, [Problem("unreadable_image", str(path),
+                              f"cannot read image ({exc.strerror or exc}); check the file's permissions")]
+    return inspect_bytes(data, str(path), max_pixels, decode)
+
+
+def inspect_bytes(data: bytes, where: str, max_pixels: int = MAX_PIXELS,
+                  decode: bool = False) -> tuple[ImageInfo | None, list[Problem]]:
+    """Like :func:`inspect_image` on bytes already read; ``where`` names the file in messages."""
+    if len(data) == 0:
+        return None, [Problem("zero_size_image", where, "image file is empty (0 bytes); re-export or remove it")]
+    info = probe_bytes(data)
+    if info.format != "other" and (info.width == 0 or info.height == 0):
+        return None, [Problem("unreadable_image", where,
+                              f"{info.format} header is broken or reports a zero size; re-export the image")]
+    if info.width * info.height > max_pixels:
+        return None, [Problem("image_too_large", where,
+                              f"header claims {info.width}x{info.height} pixels (> {max_pixels}); "
+                              f"refusing to decode a possible decompression bomb; resize the image")]
+    if _truncated(data, info.format):
+        return None, [Problem("truncated_image", where,
+                              f"{info.format} file is truncated (no end marker); re-copy or re-export it")]
+    if decode or info.format == "other":
+        image = _decode(data)
+        if image is None:
+            return None, [Problem("unreadable_image", where,
+                                  "OpenCV cannot decode this file; convert it to JPEG or PNG")]
+        if info.format == "other":
+            info = ImageInfo(image.shape[1], image.shape[0], "other")
+    return info, []
+
+
+def _decode(data: bytes) -> np.ndarray | None:
+    buf = np.frombuffer(data, dtype=np.uint8)
+    image = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    if image is None or image.ndim != 3 or image.shape[0] == 0 or image.shape[1] == 0:
+        return None
+    return image
+
+
+def read_image(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Read an image file as RGB.
+
+    Returns:
+        (H, W, 3) uint8, RGB.
+
+    Raises:
+        HarvestError: empty, truncated, too large (by its header) or undecodable file.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise HarvestError(f"cannot read image ({exc.strerror or exc}); check the path", path) from None
+    return decode_image_bytes(data, str(path), max_pixels)
+
+
+def decode_image_bytes(data: bytes, where: str, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Decode image bytes to (H, W, 3) uint8 RGB after the header checks; HarvestError naming ``where``."""
+    info, problems = inspect_bytes(data, where, max_pixels, decode=False)
+    if problems:
+        raise HarvestError(problems[0].message, where)
+    image = _decode(data)
+    if image is None:
+        raise HarvestError("OpenCV cannot decode this file; convert it to JPEG or PNG", where)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
