@@ -1,0 +1,239 @@
+"""Building blocks of the YOLO11-style SRR-Net, written from the published architecture description.
+
+All blocks take and return NCHW float tensors. Channel counts are given after width scaling
+(model.py does the scaling). ``fuse_conv_bn`` folds BatchNorm into the preceding convolution for
+inference; ``fuse_model`` applies it to every :class:`Conv` in a model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+# BatchNorm settings used by YOLO-family detectors: a small eps and a slow running-stat update
+# (momentum 0.03) keep statistics stable with the small batches detection training uses.
+BN_EPS = 1e-3
+BN_MOMENTUM = 0.03
+
+
+class Conv(nn.Module):
+    """Conv2d (no bias) → BatchNorm → SiLU, 'same' padding for odd kernels.
+
+    Args:
+        c_in, c_out: channels. k: kernel size. s: stride. g: groups. act: apply SiLU.
+    Shapes: (B, c_in, H, W) → (B, c_out, ceil(H/s), ceil(W/s)).
+    """
+
+    def __init__(self, c_in: int, c_out: int, k: int = 1, s: int = 1, g: int = 1, act: bool = True):
+        super().__init__()
+        self.conv = nn.Conv2d(c_in, c_out, k, s, k // 2, groups=g, bias=False)
+        self.bn = nn.BatchNorm2d(c_out, eps=BN_EPS, momentum=BN_MOMENTUM)
+        self.act = nn.SiLU() if act else nn.Identity()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.act(self.bn(self.conv(x)))
+
+    def fuse(self) -> None:
+        """Fold the BatchNorm into the convolution (inference only); the BN becomes Identity."""
+        if isinstance(self.bn, nn.BatchNorm2d):
+            self.conv = fuse_conv_bn(self.conv, self.bn)
+            self.bn = nn.Identity()
+
+
+def DWConv(c_in: int, c_out: int, k: int = 3, s: int = 1, act: bool = True) -> Conv:
+    """Depthwise convolution (groups = gcd(c_in, c_out)) with BN and SiLU."""
+    return Conv(c_in, c_out, k, s, g=math.gcd(c_in, c_out), act=act)
+
+
+def fuse_conv_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
+    """A new Conv2d equal to ``bn(conv(x))`` in eval mode: w' = w·γ/σ, b' = (b − μ)·γ/σ + β."""
+    fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
+                      conv.dilation, conv.groups, bias=True).to(conv.weight.device)
+    with torch.no_grad():
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        fused.weight.copy_(conv.weight * scale.reshape(-1, 1, 1, 1))
+        bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+        fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+    fused.requires_grad_(False)
+    return fused
+
+
+def fuse_model(model: nn.Module) -> nn.Module:
+    """Fuse every Conv-BN pair in ``model`` in place (call after ``model.eval()``); returns it."""
+    for module in model.modules():
+        if isinstance(module, Conv):
+            module.fuse()
+    return model
+
+
+class Bottleneck(nn.Module):
+    """Two convolutions with an optional residual: x + cv2(cv1(x)) when shapes match.
+
+    Args:
+        c_in, c_out: channels. shortcut: add the input. k: the two kernel sizes.
+        e: hidden channels as a fraction of ``c_out``.
+    """
+
+    def __init__(self, c_in: int, c_out: int, shortcut: bool = True, k: tuple[int, int] = (3, 3), e: float = 0.5):
+        super().__init__()
+        hidden = int(c_out * e)
+        self.cv1 = Conv(c_in, hidden, k[0])
+        self.cv2 = Conv(hidden, c_out, k[1])
+        self.add = shortcut and c_in == c_out
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.cv2(self.cv1(x))
+        return x + y if self.add else y
+
+
+class C3k(nn.Module):
+    """CSP block with two branches; one runs ``n`` k×k bottlenecks, then both are merged by a 1×1 conv."""
+
+    def __init__(self, c_in: int, c_out: int, n: int = 2, shortcut: bool = True, e: float = 0.5, k: int = 3):
+        super().__init__()
+        hidden = int(c_out * e)
+        self.cv1 = Conv(c_in, hidden, 1)
+        self.cv2 = Conv(c_in, hidden, 1)
+        self.cv3 = Conv(2 * hidden, c_out, 1)
+        self.m = nn.Sequential(*(Bottleneck(hidden, hidden, shortcut, (k, k), e=1.0) for _ in range(n)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.cv3(torch.cat((self.m(self.cv1(x)), self.cv2(x)), 1))
+
+
+class C3k2(nn.Module):
+    """YOLO11's CSP block: split a 1×1 conv's output in two halves, chain ``n`` inner blocks on the
+    second half, keep every intermediate, and merge all with a 1×1 conv (a "C2f" layout).
+
+    Args:
+        c_in, c_out: channels. n: inner blocks. c3k: inner blocks are :class:`C3k` (else
+            :class:`Bottleneck`). e: split width as a fraction of ``c_out``. shortcut: residuals.
+    """
+
+    def __init__(self, c_in: int, c_out: int, n: int = 1, c3k: bool = False, e: float = 0.5, shortcut: bool = True):
+        super().__init__()
+        self.hidden = int(c_out * e)
+        self.cv1 = Conv(c_in, 2 * self.hidden, 1)
+        self.cv2 = Conv((2 + n) * self.hidden, c_out, 1)
+        self.m = nn.ModuleList(
+            C3k(self.hidden, self.hidden, 2, shortcut) if c3k else Bottleneck(self.hidden, self.hidden, shortcut)
+            for _ in range(n)
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        parts = list(self.cv1(x).chunk(2, 1))
+        for block in self.m:
+            parts.append(block(parts[-1]))
+        return self.cv2(torch.cat(parts, 1))
+
+
+class SPPF(nn.Module):
+    """Spatial pyramid pooling, fast: three chained k×k max-pools (receptive fields k, 2k−1, 3k−2)."""
+
+    def __init__(self, c_in: int, c_out: int, k: int = 5):
+        super().__init__()
+        hidden = c_in // 2
+        self.cv1 = Conv(c_in, hidden, 1)
+        self.cv2 = Conv(hidden * 4, c_out, 1)
+        self.pool = nn.MaxPool2d(k, 1, k // 2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = [self.cv1(x)]
+        for _ in range(3):
+            y.append(self.pool(y[-1]))
+        return self.cv2(torch.cat(y, 1))
+
+
+class Attention(nn.Module):
+    """Multi-head self-attention over all H·W positions with a depthwise positional conv on the values.
+
+    Queries and keys use ``head_dim · attn_ratio`` channels per head (cheaper than full width);
+    values keep ``head_dim``. Shapes: (B, C, H, W) → (B, C, H, W).
+    """
+
+    def __init__(self, dim: int, num_heads: int = 8, attn_ratio: float = 0.5):
+        super().__init__()
+        self.num_heads = num_heads
+        self.head_dim = dim // num_heads
+        self.key_dim = int(self.head_dim * attn_ratio)
+        self.scale = self.key_dim ** -0.5
+        self.qkv = Conv(dim, dim + 2 * self.key_dim * num_heads, 1, act=False)
+        self.proj = Conv(dim, dim, 1, act=False)
+        self.pe = Conv(dim, dim, 3, g=dim, act=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        qkv = self.qkv(x).view(b, self.num_heads, 2 * self.key_dim + self.head_dim, h * w)
+        q, k, v = qkv.split([self.key_dim, self.key_dim, self.head_dim], dim=2)
+        attn = ((q.transpose(-2, -1) @ k) * self.scale).softmax(dim=-1)  # (B, heads, N, N)
+        out = (v @ attn.transpose(-2, -1)).view(b, c, h, w) + self.pe(v.reshape(b, c, h, w))
+        return self.proj(out)
+
+
+class PSABlock(nn.Module):
+    """Attention then a 2× feed-forward of 1×1 convs, each with a residual."""
+
+    def __init__(self, dim: int, attn_ratio: float = 0.5, num_heads: int = 4):
+        super().__init__()
+        self.attn = Attention(dim, num_heads, attn_ratio)
+        self.ffn = nn.Sequential(Conv(dim, dim * 2, 1), Conv(dim * 2, dim, 1, act=False))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x + self.attn(x)
+        return x + self.ffn(x)
+
+
+class C2PSA(nn.Module):
+    """Split channels in half; run ``n`` :class:`PSABlock` on one half (64 channels per head); merge."""
+
+    def __init__(self, c_in: int, c_out: int, n: int = 1, e: float = 0.5):
+        super().__init__()
+        if c_in != c_out:
+            raise ValueError(f"C2PSA keeps the channel count; got {c_in} → {c_out}")
+        self.hidden = int(c_in * e)
+        self.cv1 = Conv(c_in, 2 * self.hidden, 1)
+        self.cv2 = Conv(2 * self.hidden, c_in, 1)
+        self.m = nn.Sequential(*(PSABlock(self.hidden, 0.5, max(self.hidden // 64, 1)) for _ in range(n)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        a, b = self.cv1(x).split((self.hidden, self.hidden), dim=1)
+        return self.cv2(torch.cat((a, self.m(b)), 1))
+
+
+class DFL(nn.Module):
+    """Distribution focal loss decoding: softmax over ``reg_max`` bins → expected bin index.
+
+    A fixed 1×1 conv with weights 0..reg_max−1 (not trained), so the expectation exports as a conv.
+    Shapes: (B, 4·reg_max, A) → (B, 4, A), distances in stride units.
+    """
+
+    def __init__(self, reg_max: int = 16):
+        super().__init__()
+        self.reg_max = reg_max
+        self.conv = nn.Conv2d(reg_max, 1, 1, bias=False).requires_grad_(False)
+        with torch.no_grad():
+            self.conv.weight.copy_(torch.arange(reg_max, dtype=torch.float32).view(1, reg_max, 1, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, _, a = x.shape
+        probs = x.view(b, 4, self.reg_max, a).transpose(2, 1).softmax(1)  # (B, reg_max, 4, A)
+        return self.conv(probs).view(b, 4, a)
+
+
+class Proto(nn.Module):
+    """Mask prototypes: 3×3 conv, 2× transposed-conv upsampling, 3×3 conv, 1×1 conv to ``num_masks``.
+
+    Shapes: (B, c_in, H/8, W/8) → (B, num_masks, H/4, W/4).
+    """
+
+    def __init__(self, c_in: int, hidden: int = 256, num_masks: int = 32):
+        super().__init__()
+        self.cv1 = Conv(c_in, hidden, 3)
+        self.upsample = nn.ConvTranspose2d(hidden, hidden, 2, 2, 0, bias=True)
+        self.cv2 = Conv(hidden, hidden, 3)
+        self.cv3 = Conv(hidden, num_masks, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.cv3(self.cv2(self.upsample(self.cv1(x))))
