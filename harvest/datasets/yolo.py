@@ -351,3 +351,12 @@ def scan_split(spec: DatasetSpec, split: str, decode: bool = False) -> tuple[lis
     images = list_images(spec, split)
     entries = [scan_entry(p, spec.names, decode) for p in images]
     return entries, orphan_labels(spec, split, images)
+
+
+def __getattr__(name: str):
+    # the torch Dataset lives in seg_dataset.py (this module stays torch-free for checks and the CLI)
+    if name in ("YoloSegDataset", "collate", "LoadedSample"):
+        from harvest.datasets import seg_dataset
+
+        return getattr(seg_dataset, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
