@@ -1,0 +1,226 @@
+"""The toolkit's one checkpoint format, one safe loader and one atomic writer.
+
+Layout of a harvest checkpoint (a dict; only tensors, numbers, strings, None, lists, tuples and
+dicts inside, so ``torch.load(weights_only=True)`` reads it without unpickling any code):
+
+    format          "harvest-checkpoint"          marks the file as ours
+    format_version  1
+    task            "grasp" | "slip" | "srrnet"
+    model           registry name, e.g. "grasp_mobilenet_v3_small"
+    model_kwargs    constructor kwargs: build_model(model, **model_kwargs) rebuilds the network
+    names           class names, index = class id
+    state_dict      model weights (trained, not EMA)
+    ema             {"state_dict", "updates"} or None
+    optimizer       optimizer.state_dict()     (None in an exported/best-only file is allowed)
+    scheduler       scheduler.state_dict()
+    scaler          torch.amp.GradScaler.state_dict() (empty dict when AMP is off)
+    epoch           epochs completed (the next epoch to run is ``epoch``, 0-based)
+    epochs          epochs planned for the run
+    step            optimizer steps taken
+    best_fitness    best validation fitness so far (float, -inf before the first evaluation)
+    rng             harvest.engine.seed.capture_rng_state(): python, numpy, torch, cuda, generator
+    config          the run's resolved config (nested dict)
+    versions        {"harvest", "torch", "torchvision", "numpy", "python"}
+    data_fingerprint  hex digest of the training data listing (harvest.engine.run.fingerprint)
+    extra           task-specific primitives (e.g. slip feature standardisation)
+
+Refusing is the point: anything that needs more than ``weights_only`` is rejected, never retried
+with unsafe loading.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from harvest.errors import HarvestError
+
+FORMAT = "harvest-checkpoint"
+FORMAT_VERSION = 1
+_PRIMITIVES = (str, int, float, bool, type(None))
+
+
+def _check_plain(obj: Any, where: str = "checkpoint") -> None:
+    """Raise TypeError if ``obj`` holds anything weights_only loading would refuse (a bug, not user input)."""
+    # exact types: str subclasses such as torch's TorchVersion are refused by weights_only loading
+    if type(obj) in _PRIMITIVES or isinstance(obj, torch.Tensor):
+        return
+    if isinstance(obj, (dict, OrderedDict)):
+        for key, value in obj.items():
+            if type(key) not in (str, int):
+                raise TypeError(f"{where}: key {key!r} is {type(key).__name__}; use str or int keys")
+            _check_plain(value, f"{where}.{key}")
+        return
+    if isinstance(obj, (list, tuple)):
+        for i, value in enumerate(obj):
+            _check_plain(value, f"{where}[{i}]")
+        return
+    raise TypeError(f"{where} is a {type(obj).__name__}; checkpoints hold only tensors and primitives")
+
+
+def save_checkpoint(obj: dict, path: str | Path) -> Path:
+    """Write ``obj`` to ``path`` atomically: a kill at any moment leaves the old file or the new one.
+
+    Writes a temporary file in the same folder, flushes and fsyncs it, then ``os.replace``-s it over
+    ``path`` (atomic on POSIX and Windows within one filesystem). Refuses (TypeError) objects that
+    ``weights_only`` loading could not read back, and NaN/inf weights in ``state_dict``/``ema``.
+    """
+    _check_plain(obj)
+    for key in ("state_dict",):
+        if isinstance(obj.get(key), dict) and not all_finite(obj[key]):
+            raise ValueError(f"refusing to save non-finite weights to {path}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            torch.save(obj, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    try:  # persist the rename itself; not possible on every platform
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError:
+        pass
+    return path
+
+
+def all_finite(state_dict: dict) -> bool:
+    """True when every floating tensor in ``state_dict`` is free of NaN/inf."""
+    for value in state_dict.values():
+        if isinstance(value, torch.Tensor) and value.is_floating_point() and not torch.isfinite(value).all():
+            return False
+    return True
+
+
+def _torch_load(path: Path) -> Any:
+    if not path.is_file():
+        raise HarvestError("checkpoint not found; check the path (a run keeps them in <run>/weights/)", path)
+    size = path.stat().st_size
+    if size == 0:
+        raise HarvestError("empty file (0 bytes), not a checkpoint; the write was probably interrupted — "
+                           "use another checkpoint (e.g. weights/last.pt)", path)
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        text = str(exc)
+        if "Weights only load failed" in text or "weights_only" in text:
+            raise HarvestError(
+                "refused: this file needs unsafe unpickling (it contains code or Python objects, not just "
+                "tensors); harvest only loads weights_only checkpoints — re-save the weights as a plain "
+                "state_dict from a trusted source", path) from None
+        raise HarvestError(f"not a PyTorch checkpoint ({text.splitlines()[0] if text else 'unpickling failed'}); "
+                           "pass a .pt file written by harvest or torch.save", path) from None
+    except (RuntimeError, EOFError, ValueError, OSError, KeyError, IndexError) as exc:
+        if magic.startswith(b"PK"):
+            raise HarvestError("truncated or corrupt checkpoint (incomplete zip archive); use the previous "
+                               "checkpoint or retrain", path) from None
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise HarvestError(f"not a PyTorch checkpoint ({first}); pass a .pt file written by harvest "
+                           "or torch.save", path) from None
+
+
+def load_checkpoint(path: str | Path, expect: dict | None = None) -> dict:
+    """Load a harvest checkpoint safely (``weights_only=True``, CPU tensors).
+
+    Args:
+        path: the ``.pt`` file.
+        expect: optional facts the checkpoint must match, any of ``task``, ``model`` (registry name)
+            and ``num_classes``; a mismatch is refused with both values named.
+
+    Returns:
+        The checkpoint dict (layout in this module's docstring).
+
+    Raises:
+        HarvestError: missing/empty/truncated file, not a checkpoint, needs unsafe unpickling, not a
+            harvest checkpoint, or another task/model/class count than ``expect``.
+    """
+    path = Path(path)
+    obj = _torch_load(path)
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise HarvestError("not a harvest checkpoint (no 'format: harvest-checkpoint' entry); pass a "
+                           "weights/last.pt or weights/best.pt from a harvest run (plain state dicts go "
+                           "to --weights for initialisation)", path)
+    if int(obj.get("format_version", 0)) > FORMAT_VERSION:
+        raise HarvestError(f"checkpoint format version {obj.get('format_version')} is newer than this "
+                           f"harvest understands ({FORMAT_VERSION}); upgrade harvest", path)
+    for key in ("task", "model", "model_kwargs", "state_dict"):
+        if key not in obj:
+            raise HarvestError(f"checkpoint lacks '{key}'; it is incomplete — use another checkpoint", path)
+    for key, wanted in (expect or {}).items():
+        if key == "num_classes":
+            found = obj["model_kwargs"].get("num_classes", len(obj.get("names") or []))
+        else:
+            found = obj.get(key)
+        if found != wanted:
+            raise HarvestError(f"checkpoint is for {key} '{found}', expected '{wanted}'; pass a checkpoint "
+                               f"trained for this command", path)
+    return obj
+
+
+def load_state_dict_file(path: str | Path) -> dict[str, torch.Tensor]:
+    """Weights for initialisation (``--weights``): a plain state dict or a harvest checkpoint's weights.
+
+    Also unwraps the common ``{"state_dict": ...}`` / ``{"model": ...}`` wrappers of other tools,
+    but only when what is inside is a dict of tensors (still ``weights_only``).
+    """
+    path = Path(path)
+    obj = _torch_load(path)
+    if isinstance(obj, dict) and obj.get("format") == FORMAT:
+        ema = obj.get("ema")
+        return dict(ema["state_dict"]) if ema else dict(obj["state_dict"])
+    for key in ("state_dict", "model"):
+        if isinstance(obj, dict) and isinstance(obj.get(key), dict):
+            obj = obj[key]
+            break
+    if not isinstance(obj, dict) or not obj or not all(isinstance(v, torch.Tensor) for v in obj.values()):
+        raise HarvestError("expected a state dict (a mapping of parameter names to tensors) or a harvest "
+                           "checkpoint", path)
+    return dict(obj)
+
+
+def build_from_checkpoint(ckpt: dict, path: str | Path, use_ema: bool = True) -> torch.nn.Module:
+    """Rebuild the network from the registry and load its weights (EMA weights when present).
+
+    Returns the model on CPU in eval mode. ``path`` only names the file in errors.
+    """
+    from harvest.engine.registry import build_model
+
+    model = build_model(ckpt["model"], **ckpt["model_kwargs"])
+    ema = ckpt.get("ema")
+    state = ema["state_dict"] if (use_ema and ema) else ckpt["state_dict"]
+    try:
+        missing, unexpected = model.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # shape mismatch: another class count or architecture
+        first = str(exc).splitlines()[1].strip() if len(str(exc).splitlines()) > 1 else str(exc)
+        raise HarvestError(f"checkpoint weights do not fit model '{ckpt['model']}' ({first}); the file is "
+                           "damaged or was edited", path) from None
+    if missing or unexpected:
+        raise HarvestError(f"checkpoint weights do not fit model '{ckpt['model']}' (missing {len(missing)}, "
+                           f"unexpected {len(unexpected)} tensors, e.g. {(missing or unexpected)[0]}); "
+                           "the file is damaged or from another harvest version", path)
+    return model.eval()
+
+
+def fitness_or_neg_inf(value: Any) -> float:
+    """A fitness value as float, with None/NaN mapped to -inf so comparisons stay well defined."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return -math.inf
+    return -math.inf if math.isnan(value) else value

@@ -1,0 +1,38 @@
+"""Device selection: ``cpu``, ``cuda`` or ``cuda:N``, refused clearly where it does not exist."""
+
+from __future__ import annotations
+
+import re
+
+import torch
+
+from harvest.errors import HarvestError
+
+
+def select_device(spec: str | None = "cpu") -> torch.device:
+    """Turn a ``--device`` string into a ``torch.device``.
+
+    Args:
+        spec: ``"cpu"``, ``"cuda"`` (device 0), ``"cuda:N"``, a bare index ``"N"``, or None/"" (cpu).
+
+    Raises:
+        HarvestError: for an unknown spelling, a CUDA device on a machine without CUDA, or an
+            index beyond the number of GPUs.
+    """
+    text = (spec or "cpu").strip().lower()
+    if text == "cpu":
+        return torch.device("cpu")
+    if text.isdigit():
+        text = f"cuda:{text}"
+    match = re.fullmatch(r"cuda(?::(\d+))?", text)
+    if match is None:
+        raise HarvestError(f"unknown device '{spec}'; use cpu, cuda or cuda:N")
+    if not torch.cuda.is_available():
+        raise HarvestError(f"device '{spec}' requested but CUDA is not available on this machine; "
+                           "use --device cpu")
+    index = int(match.group(1) or 0)
+    count = torch.cuda.device_count()
+    if index >= count:
+        raise HarvestError(f"device '{spec}' does not exist: this machine has {count} CUDA device(s) "
+                           f"(cuda:0..cuda:{count - 1})")
+    return torch.device("cuda", index)

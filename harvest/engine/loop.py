@@ -1,0 +1,265 @@
+"""The epoch loop shared by every model: plain functions, a task plugs in ``train_step`` and ``evaluate``.
+
+    spec = RunSpec(task="grasp", model_name=..., model_kwargs=..., names=..., config=cfg,
+                   data_fingerprint=fp)
+    fit(model, optimizer, scheduler, train_loader, train_step, evaluate, spec=spec,
+        run_dir=run, device=device, generator=gen, epochs=E)
+
+``train_step(model, batch, device) -> {"loss": scalar tensor, other parts...}``; the loop logs the
+epoch mean of every part. ``evaluate(model, device) -> {"fitness": float, metric: float, ...}``;
+the model passed is the EMA copy when EMA is on.
+
+Exact resume: data order comes from ``generator`` (handed to the DataLoader/sampler by the task),
+and all RNG states are captured at the end of each epoch, after evaluation, into ``last.pt``. A run
+killed at any point and resumed from ``last.pt`` redoes the interrupted epoch with the same
+numbers, so on CPU its final weights are bit-identical to an uninterrupted run's.
+
+Order at the end of an epoch (so a kill between any two writes is harmless): ``results.csv`` row,
+``best.pt`` (if improved), ``last.pt``, then plots. On resume the rows after the checkpoint's epoch
+are dropped and redone.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import torch
+from torch import nn
+
+from harvest.engine import progress
+from harvest.engine.checkpoint import FORMAT, FORMAT_VERSION, all_finite, fitness_or_neg_inf, save_checkpoint
+from harvest.engine.config import flatten
+from harvest.engine.ema import ModelEMA
+from harvest.engine.run import append_results, truncate_results, versions
+from harvest.engine.seed import capture_rng_state, restore_rng_state
+from harvest.errors import HarvestError
+
+# config keys that may differ on resume without changing the numbers on CPU
+RESUME_FREE_KEYS = ("device", "workers", "train.device", "train.workers")
+KILL_HOOK = "HARVEST_KILL_AFTER_EPOCH"  # fault injection for the resume tests: SIGKILL after epoch N
+
+
+@dataclass
+class RunSpec:
+    """What identifies a run: model, classes, config and data. Saved in every checkpoint."""
+
+    task: str
+    model_name: str
+    model_kwargs: dict
+    names: list[str]
+    config: dict
+    data_fingerprint: str
+    extra: dict = field(default_factory=dict)
+
+
+def warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
+def check_resume(ckpt: dict, path: str | Path, spec: RunSpec) -> None:
+    """Refuse to resume a finished run, or one whose data, model or config differ (keys named).
+
+    Raises:
+        HarvestError: naming ``path`` and every differing key as ``key (run: A, now: B)``.
+    """
+    if int(ckpt.get("epoch", 0)) >= int(ckpt.get("epochs", 0)):
+        raise HarvestError(f"run already finished ({ckpt.get('epoch')}/{ckpt.get('epochs')} epochs); "
+                           "nothing to resume — start a new run (another --out) to train longer", path)
+    then = {"task": ckpt.get("task"), "model": ckpt.get("model"), "data_fingerprint": ckpt.get("data_fingerprint")}
+    now = {"task": spec.task, "model": spec.model_name, "data_fingerprint": spec.data_fingerprint}
+    then.update({f"model_kwargs.{k}": v for k, v in flatten(ckpt.get("model_kwargs") or {}).items()})
+    now.update({f"model_kwargs.{k}": v for k, v in flatten(spec.model_kwargs).items()})
+    then.update({f"config.{k}": v for k, v in flatten(ckpt.get("config") or {}).items()
+                 if k not in RESUME_FREE_KEYS})
+    now.update({f"config.{k}": v for k, v in flatten(spec.config).items() if k not in RESUME_FREE_KEYS})
+    diffs = [f"{k} (run: {then.get(k)!r}, now: {now.get(k)!r})"
+             for k in sorted(set(then) | set(now)) if then.get(k) != now.get(k)]
+    if diffs:
+        raise HarvestError("cannot resume: the run was started with other data, model or settings: "
+                           + "; ".join(diffs) + ". Resume with the original data and options, or start a "
+                           "new run", path)
+
+
+def _snapshot(model, optimizer, scheduler, ema) -> dict:
+    """A deep CPU copy of everything a rollback restores."""
+    return copy.deepcopy({"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                          "scheduler": scheduler.state_dict() if scheduler is not None else None,
+                          "ema": ema.state_dict() if ema is not None else None})
+
+
+def _rollback(snapshot: dict, model, optimizer, scheduler, ema) -> None:
+    model.load_state_dict(snapshot["model"])
+    optimizer.load_state_dict(snapshot["optimizer"])
+    if scheduler is not None:
+        scheduler.load_state_dict(snapshot["scheduler"])
+    if ema is not None:
+        ema.load_state_dict(snapshot["ema"])
+
+
+def _checkpoint(spec: RunSpec, model, optimizer, scheduler, scaler, ema, *, epoch, epochs, step,
+                best_fitness, generator, bad_steps_total) -> dict:
+    return {
+        "format": FORMAT, "format_version": FORMAT_VERSION,
+        "task": spec.task, "model": spec.model_name, "model_kwargs": dict(spec.model_kwargs),
+        "names": list(spec.names),
+        "state_dict": model.state_dict(),
+        "ema": ema.state_dict() if ema is not None else None,
+        "optimizer": optimizer.state_dict(),
+        "scheduler": scheduler.state_dict() if scheduler is not None else None,
+        "scaler": scaler.state_dict() if scaler is not None and scaler.is_enabled() else {},
+        "epoch": epoch, "epochs": epochs, "step": step,
+        "best_fitness": float(best_fitness), "bad_steps_total": bad_steps_total,
+        "rng": capture_rng_state(generator),
+        "config": spec.config, "versions": versions(), "data_fingerprint": spec.data_fingerprint,
+        "extra": spec.extra,
+    }
+
+
+def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: Callable, device: torch.device,
+                    *, scaler, ema, grad_clip: float, max_bad_steps: int, snapshot: dict,
+                    desc: str) -> tuple[dict[str, float], int, int]:
+    """One pass over ``loader``; returns (mean loss parts, optimizer steps taken, bad steps seen).
+
+    A step whose loss or gradient norm is NaN/inf is skipped with a warning; after
+    ``max_bad_steps`` such steps in a row the model, optimizer, scheduler and EMA roll back to
+    ``snapshot`` (the state at the start of the epoch).
+    """
+    model.train()
+    sums: dict[str, float] = {}
+    counted = steps = bad_total = bad_run = 0
+    amp = scaler is not None and scaler.is_enabled()
+    bar = progress.epoch_bar(loader, total=len(loader), desc=desc)
+    for batch in bar:
+        with torch.autocast(device_type=device.type, enabled=amp):
+            parts = train_step(model, batch, device)
+        loss = parts["loss"]
+        finite = bool(torch.isfinite(loss.detach()).all())
+        if finite:
+            optimizer.zero_grad(set_to_none=True)
+            if amp:
+                scaler.scale(loss).backward()
+                scaler.unscale_(optimizer)
+            else:
+                loss.backward()
+            norm = nn.utils.clip_grad_norm_(model.parameters(), grad_clip if grad_clip > 0 else math.inf)
+            # with AMP an inf gradient is the scaler's normal calibration: it skips the step itself
+            finite = bool(torch.isfinite(norm)) or amp
+            if amp:
+                scaler.step(optimizer)
+                scaler.update()
+            elif finite:
+                optimizer.step()
+        if not finite:
+            optimizer.zero_grad(set_to_none=True)
+            bad_total += 1
+            bad_run += 1
+            warn(f"non-finite loss or gradient at {desc}, batch skipped ({bad_run} in a row)")
+            if bad_run >= max_bad_steps:
+                warn(f"{bad_run} non-finite steps in a row: rolling back to the start of the epoch")
+                _rollback(snapshot, model, optimizer, scheduler, ema)
+                bad_run = 0
+            continue
+        bad_run = 0
+        steps += 1
+        if scheduler is not None:
+            scheduler.step()
+        if ema is not None:
+            ema.update(model)
+        for key, value in parts.items():
+            sums[key] = sums.get(key, 0.0) + float(value.detach())
+        counted += 1
+        progress.set_postfix(bar, {k: v / counted for k, v in sums.items()})
+    means = {f"train_{k}": v / max(counted, 1) for k, v in sums.items()}
+    return means, steps, bad_total
+
+
+def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loader, train_step: Callable,
+        evaluate: Callable, *, spec: RunSpec, run_dir: str | Path, device: torch.device,
+        generator: torch.Generator, epochs: int, ema: ModelEMA | None = None, amp: bool = False,
+        grad_clip: float = 10.0, max_bad_steps: int = 5, resume: dict | None = None,
+        after_epoch: Callable[[Path], None] | None = None) -> dict:
+    """Train for ``epochs`` epochs, evaluating, logging and checkpointing after each.
+
+    Args:
+        model, optimizer, scheduler: built by the task; ``scheduler`` steps once per optimizer step.
+        train_loader: yields batches; its sampler must draw from ``generator``.
+        train_step, evaluate: the task's plug-ins (see module docstring).
+        spec: identity of the run, stored in checkpoints.
+        run_dir: the run folder (``weights/``, ``results.csv`` go there).
+        ema: optional weight average; evaluation and ``best.pt`` selection use it.
+        amp: mixed precision, honoured on CUDA only.
+        grad_clip: max gradient L2 norm (<= 0: no clipping).
+        max_bad_steps: non-finite steps in a row before rolling back to the epoch's start.
+        resume: a ``last.pt`` dict already checked with :func:`check_resume`; training continues
+            from its epoch with every state restored.
+        after_epoch: called with ``run_dir`` after each epoch's files are written (plots).
+
+    Returns:
+        ``{"best_fitness", "epochs", "last", "best", "metrics"}`` (metrics of the final epoch).
+    """
+    run_dir = Path(run_dir)
+    weights = run_dir / "weights"
+    weights.mkdir(parents=True, exist_ok=True)
+    last_path, best_path = weights / "last.pt", weights / "best.pt"
+    scaler = torch.amp.GradScaler(device.type, enabled=amp and device.type == "cuda")
+    start_epoch, step, best_fitness, bad_steps_total = 0, 0, -math.inf, 0
+    if resume is not None:
+        model.load_state_dict(resume["state_dict"])
+        optimizer.load_state_dict(resume["optimizer"])
+        if scheduler is not None and resume.get("scheduler") is not None:
+            scheduler.load_state_dict(resume["scheduler"])
+        if scaler.is_enabled() and resume.get("scaler"):
+            scaler.load_state_dict(resume["scaler"])
+        if ema is not None and resume.get("ema") is not None:
+            ema.load_state_dict(resume["ema"])
+        start_epoch, step = int(resume["epoch"]), int(resume["step"])
+        best_fitness = fitness_or_neg_inf(resume["best_fitness"])
+        bad_steps_total = int(resume.get("bad_steps_total", 0))
+        restore_rng_state(resume["rng"], generator)
+        truncate_results(run_dir, start_epoch)
+    kill_after = int(os.environ.get(KILL_HOOK, "0") or 0)
+    metrics: dict = {}
+    for epoch in range(start_epoch, epochs):
+        t0 = time.perf_counter()
+        snapshot = _snapshot(model, optimizer, scheduler, ema)
+        lr = optimizer.param_groups[0]["lr"]
+        losses, steps, bad = train_one_epoch(model, optimizer, scheduler, train_loader, train_step, device,
+                                             scaler=scaler, ema=ema, grad_clip=grad_clip,
+                                             max_bad_steps=max_bad_steps, snapshot=snapshot,
+                                             desc=f"epoch {epoch + 1}/{epochs}")
+        step += steps
+        bad_steps_total += bad
+        if not all_finite(model.state_dict()) or (ema is not None and not all_finite(ema.module.state_dict())):
+            warn(f"epoch {epoch + 1} ended with non-finite weights: rolled back to the start of the epoch")
+            _rollback(snapshot, model, optimizer, scheduler, ema)
+        metrics = evaluate(ema.module if ema is not None else model, device)
+        fitness = fitness_or_neg_inf(metrics.get("fitness"))
+        improved = fitness > best_fitness
+        best_fitness = max(best_fitness, fitness)
+        seconds = time.perf_counter() - t0
+        scalars = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+        row = {"epoch": epoch + 1, "lr": lr, **losses, **{f"val_{k}": v for k, v in scalars.items()},
+               "bad_steps": bad, "time_s": round(seconds, 3)}
+        append_results(run_dir, row)
+        ckpt = _checkpoint(spec, model, optimizer, scheduler, scaler, ema, epoch=epoch + 1, epochs=epochs,
+                           step=step, best_fitness=best_fitness, generator=generator,
+                           bad_steps_total=bad_steps_total)
+        if improved or not best_path.exists():
+            save_checkpoint(ckpt, best_path)
+        save_checkpoint(ckpt, last_path)
+        print(progress.epoch_line(epoch, epochs, {**losses, **{f"val_{k}": v for k, v in scalars.items()}},
+                                  seconds), flush=True)
+        if kill_after and epoch + 1 == kill_after:
+            os.kill(os.getpid(), signal.SIGKILL)
+        if after_epoch is not None:
+            after_epoch(run_dir)
+    return {"best_fitness": best_fitness, "epochs": epochs, "last": last_path, "best": best_path,
+            "metrics": metrics}

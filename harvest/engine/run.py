@@ -1,0 +1,155 @@
+"""Run folders that explain themselves: args.yaml, results.csv (one row per epoch), weights/.
+
+    runs/<task>/<name>/          (or --out DIR)
+        args.yaml                resolved config, versions, git sha, command-line data path
+        results.csv              one row per finished epoch, rewritten atomically
+        weights/last.pt          every epoch (atomic)
+        weights/best.pt          whenever validation fitness improves
+        *.png                    curves and confusion matrix
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import math
+import platform
+import subprocess
+from pathlib import Path
+from typing import Iterable
+
+import yaml
+
+from harvest.engine.tables import atomic_write_text
+from harvest.errors import HarvestError
+
+RESULTS = "results.csv"
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages that decide numerical results."""
+    import numpy
+    import torch
+
+    from harvest import __version__
+
+    try:
+        import torchvision
+        tv = torchvision.__version__
+    except ImportError:  # pragma: no cover
+        tv = "missing"
+    # str(): torch.__version__ is a str subclass that weights_only loading refuses
+    return {"harvest": str(__version__), "torch": str(torch.__version__), "torchvision": str(tv),
+            "numpy": str(numpy.__version__), "python": platform.python_version()}
+
+
+def git_sha() -> str | None:
+    """The commit of the harvest source tree, or None outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def new_run_dir(task: str, out: str | Path | None = None, name: str = "exp", root: str | Path = "runs") -> Path:
+    """Create and return a fresh run folder.
+
+    ``out`` given: that folder; it must not already hold a run (``results.csv`` or ``weights/``),
+    so a finished run is never overwritten by accident (continue it with ``--resume``).
+    Otherwise ``<root>/<task>/<name>``, then ``<name>2``, ``<name>3``, ... for the first free one.
+    """
+    if out is not None:
+        run = Path(out)
+        if (run / RESULTS).exists() or (run / "weights").exists():
+            raise HarvestError("this folder already holds a run; pass --resume to continue it or choose "
+                               "another --out", run)
+        run.mkdir(parents=True, exist_ok=True)
+        return run
+    base = Path(root) / task
+    index = 1
+    while True:
+        run = base / (name if index == 1 else f"{name}{index}")
+        try:
+            run.mkdir(parents=True, exist_ok=False)
+            return run
+        except FileExistsError:
+            index += 1
+
+
+def write_args(run_dir: Path, config: dict, extra: dict | None = None) -> Path:
+    """Write ``args.yaml``: the resolved config plus versions, git sha and ``extra`` facts."""
+    payload = {"config": config, "versions": versions(), "git_sha": git_sha()}
+    payload.update(extra or {})
+    path = Path(run_dir) / "args.yaml"
+    atomic_write_text(path, yaml.safe_dump(payload, sort_keys=False))
+    return path
+
+
+def read_results(run_dir: Path) -> list[dict[str, float]]:
+    """Rows of ``results.csv`` as dicts of floats (empty list when there is none yet)."""
+    path = Path(run_dir) / RESULTS
+    if not path.is_file():
+        return []
+    rows = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            rows.append({k: _to_float(v) for k, v in row.items()})
+    return rows
+
+
+def _to_float(text: str) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _write_rows(path: Path, rows: Iterable[dict]) -> None:
+    rows = list(rows)
+    columns: list[str] = []
+    for row in rows:
+        columns += [k for k in row if k not in columns]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", restval="")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def append_results(run_dir: Path, row: dict) -> None:
+    """Add one epoch's row to ``results.csv`` (whole file rewritten atomically: no torn lines)."""
+    path = Path(run_dir) / RESULTS
+    _write_rows(path, read_results(run_dir) + [row])
+
+
+def truncate_results(run_dir: Path, epochs_done: int) -> None:
+    """Keep only rows of epochs ``<= epochs_done`` (1-based; rows written after the last checkpoint are redone)."""
+    path = Path(run_dir) / RESULTS
+    rows = read_results(run_dir)
+    kept = [r for r in rows if r.get("epoch", math.inf) <= epochs_done]
+    if path.is_file() and len(kept) != len(rows):
+        _write_rows(path, [{k: (int(v) if k == "epoch" else v) for k, v in r.items()} for r in kept])
+
+
+def fingerprint(entries: Iterable[tuple]) -> str:
+    """Stable hex digest of a data listing, e.g. ``(relative_path, size_bytes, label)`` tuples.
+
+    Order-independent; a changed, added or removed file changes the digest.
+    """
+    digest = hashlib.sha256()
+    for entry in sorted(tuple(str(x) for x in e) for e in entries):
+        digest.update("\x1f".join(entry).encode("utf-8"))
+        digest.update(b"\x1e")
+    return digest.hexdigest()[:16]
+
+
+def file_fingerprint(root: Path, files: Iterable[Path], labels: Iterable | None = None) -> str:
+    """:func:`fingerprint` of files below ``root`` by relative path and size (and label if given)."""
+    root = Path(root)
+    files = list(files)
+    labels = list(labels) if labels is not None else [""] * len(files)
+    return fingerprint((f.relative_to(root).as_posix(), f.stat().st_size, lab) for f, lab in zip(files, labels))

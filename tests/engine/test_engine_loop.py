@@ -1,0 +1,140 @@
+"""fit(): exact resume in-process, NaN steps skipped and rolled back, no NaN weights written."""
+
+import math
+import random
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, TensorDataset
+
+from harvest.engine.checkpoint import load_checkpoint
+from harvest.engine.ema import ModelEMA
+from harvest.engine.loop import RunSpec, check_resume, fit
+from harvest.engine.run import read_results
+from harvest.engine.schedule import build_scheduler, lr_factor
+from harvest.engine.seed import capture_rng_state, restore_rng_state, seed_everything
+from harvest.errors import HarvestError
+
+
+class _Stop(Exception):
+    pass
+
+
+def _setup(seed=0, n=48):
+    gen = seed_everything(seed)
+    data = torch.randn(n, 6, generator=torch.Generator().manual_seed(123))
+    labels = (data[:, 0] > 0).long()
+    model = nn.Sequential(nn.Linear(6, 16), nn.Dropout(0.2), nn.ReLU(), nn.Linear(16, 2))
+    loader = DataLoader(TensorDataset(data, labels), batch_size=8, shuffle=True, generator=gen)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=0.01)
+    scheduler = build_scheduler(optimizer, total_steps=4 * len(loader), warmup_steps=2)
+    ema = ModelEMA(model, decay=0.99, tau=5)
+
+    def train_step(m, batch, device):
+        x, y = batch
+        return {"loss": nn.functional.cross_entropy(m(x), y)}
+
+    def evaluate(m, device):
+        m.eval()
+        with torch.no_grad():
+            acc = (m(data).argmax(1) == labels).float().mean().item()
+        return {"fitness": acc, "accuracy": acc}
+
+    spec = RunSpec(task="toy", model_name="toy_mlp", model_kwargs={"hidden": 16}, names=["a", "b"],
+                   config={"train": {"epochs": 4, "lr": 0.01}}, data_fingerprint="abc")
+    return model, optimizer, scheduler, loader, train_step, evaluate, ema, gen, spec
+
+
+def _run(tmp, resume=None, stop_after=None, **kw):
+    model, opt, sched, loader, step, evaluate, ema, gen, spec = _setup()
+
+    def after(run_dir):
+        if stop_after is not None and len(read_results(run_dir)) == stop_after:
+            raise _Stop
+
+    return fit(model, opt, sched, loader, step, evaluate, spec=spec, run_dir=tmp, device=torch.device("cpu"),
+               generator=gen, epochs=4, ema=ema, resume=resume, after_epoch=after, **kw), model, ema
+
+
+def test_resume_is_bit_identical(tmp_path):
+    _, full_model, full_ema = _run(tmp_path / "full")
+    with pytest.raises(_Stop):
+        _run(tmp_path / "cut", stop_after=2)
+    ckpt = load_checkpoint(tmp_path / "cut" / "weights" / "last.pt")
+    assert ckpt["epoch"] == 2
+    check_resume(ckpt, "last.pt", _setup()[-1])
+    _, resumed, resumed_ema = _run(tmp_path / "cut", resume=ckpt)
+    for a, b in zip(full_model.state_dict().values(), resumed.state_dict().values()):
+        assert torch.equal(a, b)
+    for a, b in zip(full_ema.module.state_dict().values(), resumed_ema.module.state_dict().values()):
+        assert torch.equal(a, b)
+    assert [r["epoch"] for r in read_results(tmp_path / "cut")] == [1, 2, 3, 4]
+    full_rows, cut_rows = read_results(tmp_path / "full"), read_results(tmp_path / "cut")
+    assert [r["train_loss"] for r in full_rows] == [r["train_loss"] for r in cut_rows]
+
+
+def test_resume_refusals(tmp_path):
+    _run(tmp_path / "r")
+    done = load_checkpoint(tmp_path / "r" / "weights" / "last.pt")
+    spec = _setup()[-1]
+    with pytest.raises(HarvestError, match="already finished"):
+        check_resume(done, "last.pt", spec)
+    unfinished = dict(done, epoch=1)
+    spec.data_fingerprint = "zzz"
+    spec.config = {"train": {"epochs": 4, "lr": 0.1}}
+    with pytest.raises(HarvestError) as info:
+        check_resume(unfinished, "last.pt", spec)
+    assert "data_fingerprint" in str(info.value) and "config.train.lr" in str(info.value)
+    assert "config.train.epochs" not in str(info.value)
+
+
+def test_nan_loss_skipped_then_rolled_back_and_never_saved(tmp_path, capsys):
+    model, opt, sched, loader, _, evaluate, ema, gen, spec = _setup()
+    calls = {"n": 0}
+
+    def nan_step(m, batch, device):
+        calls["n"] += 1
+        x, y = batch
+        loss = nn.functional.cross_entropy(m(x), y)
+        return {"loss": loss * math.nan if calls["n"] in (2, 3, 4) else loss}
+
+    fit(model, opt, sched, loader, nan_step, evaluate, spec=spec, run_dir=tmp_path, device=torch.device("cpu"),
+        generator=gen, epochs=1, max_bad_steps=3)
+    err = capsys.readouterr().err
+    assert "batch skipped" in err and "rolling back" in err
+    rows = read_results(tmp_path)
+    assert rows[0]["bad_steps"] == 3
+    for name in ("last.pt", "best.pt"):
+        ckpt = load_checkpoint(tmp_path / "weights" / name)
+        assert all(torch.isfinite(v).all() for v in ckpt["state_dict"].values() if v.is_floating_point())
+
+
+def test_rng_capture_restore_roundtrip():
+    gen = seed_everything(7)
+    state = capture_rng_state(gen)
+    first = (random.random(), np.random.rand(), torch.rand(1).item(), torch.rand(1, generator=gen).item())
+    restore_rng_state(state, gen)
+    again = (random.random(), np.random.rand(), torch.rand(1).item(), torch.rand(1, generator=gen).item())
+    assert first == again
+
+
+def test_schedule_shape():
+    assert lr_factor(0, 100, warmup_steps=4) == pytest.approx(1 / 5)
+    assert lr_factor(4, 100, warmup_steps=4) == pytest.approx(1.0)
+    assert lr_factor(100, 100, warmup_steps=4, final_fraction=0.01) == pytest.approx(0.01)
+    assert lr_factor(52, 100, warmup_steps=4, kind="linear", final_fraction=0.0) == pytest.approx(0.5)
+
+
+def test_ema_ramp_and_average():
+    model = nn.Linear(1, 1, bias=False)
+    nn.init.constant_(model.weight, 0.0)
+    ema = ModelEMA(model, decay=0.5, tau=1e-9)  # ramp done at once: plain 0.5 averaging
+    with torch.no_grad():
+        model.weight.fill_(1.0)
+    ema.update(model)
+    assert ema.module.weight.item() == pytest.approx(0.5)
+    slow = ModelEMA(model, decay=0.9999, tau=2000)
+    slow.updates = 1
+    assert slow.current_decay() < 0.001  # early updates follow the model closely
