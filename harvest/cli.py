@@ -122,6 +122,62 @@ SetOption = typer.Option(None, "--set", help="Override a config key: --set a.b=v
 # classifiers: train / eval / info grasp|slip, extract slip-features   (harvest.classifiers)
 # ---------------------------------------------------------------------------------------------
 
+# -- slip (classifiers/slip.py, train_slip.py, eval_slip.py) --
+
+
+@train_app.command("slip")
+def train_slip_cmd(
+    data: Path = typer.Option(..., "--data", help="SlipData CSV (sequence,frame,7 features,label)."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/slip.yaml, 40)."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Windows per optimizer step (default 64)."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of split, oversampling, init and data order."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/slip/exp*)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from weights/last.pt."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Initial weights (slip checkpoint)."),
+    overrides: Optional[List[str]] = SetOption,
+    paper_protocol: bool = typer.Option(False, "--paper-protocol",
+                                        help="Oversample before the 7:3 split like the paper (inflates scores)."),
+) -> None:
+    """Train the slip LSTM: windows of 5 frames, label from the next 3, split by sequence."""
+    from harvest.classifiers.train_slip import train_slip
+
+    result = train_slip(data, out=out, resume=resume, weights=weights, overrides=overrides or [], epochs=epochs,
+                        batch=batch, device=device, seed=seed, paper_protocol=True if paper_protocol else None,
+                        log=typer.echo)
+    typer.echo(f"best validation macro-F1 {result['best_fitness']:.4f}; weights in {result['run_dir']}/weights/")
+
+
+@eval_app.command("slip")
+def eval_slip_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train slip'."),
+    data: Path = typer.Option(..., "--data", help="SlipData CSV."),
+    out: Optional[Path] = OutOption,
+    split: str = typer.Option("auto", "--split",
+                              help="val (the run's validation windows) | all (every window) | auto."),
+    plots: Optional[Path] = typer.Option(None, "--plots", help="Folder for per-sequence probability PNGs."),
+    max_plots: int = typer.Option(12, "--max-plots", help="Sequences to plot (0: none)."),
+) -> None:
+    """Per-class P/R/F1 beside the paper's, confusion matrix, per-sequence probability plots."""
+    from harvest.classifiers.eval_slip import evaluate_slip
+    from harvest.engine.tables import check_out_path
+
+    if out is not None:
+        check_out_path(out)
+    tables, info = evaluate_slip(weights, data, split=split, out=out, plots=plots, max_plots=max_plots)
+    emit(tables, out)
+    if info["plots"]:
+        typer.echo(f"wrote {len(info['plots'])} sequence plot(s) to {info['plot_dir']}")
+
+
+@info_app.command("slip")
+def info_slip_cmd(out: Optional[Path] = OutOption) -> None:
+    """Parameters and FLOPs of the slip LSTM, per layer."""
+    from harvest.classifiers.slip import slip_info
+
+    emit(slip_info(), out)
+
+
 # ---------------------------------------------------------------------------------------------
 # export, demo, reproduce all
 # ---------------------------------------------------------------------------------------------

@@ -141,3 +141,33 @@ class SlipPredictor:
             logits = self.model(self._views[self._pos])
             self._probs[:] = torch.softmax(logits[0], dim=-1).numpy()
         return self._probs
+
+
+def slip_info():
+    """Parameter counts and FLOPs of the slip LSTM per layer, as a Table (``harvest info slip``).
+
+    GFLOPs count one 5-frame window: an LSTM layer does ``4·hidden·(in + hidden)`` multiply-adds
+    per time step (four gates), a multiply-add is 2 FLOPs; element-wise gate maths is ignored.
+    """
+    from harvest.engine.tables import Table
+
+    model = slip_lstm()
+    lstm = model.lstm
+    rows, macs = [], 0
+    for layer in range(lstm.num_layers):
+        params = sum(p.numel() for name, p in lstm.named_parameters() if name.endswith(f"_l{layer}"))
+        inputs = lstm.input_size if layer == 0 else lstm.hidden_size
+        layer_macs = WINDOW * 4 * lstm.hidden_size * (inputs + lstm.hidden_size)
+        macs += layer_macs
+        rows.append([f"lstm.l{layer}", f"LSTM({inputs}, {lstm.hidden_size})", params, 2 * layer_macs])
+    rows.append(["dropout", f"Dropout({model.dropout.p})", 0, 0])
+    head_macs = model.head.in_features * model.head.out_features
+    macs += head_macs
+    rows.append(["head", f"Linear({model.head.in_features}, {model.head.out_features})",
+                 count_parameters(model.head), 2 * head_macs])
+    total = count_parameters(model)
+    rows.append(["total", "slip_lstm", total, 2 * macs])
+    return Table("slip_lstm (SPEC §5): 7 features x 5 frames -> 3 classes", ["layer", "module", "params", "FLOPs"],
+                 rows, notes=[f"{total:,} parameters (paper's network: 152,003)", "FLOPs per 5-frame window"],
+                 data={"model": "slip_lstm", "params": total, "gflops": 2 * macs / 1e9, "window": WINDOW,
+                       "layers": [dict(zip(("layer", "module", "params", "flops"), r)) for r in rows]})
