@@ -118,6 +118,29 @@ SetOption = typer.Option(None, "--set", help="Override a config key: --set a.b=v
 # srrnet: train / eval / eval detections / predict / info / reproduce perception   (harvest.srrnet)
 # ---------------------------------------------------------------------------------------------
 
+# -- eval detections (srrnet/metrics.py, coco.py, evaluate_detections.py) --
+
+
+@eval_app.command("detections")
+def eval_detections_cmd(
+    pred: Path = typer.Argument(..., help="COCO results JSON: image_id = image file stem, category_id, "
+                                          "bbox [x, y, w, h] px, score, optional segmentation and ripeness."),
+    data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
+    split: str = typer.Option("val", "--split", help="Split whose labels are the ground truth."),
+    category_offset: int = typer.Option(0, "--category-offset",
+                                        help="class id = category_id - offset: 0 for the dataset's ids "
+                                             "(harvest predict --save-coco), 1 for 1-based COCO ids."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Score a COCO results file (from any tool) with SRR-Net's metrics: box/mask P, R, mAP50, mAP50-95, ripeness MAE."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.evaluate_detections import eval_detections_table
+
+    if out is not None:
+        check_out_path(out)
+    emit(eval_detections_table(pred, data, split, category_offset), out)
+
+
 # ---------------------------------------------------------------------------------------------
 # classifiers: train / eval / info grasp|slip, extract slip-features   (harvest.classifiers)
 # ---------------------------------------------------------------------------------------------
