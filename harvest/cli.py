@@ -114,6 +114,34 @@ SetOption = typer.Option(None, "--set", help="Override a config key: --set a.b=v
 # data: synth / check / labelme   (harvest.datasets)
 # ---------------------------------------------------------------------------------------------
 
+@data_app.command("check")
+def data_check(
+    data: Path = typer.Argument(..., help="Data YAML or folder (fault/snap), GraspData folder, or SlipData CSV."),
+    kind: Optional[str] = typer.Option(None, "--kind", help="fault|grasp|snap|slip (detected when omitted)."),
+    strict: bool = typer.Option(False, "--strict", help="Exit with status 2 when any problem is found."),
+) -> None:
+    """Validate every image and label; print one line per problem and a summary. Changes nothing."""
+    from harvest.datasets.check import check_dataset
+
+    report = check_dataset(data, kind)
+    typer.echo(report.to_text())
+    if strict and not report.ok:
+        raise typer.Exit(2)
+
+
+@data_app.command("labelme")
+def data_labelme(
+    src: Path = typer.Argument(..., help="Folder of Labelme 5.x JSON files (searched recursively)."),
+    out: Path = typer.Option(..., "--out", help="New, empty folder for the FaultData layout."),
+    val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in the val split."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
+) -> None:
+    """Convert Labelme polygons/rectangles (+ ripeness) to FaultData with a data YAML. Copies images."""
+    from harvest.datasets.labelme import convert_labelme
+
+    typer.echo(convert_labelme(src, out, val_fraction, seed).to_text())
+
+
 # ---------------------------------------------------------------------------------------------
 # srrnet: train / eval / eval detections / predict / info / reproduce perception   (harvest.srrnet)
 # ---------------------------------------------------------------------------------------------

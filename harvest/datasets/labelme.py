@@ -1,0 +1,307 @@
+"""``harvest data labelme``: Labelme 5.x JSON annotations → the FaultData layout.
+
+Input: a folder (searched recursively) of Labelme JSON files: ``shapes`` (each with ``label``,
+``points``, ``shape_type``, ``description``, ``flags``), ``imagePath`` (relative to the JSON),
+``imageHeight``, ``imageWidth`` and optionally the image embedded as base64 ``imageData``.
+
+Output (a new, empty folder)::
+
+    DST/data.yaml                      path: .  train: images/train  val: images/val  names
+    DST/images/{train,val}/<name>.<ext>   copies of the images (sources are never moved or changed)
+    DST/labels/{train,val}/<name>.txt     '<cls> <ripeness> x1 y1 …' normalised to [0, 1]
+
+Ripeness (SPEC §6) is read from, in order: a numeric ``description``, a label suffix
+(``strawberry_0.85``), a ``ripeness`` key in ``flags`` or ``attributes``. A strawberry without any
+is written as a plain polygon row (ripeness unknown, masked out of the loss) and reported. ``hand``
+gets the placeholder 2. ``rectangle`` shapes become 4-point polygons; other shape types and
+unknown labels are reported and left out, never guessed. The split is a seeded permutation of the
+sorted file names, so the same SRC and seed always give the same split.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import math
+import re
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from harvest.datasets.images import inspect_bytes
+from harvest.datasets.problems import Problem
+from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
+from harvest.errors import HarvestError
+
+DEFAULT_NAMES = ("strawberry", "hand")
+PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (SPEC §6)
+_SUFFIX = re.compile(r"^(.*?)[_ ]([-+]?\d*\.?\d+)$")
+_EXT = {"jpeg": ".jpg", "png": ".png", "bmp": ".bmp", "webp": ".webp", "gif": ".gif"}
+
+
+@dataclass
+class Shape:
+    """One converted instance: class id, ripeness (None = unknown) and (K, 2) normalised vertices."""
+
+    cls: int
+    ripeness: float | None
+    points: np.ndarray
+
+    def row(self) -> str:
+        values = [str(self.cls)] + ([f"{self.ripeness:g}"] if self.ripeness is not None else [])
+        return " ".join(values + [f"{v:.6f}" for v in self.points.reshape(-1)])
+
+
+def _number(value) -> float | None:
+    """A finite float from a number or numeric string, else None."""
+    if isinstance(value, bool) or value is None:
+        return None
+    if isinstance(value, (int, float)):
+        v = float(value)
+    elif isinstance(value, str):
+        try:
+            v = float(value.strip())
+        except ValueError:
+            return None
+    else:
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _points(raw) -> np.ndarray | None:
+    """(K, 2) float64 from Labelme's ``[[x, y], …]``, or None if malformed."""
+    if not isinstance(raw, list):
+        return None
+    out = []
+    for p in raw:
+        if not isinstance(p, (list, tuple)) or len(p) != 2:
+            return None
+        x, y = _number(p[0]), _number(p[1])
+        if x is None or y is None:
+            return None
+        out.append((x, y))
+    return np.asarray(out, np.float64).reshape(-1, 2)
+
+
+def _class_and_suffix(label: str, names: list[str]) -> tuple[int | None, float | None]:
+    lowered = [n.lower() for n in names]
+    text = label.strip().lower()
+    if text in lowered:
+        return lowered.index(text), None
+    m = _SUFFIX.match(text)
+    if m and m.group(1).strip() in lowered:
+        return lowered.index(m.group(1).strip()), float(m.group(2))
+    return None, None
+
+
+def parse_shapes(doc, where: str, width: int, height: int,
+                 names: list[str]) -> tuple[list[Shape], list[Problem]]:
+    """Convert the ``shapes`` of one Labelme document (already JSON-decoded, any content).
+
+    Args:
+        width, height: the image size in pixels (points are divided by them).
+
+    Returns:
+        (shapes, problems); never raises on bad content.
+    """
+    shapes: list[Shape] = []
+    problems: list[Problem] = []
+    raw_shapes = doc.get("shapes") if isinstance(doc, dict) else None
+    if not isinstance(raw_shapes, list):
+        return [], [Problem("labelme_format", where, "no 'shapes' list; is this a Labelme JSON file?")]
+    for k, shape in enumerate(raw_shapes, start=1):
+        def report(kind, message, skips=False):
+            problems.append(Problem(kind, where, f"shape {k}: {message}", None, skips))
+
+        if not isinstance(shape, dict) or not isinstance(shape.get("label"), str):
+            report("labelme_format", "not a shape with a 'label' string; left out")
+            continue
+        label = shape["label"]
+        cls, suffix = _class_and_suffix(label, names)
+        if cls is None:
+            report("unknown_label", f"unknown label '{label[:40]}' (known: {', '.join(names)}); rename it in "
+                                    "Labelme (ripeness as a suffix like strawberry_0.85 is fine); left out")
+            continue
+        kind = shape.get("shape_type") or "polygon"
+        pts = _points(shape.get("points"))
+        if pts is None:
+            report("labelme_format", "'points' must be a list of [x, y] numbers; left out")
+            continue
+        if kind == "rectangle":
+            if len(pts) != 2:
+                report("labelme_format", f"a rectangle needs 2 points, has {len(pts)}; left out")
+                continue
+            (x0, y0), (x1, y1) = pts
+            pts = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float64)
+        elif kind != "polygon":
+            report("unsupported_shape", f"shape_type '{str(kind)[:20]}' is not supported (polygon, rectangle); "
+                                        "redraw it as a polygon; left out")
+            continue
+        if len(pts) < 3:
+            report("polygon_too_few_points", f"polygon has {len(pts)} point(s); at least 3 are needed; left out")
+            continue
+        norm = np.clip(pts / np.array([width, height], np.float64), 0.0, 1.0)
+        if float(np.ptp(norm[:, 0])) == 0.0 or float(np.ptp(norm[:, 1])) == 0.0:
+            report("empty_polygon", "polygon has no area inside the image; left out")
+            continue
+        if names[cls].lower() in NO_RIPENESS_CLASSES:
+            shapes.append(Shape(cls, PLACEHOLDER, norm.astype(np.float32)))
+            continue
+        found = []
+        description = shape.get("description")
+        if _number(description) is not None:
+            found.append(("description", _number(description)))
+        if suffix is not None:
+            found.append(("label suffix", suffix))
+        for key in ("flags", "attributes"):
+            extra = shape.get(key)
+            if isinstance(extra, dict) and _number(extra.get("ripeness")) is not None:
+                found.append((f"{key}.ripeness", _number(extra["ripeness"])))
+        ripeness = found[0][1] if found else None
+        if len({v for _, v in found}) > 1:
+            listed = ", ".join(f"{src} {v:g}" for src, v in found)
+            report("conflicting_ripeness", f"ripeness given twice with different values ({listed}); "
+                                           f"using {found[0][0]}")
+        if ripeness is None:
+            report("missing_ripeness", f"'{label[:40]}' has no ripeness (description, label suffix or "
+                                       "flags.ripeness); written without it (ignored by the ripeness loss)")
+        elif not RIPENESS_RANGE[0] <= ripeness <= RIPENESS_RANGE[1]:
+            report("ripeness_out_of_range", f"ripeness {ripeness:g} is outside [0, 1.1]; written without it")
+            ripeness = None
+        shapes.append(Shape(cls, ripeness, norm.astype(np.float32)))
+    return shapes, problems
+
+
+@dataclass
+class LabelmeReport:
+    """Result of a conversion: files per split, instances per class, problems, the data YAML."""
+
+    src: str
+    dst: str
+    yaml_path: str = ""
+    images: dict[str, int] = field(default_factory=dict)
+    instances: dict[str, int] = field(default_factory=dict)
+    problems: list[Problem] = field(default_factory=list)
+
+    def to_text(self) -> str:
+        lines = [str(p) for p in self.problems]
+        lines.append(f"labelme: {self.src} -> {self.dst}")
+        lines.append("  images: " + ", ".join(f"{k} {v}" for k, v in self.images.items()))
+        lines.append("  instances: " + ", ".join(f"{k} {v}" for k, v in self.instances.items()))
+        kinds = Counter(p.kind for p in self.problems)
+        lines.append("  problems: " + (", ".join(f"{k} {v}" for k, v in sorted(kinds.items())) or "none"))
+        lines.append(f"  wrote {self.yaml_path}")
+        return "\n".join(lines)
+
+
+@dataclass
+class _Item:
+    name: str
+    image_bytes: bytes
+    ext: str
+    shapes: list[Shape]
+
+
+def _load_one(path: Path, src: Path, names: list[str]) -> tuple[_Item | None, list[Problem]]:
+    where = str(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        line = getattr(exc, "lineno", None)
+        return None, [Problem("invalid_json", where, f"not readable JSON ({str(exc)[:80]}); file left out", line)]
+    if not isinstance(doc, dict):
+        return None, [Problem("labelme_format", where, "top level is not an object; is this Labelme JSON?")]
+    image_path = doc.get("imagePath")
+    data = None
+    ext = ""
+    if isinstance(image_path, str) and image_path:
+        candidate = path.parent / image_path.replace("\\", "/")
+        ext = candidate.suffix.lower()
+        if candidate.is_file():
+            data = candidate.read_bytes()
+    if data is None and isinstance(doc.get("imageData"), str) and doc["imageData"]:
+        try:
+            data = base64.b64decode(doc["imageData"], validate=False)
+        except (binascii.Error, ValueError):
+            return None, [Problem("missing_image", where, "imageData is not valid base64; file left out")]
+    if data is None:
+        return None, [Problem("missing_image", where, f"image '{str(image_path)[:80]}' not found and no "
+                                                      "imageData embedded; put the image beside the JSON")]
+    info, problems = inspect_bytes(data, where, decode=True)
+    if info is None:
+        return None, problems
+    w_doc, h_doc = doc.get("imageWidth"), doc.get("imageHeight")
+    if (isinstance(w_doc, int) and isinstance(h_doc, int) and not isinstance(w_doc, bool)
+            and (w_doc, h_doc) != (info.width, info.height)):
+        return None, [Problem("size_mismatch", where, f"imageWidth x imageHeight {w_doc}x{h_doc} disagree with "
+                                                      f"the image ({info.width}x{info.height}); re-save it in "
+                                                      "Labelme; file left out")]
+    shapes, shape_problems = parse_shapes(doc, where, info.width, info.height, names)
+    ext = ext if ext in (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff") else \
+        _EXT.get(info.format, ".png")
+    name = "_".join(path.relative_to(src).with_suffix("").parts)
+    return _Item(name, data, ext, shapes), shape_problems
+
+
+def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2, seed: int = 0,
+                    names: tuple[str, ...] = DEFAULT_NAMES) -> LabelmeReport:
+    """Convert a folder of Labelme JSON files into a new FaultData folder ``dst``.
+
+    Raises:
+        HarvestError: SRC missing or without JSON files, DST not empty, val_fraction outside [0, 1).
+    """
+    src, dst = Path(src), Path(dst)
+    if not src.is_dir():
+        raise HarvestError("Labelme folder not found; pass the folder holding the .json files", src)
+    if not 0.0 <= val_fraction < 1.0:
+        raise HarvestError(f"--val-fraction must be in [0, 1), got {val_fraction}")
+    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
+        raise HarvestError("output folder exists and is not empty; choose a new folder (nothing is overwritten)",
+                           dst)
+    files = sorted(p for p in src.rglob("*.json") if p.is_file() and dst.resolve() not in p.resolve().parents)
+    if not files:
+        raise HarvestError("no .json files found (searched recursively); is this a Labelme folder?", src)
+    names = list(names)
+    report = LabelmeReport(str(src), str(dst))
+    items: list[_Item] = []
+    taken: set[str] = set()
+    for path in files:
+        item, problems = _load_one(path, src, names)
+        report.problems += problems
+        if item is not None:
+            base, n = item.name, 1
+            while item.name.lower() in taken:  # sub/a.json and sub_a.json would collide
+                n += 1
+                item.name = f"{base}_{n}"
+            taken.add(item.name.lower())
+            items.append(item)
+    if not items:
+        raise HarvestError(f"none of the {len(files)} JSON files could be converted; see the problems above "
+                           f"({'; '.join(str(p) for p in report.problems[:3])})", src)
+    order = np.random.default_rng(seed).permutation(len(items))
+    n_val = int(round(len(items) * val_fraction))
+    if val_fraction > 0 and len(items) >= 2:
+        n_val = min(max(n_val, 1), len(items) - 1)
+    val = set(order[:n_val].tolist())
+    counts = Counter()
+    for split in ("train", "val"):
+        (dst / "images" / split).mkdir(parents=True, exist_ok=True)
+        (dst / "labels" / split).mkdir(parents=True, exist_ok=True)
+    for i, item in enumerate(items):
+        split = "val" if i in val else "train"
+        report.images[split] = report.images.get(split, 0) + 1
+        (dst / "images" / split / f"{item.name}{item.ext}").write_bytes(item.image_bytes)
+        text = "".join(s.row() + "\n" for s in item.shapes)
+        (dst / "labels" / split / f"{item.name}.txt").write_text(text, encoding="utf-8")
+        counts.update(s.cls for s in item.shapes)
+    report.images = {k: report.images.get(k, 0) for k in ("train", "val")}
+    report.instances = {n: counts.get(i, 0) for i, n in enumerate(names)}
+    yaml_path = dst / "data.yaml"
+    listed = "".join(f"  {i}: {n}\n" for i, n in enumerate(names))
+    yaml_path.write_text(f"# converted from Labelme JSON in {src} (seed {seed}, val fraction {val_fraction})\n"
+                         f"path: .\ntrain: images/train\nval: images/val\nnames:\n{listed}", encoding="utf-8")
+    report.yaml_path = str(yaml_path)
+    return report
