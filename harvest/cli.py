@@ -146,6 +146,26 @@ def data_labelme(
 # srrnet: train / eval / eval detections / predict / info / reproduce perception   (harvest.srrnet)
 # ---------------------------------------------------------------------------------------------
 
+# -- info srrnet (srrnet/info.py) --
+
+
+@info_app.command("srrnet")
+def info_srrnet_cmd(
+    model: str = typer.Option("n", "--model", help="Scale: n, s or m (YOLO11's multipliers)."),
+    variant: str = typer.Option("srr", "--variant", help="srr (boxes+masks+ripeness), seg (boxes+masks) or det."),
+    nc: int = typer.Option(2, "--nc", help="Number of classes (FaultData: 2, strawberry and hand)."),
+    imgsz: int = typer.Option(640, "--imgsz", help="Square input size in pixels for GFLOPs (multiple of 32)."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Parameters, GFLOPs at --imgsz and a per-layer summary of SRR-Net."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.info import srrnet_info
+
+    if out is not None:
+        check_out_path(out)
+    emit(srrnet_info(model, variant, nc, imgsz), out)
+
+
 # -- eval detections (srrnet/metrics.py, coco.py, evaluate_detections.py) --
 
 

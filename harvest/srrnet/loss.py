@@ -1,9 +1,10 @@
 """SRR-Net training loss: classification, box (CIoU + DFL), mask and ripeness, YOLO-normalised.
 
-Targets (one batch, M instances in all, the collate's output)::
+Targets: the batch of ``harvest.datasets.seg_dataset.collate`` (M instances in all); the loss reads::
 
-    {"batch_idx": (M,) long   image of each instance in the batch,
-     "cls":       (M,) long   class id,
+    {"images":    (B, 3, H, W) the network input (only its size is used, when image_size is not given),
+     "batch_idx": (M,) long   image of each instance in the batch,
+     "classes":   (M,) long   class id,
      "boxes":     (M, 4) float xyxy in pixels of the network input (after letterbox/augment),
      "ripeness":  (M,) float  in [0, 1.1], NaN where unknown (hand, plain YOLO-seg rows),
      "masks":     (M, h, w) uint8/bool/float instance masks (seg/srr only) covering the whole input
@@ -55,7 +56,7 @@ def pad_targets(targets: dict, batch_size: int) -> PaddedTargets:
         sorted_b = batch_idx[order]
         starts = torch.cumsum(counts, 0) - counts
         slot = torch.arange(order.numel(), device=device) - starts[sorted_b]
-        labels[sorted_b, slot] = targets["cls"].long()[order]
+        labels[sorted_b, slot] = targets["classes"].long()[order]
         padded[sorted_b, slot] = boxes[order]
         valid[sorted_b, slot] = True
         index[sorted_b, slot] = order
@@ -71,9 +72,9 @@ class SRRLoss:
         reg_max, strides: as the model. topk, alpha, beta: assigner settings.
         no_ripeness_classes: class ids whose ripeness is never learnt (e.g. ``hand``), on top of NaN labels.
 
-    Call: ``loss(outputs, targets, image_size)`` with the model's output dict, the targets dict and
-    the network input size (H, W) in pixels → ``{"loss": total, "box", "cls", "dfl"[, "mask"][, "ripeness"]}``
-    (scalars; ``loss`` carries the gradient, the parts are detached).
+    Call: ``loss(outputs, targets, image_size=None)`` with the model's output dict, the targets dict and
+    the network input size (H, W) in pixels (default: ``targets["images"].shape[-2:]``)
+    → ``{"loss": total, "box", "cls", "dfl"[, "mask"][, "ripeness"]}`` (scalars; ``loss`` carries the gradient, the parts are detached).
     """
 
     def __init__(self, num_classes: int, variant: str = "srr", gains: dict | None = None, reg_max: int = 16,
@@ -93,7 +94,10 @@ class SRRLoss:
                    topk=int(loss_cfg.get("topk", 10)), alpha=float(loss_cfg.get("alpha", 0.5)),
                    beta=float(loss_cfg.get("beta", 6.0)), no_ripeness_classes=no_ripeness_classes)
 
-    def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int]) -> dict[str, torch.Tensor]:
+    def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None
+                 ) -> dict[str, torch.Tensor]:
+        if image_size is None:
+            image_size = tuple(targets["images"].shape[-2:])
         box_logits, cls_logits = outputs["box_logits"], outputs["cls_logits"]
         b, a, _ = cls_logits.shape
         device = cls_logits.device

@@ -1,0 +1,194 @@
+"""From SRR-Net's raw outputs to per-image detections in original-image pixels.
+
+Steps: DFL expectation → (l, t, r, b) → xyxy boxes; confidence filter; class-aware NMS
+(``torchvision.ops.batched_nms``); mask assembly (coefficients × prototypes, sampled straight from
+the prototype grid into the original image through the inverse letterbox, cropped to the box,
+thresholded at probability 0.5); ripeness per detection and the ripe/unripe threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+import torchvision
+
+from harvest.srrnet.ops import crop_mask, decode_boxes, make_anchors
+
+MAX_NMS_CANDIDATES = 30000  # boxes entering NMS per image; beyond this NMS time explodes for no gain
+MASK_CHUNK = 32  # detections whose full-resolution masks are assembled at once (bounds peak memory)
+
+
+@dataclass
+class Detections:
+    """Detections of one image, in the original image's pixels.
+
+    Attributes:
+        boxes: (n, 4) float32 xyxy. scores: (n,) float32 class confidence. classes: (n,) int64.
+        ripeness: (n,) float32 in [0, 1.1]; NaN without a ripeness branch or for classes without ripeness.
+        ripe: (n,) bool, ``ripeness >= ripe_threshold`` (False where ripeness is NaN).
+        masks: (n, H, W) bool full-resolution instance masks, or None for the ``det`` variant.
+        image_size: (H, W) of the original image.
+    """
+
+    boxes: np.ndarray
+    scores: np.ndarray
+    classes: np.ndarray
+    ripeness: np.ndarray
+    ripe: np.ndarray
+    masks: np.ndarray | None
+    image_size: tuple[int, int]
+
+    def __len__(self) -> int:
+        return int(self.scores.shape[0])
+
+    def as_prediction(self) -> dict:
+        """The dict ``DetectionEvaluator.add`` takes as ``pred``."""
+        out = {"boxes": self.boxes, "scores": self.scores, "classes": self.classes, "ripeness": self.ripeness}
+        if self.masks is not None:
+            out["masks"] = self.masks
+        return out
+
+
+@dataclass(frozen=True)
+class Letterbox:
+    """Inverse-letterbox parameters of one image: original = (input − pad) / scale.
+
+    scale: (sx, sy). pad: (left, top) pixels. orig_size: (H, W) of the original image.
+    """
+
+    scale: tuple[float, float]
+    pad: tuple[float, float]
+    orig_size: tuple[int, int]
+
+
+def letterboxes_from_batch(batch: dict) -> list[Letterbox]:
+    """The per-image :class:`Letterbox` of a ``seg_dataset.collate`` batch (keys scale, pad, orig_size)."""
+    scale, pad, orig = batch["scale"].tolist(), batch["pad"].tolist(), batch["orig_size"].tolist()
+    return [Letterbox(tuple(s), tuple(p), (int(o[0]), int(o[1]))) for s, p, o in zip(scale, pad, orig)]
+
+
+def decode(outputs: dict, input_size: tuple[int, int], reg_max: int = 16,
+           strides: tuple[int, ...] = (8, 16, 32)) -> tuple[torch.Tensor, torch.Tensor]:
+    """Raw outputs → (B, A, 4) xyxy boxes in input pixels and (B, A, C) class probabilities."""
+    logits = outputs["box_logits"].float()
+    points, stride = make_anchors(tuple(input_size), strides, logits.device, torch.float32)
+    return decode_boxes(logits, points, stride, reg_max), outputs["cls_logits"].float().sigmoid()
+
+
+def nms(boxes: torch.Tensor, scores: torch.Tensor, conf: float = 0.25, iou: float = 0.7, max_det: int = 300,
+        multi_label: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Confidence filter + class-aware NMS for one image.
+
+    Args:
+        boxes: (A, 4) xyxy. scores: (A, C) probabilities.
+        multi_label: an anchor may yield one detection per class above ``conf`` (better recall for
+            validation); otherwise only its best class.
+    Returns:
+        anchor index (n,), class (n,), score (n,) of the kept detections, by descending score.
+    """
+    if multi_label:
+        anchor, cls = (scores > conf).nonzero(as_tuple=True)
+        score = scores[anchor, cls]
+    else:
+        score, cls = scores.max(1)
+        anchor = (score > conf).nonzero(as_tuple=True)[0]
+        score, cls = score[anchor], cls[anchor]
+    if score.numel() > MAX_NMS_CANDIDATES:
+        top = score.topk(MAX_NMS_CANDIDATES).indices
+        anchor, cls, score = anchor[top], cls[top], score[top]
+    keep = torchvision.ops.batched_nms(boxes[anchor], score, cls, iou)[:max_det]
+    return anchor[keep], cls[keep], score[keep]
+
+
+def unletterbox_boxes(boxes: torch.Tensor, letterbox: Letterbox) -> torch.Tensor:
+    """(n, 4) xyxy input pixels → original pixels, clipped to the image."""
+    sx, sy = letterbox.scale
+    left, top = letterbox.pad
+    h, w = letterbox.orig_size
+    out = (boxes - boxes.new_tensor([left, top, left, top])) / boxes.new_tensor([sx, sy, sx, sy])
+    out[:, 0::2] = out[:, 0::2].clamp(0, w)
+    out[:, 1::2] = out[:, 1::2].clamp(0, h)
+    return out
+
+
+def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tensor, input_size: tuple[int, int],
+                   letterbox: Letterbox) -> torch.Tensor:
+    """Instance masks at the original resolution.
+
+    The mask logits (coefficients · prototypes) are sampled bilinearly at every original pixel's
+    centre mapped through the letterbox into the prototype grid (one resampling, exact inverse
+    letterbox), cropped to the detection's box and thresholded at logit 0 (probability 0.5).
+
+    Args:
+        coeffs: (n, K). protos: (K, h, w) at stride input/h. boxes: (n, 4) xyxy original pixels.
+        input_size: (H_in, W_in) of the network input. letterbox: the image's parameters.
+    Returns:
+        (n, H, W) bool with (H, W) = ``letterbox.orig_size``.
+    """
+    h0, w0 = letterbox.orig_size
+    n = coeffs.shape[0]
+    if n == 0:
+        return torch.zeros(0, h0, w0, dtype=torch.bool)
+    sx, sy = letterbox.scale
+    left, top = letterbox.pad
+    hin, win = input_size
+    device = protos.device
+    # original pixel centre → input pixel → normalised [-1, 1] over the input (= over the proto grid)
+    xs = ((torch.arange(w0, device=device, dtype=torch.float32) + 0.5) * sx + left) * (2.0 / win) - 1.0
+    ys = ((torch.arange(h0, device=device, dtype=torch.float32) + 0.5) * sy + top) * (2.0 / hin) - 1.0
+    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]  # (1, H, W, 2) as (x, y)
+    logits = torch.einsum("nk,khw->nhw", coeffs.float(), protos.float())
+    out = torch.zeros(n, h0, w0, dtype=torch.bool)
+    for start in range(0, n, MASK_CHUNK):
+        part = logits[start:start + MASK_CHUNK, None]
+        sampled = F.grid_sample(part, grid.expand(part.shape[0], -1, -1, -1), mode="bilinear",
+                                padding_mode="border", align_corners=False)[:, 0]
+        cropped = crop_mask((sampled > 0).to(torch.uint8), boxes[start:start + MASK_CHUNK].to(device).float())
+        out[start:start + MASK_CHUNK] = cropped.bool().cpu()
+    return out
+
+
+def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequence[Letterbox] | None = None,
+                conf: float = 0.25, iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
+                multi_label: bool = False, with_masks: bool = True, no_ripeness_classes: Sequence[int] = (),
+                reg_max: int = 16, strides: tuple[int, ...] = (8, 16, 32)) -> list[Detections]:
+    """Raw model outputs of a batch → one :class:`Detections` per image.
+
+    Args:
+        outputs: the model's dict (``box_logits``, ``cls_logits``[, ``mask_coeffs``, ``protos``][, ``ripeness``]).
+        input_size: (H_in, W_in) of the network input.
+        letterboxes: per image, how it was letterboxed; None → the input is the original image.
+        conf, iou, max_det: confidence threshold, NMS IoU, detections kept per image.
+        ripe_threshold: ripeness ≥ this → ``ripe``. multi_label: see :func:`nms`.
+        with_masks: assemble masks (seg/srr). no_ripeness_classes: classes reported with NaN ripeness.
+    """
+    boxes, scores = decode(outputs, input_size, reg_max, strides)
+    batch = boxes.shape[0]
+    if letterboxes is None:
+        letterboxes = [Letterbox((1.0, 1.0), (0.0, 0.0), (int(input_size[0]), int(input_size[1])))] * batch
+    has_masks = with_masks and "mask_coeffs" in outputs
+    results = []
+    for i in range(batch):
+        anchor, cls, score = nms(boxes[i], scores[i], conf, iou, max_det, multi_label)
+        box = unletterbox_boxes(boxes[i][anchor], letterboxes[i])
+        if "ripeness" in outputs:
+            ripeness = outputs["ripeness"][i, anchor, 0].float()
+            for c in no_ripeness_classes:
+                ripeness = torch.where(cls == c, torch.full_like(ripeness, float("nan")), ripeness)
+        else:
+            ripeness = torch.full_like(score, float("nan"))
+        masks = None
+        if has_masks:
+            masks = assemble_masks(outputs["mask_coeffs"][i, anchor], outputs["protos"][i], box, input_size,
+                                   letterboxes[i]).numpy()
+        rip = ripeness.detach().cpu().numpy().astype(np.float32)
+        ripe = np.nan_to_num(rip, nan=-1.0) >= ripe_threshold
+        results.append(Detections(box.detach().cpu().numpy().astype(np.float32),
+                                  score.detach().cpu().numpy().astype(np.float32),
+                                  cls.detach().cpu().numpy().astype(np.int64), rip, ripe, masks,
+                                  tuple(letterboxes[i].orig_size)))
+    return results
