@@ -156,20 +156,21 @@ def match_greedy(iou: np.ndarray, thresholds: np.ndarray = COCO_IOU_THRESHOLDS) 
         (M, T) int64, the matched ground-truth column or -1.
     """
     num_pred, num_gt = iou.shape
+    thresholds = np.minimum(np.asarray(thresholds, np.float64), 1 - 1e-10)
     tp = np.zeros((num_pred, len(thresholds)), bool)
     gt_index = np.full((num_pred, len(thresholds)), -1, np.int64)
     if num_pred == 0 or num_gt == 0:
         return tp, gt_index
-    for t, threshold in enumerate(thresholds):
-        taken = np.zeros(num_gt, bool)
-        for i in range(num_pred):
-            candidates = np.where(taken, -1.0, iou[i])
-            # reversed argmax: the last column among equals, like COCOeval's '>=' scan
-            j = num_gt - 1 - int(np.argmax(candidates[::-1]))
-            if candidates[j] >= min(threshold, 1 - 1e-10):
-                taken[j] = True
-                tp[i, t] = True
-                gt_index[i, t] = j
+    taken = np.zeros((len(thresholds), num_gt), bool)  # per threshold: which GT are matched
+    rows = np.arange(len(thresholds))
+    for i in range(num_pred):  # score order matters, so predictions go one by one; thresholds at once
+        candidates = np.where(taken, -1.0, iou[i][None, :])  # (T, N)
+        # reversed argmax: the last column among equals, like COCOeval's '>=' scan
+        j = num_gt - 1 - np.argmax(candidates[:, ::-1], axis=1)
+        hit = candidates[rows, j] >= thresholds
+        taken[rows[hit], j[hit]] = True
+        tp[i] = hit
+        gt_index[i] = np.where(hit, j, -1)
     return tp, gt_index
 
 
