@@ -9,10 +9,11 @@ the window/horizon/label rule, the split's sequence names and the window counts.
 from __future__ import annotations
 
 import hashlib
+import sys
+import warnings
 from pathlib import Path
 from typing import Iterable, Iterator
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -83,10 +84,16 @@ def resolve_config(overrides: Iterable[str], *, epochs=None, batch=None, device=
 def prepare_data(data: str | Path, cfg: dict) -> SlipSplit:
     """Read the CSV and build the split the config asks for (seeded by ``train.seed``)."""
     d = cfg["data"]
-    sequences = read_slip_csv(data)
-    return split_windows(sequences, window=d["window"], horizon=d["horizon"], rule=d["label_rule"],
-                         val_fraction=d["val_fraction"], seed=cfg["train"]["seed"],
-                         oversample_train=d["oversample"], paper_protocol=d["paper_protocol"])
+    # data warnings (frame gaps, the paper protocol's leak) become the CLI's "warning:" lines on stderr
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sequences = read_slip_csv(data)
+        split = split_windows(sequences, window=d["window"], horizon=d["horizon"], rule=d["label_rule"],
+                              val_fraction=d["val_fraction"], seed=cfg["train"]["seed"],
+                              oversample_train=d["oversample"], paper_protocol=d["paper_protocol"])
+    for item in caught:
+        print(f"warning: {item.message}", file=sys.stderr, flush=True)
+    return split
 
 
 def _tensors(split_part, mean, std) -> tuple[torch.Tensor, torch.Tensor]:
