@@ -171,8 +171,9 @@ def info_srrnet_cmd(
 
 @eval_app.command("detections")
 def eval_detections_cmd(
-    pred: Path = typer.Argument(..., help="COCO results JSON: image_id = image file stem, category_id, "
-                                          "bbox [x, y, w, h] px, score, optional segmentation and ripeness."),
+    pred: Path = typer.Argument(..., metavar="PRED.json",
+                                help="COCO results JSON: image_id = image file stem, category_id, "
+                                     "bbox [x, y, w, h] px, score, optional segmentation and ripeness."),
     data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
     split: str = typer.Option("val", "--split", help="Split whose labels are the ground truth."),
     category_offset: int = typer.Option(0, "--category-offset",
