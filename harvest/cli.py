@@ -250,6 +250,70 @@ def info_slip_cmd(out: Optional[Path] = OutOption) -> None:
     emit(slip_info(), out)
 
 
+# -- grasp (classifiers/grasp.py, train_grasp.py, eval_grasp.py) --
+
+
+@train_app.command("grasp")
+def train_grasp_cmd(
+    data: Optional[Path] = typer.Option(None, "--data", help="GraspData folder: train/ and val/ with 0_ripe/, "
+                                                             "1_empty/, 2_unripe/ (or 0/, 1/, 2/)."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/grasp.yaml, 30)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels (default 224)."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step (default 32)."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of init, augmentation and data order."),
+    deterministic: Optional[bool] = typer.Option(None, "--deterministic/--no-deterministic",
+                                                 help="torch deterministic algorithms (exact on GPU, slower)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/grasp/exp*)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly from weights/last.pt."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Local ImageNet MobileNetV3-Small state dict "
+                                                                   "to start from (class layer re-initialised)."),
+    overrides: Optional[List[str]] = SetOption,
+) -> None:
+    """Train the grasp classifier (MobileNetV3-Small, 3 classes) on GraspData."""
+    from harvest.classifiers.train_grasp import train_grasp
+
+    if resume and out is None:
+        raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
+    result = train_grasp(data, epochs=epochs, imgsz=imgsz, batch=batch, device=device, seed=seed,
+                         deterministic=deterministic, out=out, resume=out if resume else None, weights=weights,
+                         overrides=overrides or [])
+    typer.echo(f"best validation accuracy {result['best_fitness']:.4f}; weights in {result['run_dir']}/weights/")
+
+
+@eval_app.command("grasp")
+def eval_grasp_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train grasp' (best.pt)."),
+    data: Path = typer.Option(..., "--data", help="GraspData folder (its val/ is scored) or one split folder."),
+    split: str = typer.Option("val", "--split", help="Split folder under --data to score."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    confusion: Optional[Path] = typer.Option(None, "--confusion", help="Also draw the confusion matrix to PNG."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Per-class P, R, F1, accuracy and confusion matrix beside the paper's values."""
+    from harvest.classifiers.eval_grasp import evaluate_grasp
+    from harvest.engine.tables import check_out_path
+
+    if out is not None:
+        check_out_path(out)
+    emit(evaluate_grasp(weights, data, split=split, device=device, confusion_png=confusion), out)
+
+
+@info_app.command("grasp")
+def info_grasp_cmd(
+    imgsz: int = typer.Option(224, "--imgsz", help="Square input side in pixels for GFLOPs."),
+    nc: int = typer.Option(3, "--nc", help="Number of classes (GraspData: 3)."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Parameters, GFLOPs at --imgsz and a per-stage summary of the grasp classifier."""
+    from harvest.classifiers.grasp import grasp_info
+    from harvest.engine.tables import check_out_path
+
+    if out is not None:
+        check_out_path(out)
+    emit(grasp_info(imgsz, nc), out)
+
+
 # ---------------------------------------------------------------------------------------------
 # export, demo, reproduce all
 # ---------------------------------------------------------------------------------------------
