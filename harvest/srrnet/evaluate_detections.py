@@ -169,10 +169,8 @@ def detections_table(results: dict, names: Sequence[str], title: str, notes: Seq
 def eval_detections_table(pred: str | Path, data: str | Path, split: str = "val",
                           category_offset: int = 0) -> Table:
     """What ``harvest eval detections`` prints: :func:`evaluate_detections` as a :class:`Table`."""
-    from harvest.datasets.yolo import load_data_yaml
-
     results, notes = evaluate_detections(pred, data, split, category_offset)
-    names = load_data_yaml(data).names
+    names = [key for key in results if key != "all"]  # compute() keeps the dataset's class order
     title = f"detections {Path(pred).name} vs {split} ({results['all']['images']} images)"
     return detections_table(results, names, title, notes)
 

@@ -410,6 +410,12 @@ class DetectionEvaluator:
         return result
 
 
+def gt_from_sample(sample) -> dict:
+    """The ``gt`` dict of :meth:`DetectionEvaluator.add` for a dataset ``Sample`` (original pixels)."""
+    return {"boxes": sample.boxes, "classes": sample.classes, "polygons": sample.polygons,
+            "ripeness": sample.ripeness, "hw": tuple(sample.image.shape[:2])}
+
+
 def _masks_of(record: dict):
     """The record's masks (bool array / list) or polygons, or None when it has neither."""
     for key in ("masks", "polygons"):

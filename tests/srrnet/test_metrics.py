@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from harvest.srrnet.metrics import (CroppedMask, DetectionEvaluator, average_precision, box_iou,
+from harvest.srrnet.metrics import (CroppedMask, DetectionEvaluator, average_precision, box_iou, gt_from_sample,
                                     mask_iou, match_greedy, pr_at_max_f1, precision_recall_curves,
                                     smooth, to_cropped_masks)
 
@@ -205,3 +205,18 @@ def test_evaluator_accepts_torch_tensors():
             "classes": torch.tensor([0]), "masks": torch.ones(1, 20, 20, dtype=torch.bool)})
     out = ev.compute()["all"]
     assert out["box"]["mAP50"] == pytest.approx(1.0) and out["mask"]["mAP50"] == pytest.approx(1.0)
+
+
+def test_gt_from_sample_feeds_the_evaluator():
+    from harvest.datasets.sample import Sample
+
+    poly = np.array([[10, 10], [30, 10], [30, 20], [10, 20]], np.float32)
+    sample = Sample(image=np.zeros((40, 50, 3), np.uint8), polygons=[poly],
+                    boxes=np.array([[10, 10, 30, 20]], np.float32), classes=np.array([0]),
+                    ripeness=np.array([0.5], np.float32))
+    mask = np.zeros((1, 40, 50), bool)
+    mask[0, 10:20, 10:30] = True
+    ev = DetectionEvaluator(2, NAMES)
+    ev.add(0, gt_from_sample(sample), {**_pred([[10, 10, 30, 20]], [0.9], [0], ripeness=[0.6]), "masks": mask})
+    out = ev.compute()["strawberry"]
+    assert out["mask"]["mAP50_95"] == pytest.approx(1.0) and out["ripeness_MAE"] == pytest.approx(0.1)
