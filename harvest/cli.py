@@ -114,6 +114,21 @@ SetOption = typer.Option(None, "--set", help="Override a config key: --set a.b=v
 # data: synth / check / labelme   (harvest.datasets)
 # ---------------------------------------------------------------------------------------------
 
+@data_app.command("synth")
+def data_synth(
+    kind: str = typer.Argument(..., help="fault | grasp | snap | slip."),
+    out: Path = typer.Option(..., "--out", help="New, empty folder to write the dataset into."),
+    train: Optional[int] = typer.Option(None, "--train", help="Train images (slip: sequences). Default: paper's size."),
+    val: Optional[int] = typer.Option(None, "--val", help="Val images (slip: sequences). Default: paper's size."),
+    size: Optional[str] = typer.Option(None, "--size", help="S or WxH pixels (default 640x480; slip 160x120 masks)."),
+    seed: int = typer.Option(0, "--seed", help="Same seed, byte-identical files."),
+) -> None:
+    """Generate synthetic FaultData, GraspData, SnapData or SlipData in the paper's formats."""
+    from harvest.datasets.synth import generate, summary_table
+
+    emit(summary_table(generate(kind, out, train, val, size, seed)), None)
+
+
 @data_app.command("check")
 def data_check(
     data: Path = typer.Argument(..., help="Data YAML or folder (fault/snap), GraspData folder, or SlipData CSV."),
