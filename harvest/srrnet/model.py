@@ -218,7 +218,7 @@ class SRRNet(nn.Module):
 
     def features(self, x: torch.Tensor) -> list[torch.Tensor]:
         """(B, 3, H, W) → [P3 (B, c3, H/8, W/8), P4 (…, H/16, W/16), P5 (…, H/32, W/32)]."""
-        if x.shape[-1] % 32 or x.shape[-2] % 32:
+        if not torch.jit.is_tracing() and (x.shape[-1] % 32 or x.shape[-2] % 32):
             raise ValueError(f"input height and width must be multiples of 32, got {tuple(x.shape[-2:])}")
         outs: list[torch.Tensor] = []
         for module, src in zip(self.layers, self.sources):

@@ -1,0 +1,122 @@
+"""SRR-Net models from the registry: shapes, parameter counts against YOLO11, fusion, export."""
+
+import math
+
+import pytest
+import torch
+
+from harvest.engine.registry import build_model, list_models
+from harvest.srrnet.model import VARIANTS, SRRNet, TupleOutputs, output_names
+
+SRRNET_MODELS = [name for name in list_models() if name.startswith("srrnet_")]
+
+
+def _params(model):
+    return sum(p.numel() for p in model.parameters())
+
+
+def test_registry_has_all_scales():
+    assert SRRNET_MODELS == ["srrnet_m", "srrnet_n", "srrnet_s"]
+
+
+@pytest.mark.parametrize("name", SRRNET_MODELS)
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_output_shapes(name, variant):
+    model = build_model(name, num_classes=3, variant=variant)
+    with torch.no_grad():
+        out = model(torch.rand(2, 3, 64, 96))
+    anchors = 8 * 12 + 4 * 6 + 2 * 3
+    assert tuple(out) == output_names(variant) == model.output_names
+    assert out["box_logits"].shape == (2, anchors, 64)
+    assert out["cls_logits"].shape == (2, anchors, 3)
+    if variant != "det":
+        assert out["mask_coeffs"].shape == (2, anchors, 32)
+        assert out["protos"].shape == (2, 32, 16, 24)
+    if variant == "srr":
+        assert out["ripeness"].shape == (2, anchors, 1)
+        assert float(out["ripeness"].min()) >= 0.0 and float(out["ripeness"].max()) <= 1.1
+
+
+@pytest.mark.parametrize("scale, variant, yolo11", [("n", "seg", 2_842_998), ("n", "det", 2_590_230),
+                                                    ("s", "seg", 10_083_062)])
+def test_parameter_counts_match_yolo11(scale, variant, yolo11):
+    count = _params(build_model(f"srrnet_{scale}", num_classes=2, variant=variant))
+    assert abs(count - yolo11) / yolo11 <= 0.03
+
+
+@pytest.mark.parametrize("scale", ["n", "s"])
+def test_ripeness_branch_adds_at_most_8_percent(scale):
+    seg = _params(build_model(f"srrnet_{scale}", num_classes=2, variant="seg"))
+    srr = _params(build_model(f"srrnet_{scale}", num_classes=2, variant="srr"))
+    assert 0 < srr - seg <= 0.08 * seg
+
+
+def test_class_bias_starts_at_the_prior():
+    model = SRRNet(num_classes=2, scale="n", variant="det")
+    for level, stride in enumerate(model.strides):
+        prior = 5.0 / 2 / (640 / stride) ** 2
+        bias = model.head.cls[level][-1].bias
+        torch.testing.assert_close(bias, torch.full_like(bias, math.log(prior / (1 - prior))))
+
+
+def test_input_must_be_multiple_of_32():
+    with pytest.raises(ValueError, match="multiples of 32"):
+        SRRNet(2, "n", "det")(torch.zeros(1, 3, 60, 64))
+
+
+def _randomise_bn(model):
+    g = torch.Generator().manual_seed(0)
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.copy_(torch.randn(m.num_features, generator=g) * 0.1)
+            m.running_var.copy_(torch.rand(m.num_features, generator=g) + 0.5)
+
+
+def test_fused_model_gives_same_outputs():
+    model = SRRNet(2, "n", "srr")
+    _randomise_bn(model)
+    model.eval()
+    x = torch.rand(1, 3, 64, 64)
+    with torch.no_grad():
+        expected = model(x)
+        model.fuse()
+        got = model(x)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+    for key in expected:
+        torch.testing.assert_close(got[key], expected[key], atol=1e-3, rtol=1e-3)
+
+
+def test_torchscript_trace_of_tuple_outputs():
+    model = SRRNet(2, "n", "srr").eval()
+    wrapped = TupleOutputs(model)
+    x = torch.rand(1, 3, 64, 64)
+    with torch.no_grad():
+        traced = torch.jit.trace(wrapped, x)
+        ref = model(x)
+        # a different input size must work too (shapes are not frozen into the trace)
+        out = traced(torch.rand(1, 3, 96, 64))
+    assert len(out) == len(wrapped.output_names) == 5
+    assert out[0].shape == (1, 12 * 8 + 6 * 4 + 3 * 2, 64)
+    with torch.no_grad():
+        again = traced(x)
+    for name, tensor in zip(wrapped.output_names, again):
+        torch.testing.assert_close(tensor, ref[name])
+
+
+@pytest.mark.slow
+def test_onnx_export_matches_torch(tmp_path):
+    onnx = pytest.importorskip("onnx")
+    ort = pytest.importorskip("onnxruntime")
+    model = SRRNet(2, "n", "srr").eval().fuse()
+    wrapped = TupleOutputs(model)
+    x = torch.rand(1, 3, 64, 64)
+    path = tmp_path / "srrnet.onnx"
+    torch.onnx.export(wrapped, (x,), str(path), input_names=["images"], output_names=list(wrapped.output_names),
+                      opset_version=17, dynamo=False)
+    onnx.checker.check_model(onnx.load(str(path)))
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = session.run(None, {"images": x.numpy()})
+    with torch.no_grad():
+        ref = model(x)
+    for name, array in zip(wrapped.output_names, got):
+        torch.testing.assert_close(torch.from_numpy(array), ref[name], atol=1e-4, rtol=1e-3)
