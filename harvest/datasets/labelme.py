@@ -60,7 +60,10 @@ def _number(value) -> float | None:
     if isinstance(value, bool) or value is None:
         return None
     if isinstance(value, (int, float)):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond float range
+            return None
     elif isinstance(value, str):
         try:
             v = float(value.strip())
@@ -220,8 +223,10 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[_Item | None, li
     if isinstance(image_path, str) and image_path:
         candidate = path.parent / image_path.replace("\\", "/")
         ext = candidate.suffix.lower()
-        if candidate.is_file():
-            data = candidate.read_bytes()
+        try:
+            data = candidate.read_bytes() if candidate.is_file() else None
+        except (OSError, ValueError):  # unreadable, name too long, NUL in the name
+            data = None
     if data is None and isinstance(doc.get("imageData"), str) and doc["imageData"]:
         try:
             data = base64.b64decode(doc["imageData"], validate=False)
