@@ -71,16 +71,17 @@ def _bridge(merged: np.ndarray, piece: np.ndarray) -> np.ndarray:
     return np.concatenate([merged[: i + 1], loop, merged[i:]])
 
 
-def mask_to_polygon(mask: np.ndarray, epsilon: float = 0.7) -> np.ndarray | None:
+def mask_to_polygon(mask: np.ndarray, epsilon: float = 0.5) -> np.ndarray | None:
     """Trace a visible-instance mask into ONE polygon.
 
-    Pieces and holes are all kept (pieces below MIN_PIECE_AREA dropped) and joined by thin
-    bridges, so a fruit split in two by a stem stays one instance and a ring (SnapData's
+    Pieces and holes are all kept (pieces below MIN_PIECE_AREA pixels dropped) and joined by
+    thin bridges, so a fruit split in two by a stem stays one instance and a ring (SnapData's
     background around the fruit) keeps its hole under even-odd filling.
 
     Args:
         mask: (H, W) bool or uint8, nonzero = instance.
-        epsilon: Douglas-Peucker tolerance in pixels (0.7 keeps IoU with the mask > 0.95).
+        epsilon: largest Douglas-Peucker tolerance in pixels; small pieces get a finer one
+            (0.02·sqrt(pixels)) so tiny instances keep their shape.
 
     Returns:
         (K, 2) int32 vertices (x, y) in pixel indices, or None when nothing is left.
@@ -90,29 +91,35 @@ def mask_to_polygon(mask: np.ndarray, epsilon: float = 0.7) -> np.ndarray | None
     if not contours:
         return None
     hierarchy = hierarchy[0]
-    kept: list[tuple[float, np.ndarray]] = []
+    outers: list[tuple[float, np.ndarray]] = []
+    holes: list[tuple[float, np.ndarray]] = []
     kept_outer: set[int] = set()
     for idx, contour in enumerate(contours):
         parent = int(hierarchy[idx][3])
         if parent >= 0 and parent not in kept_outer:
-            continue  # hierarchy lists outers before their holes in RETR_CCOMP order
-        area = cv2.contourArea(contour)
-        if area < MIN_PIECE_AREA:
+            continue  # RETR_CCOMP lists an outer contour before its holes
+        # polygon area through pixel centres + half the boundary ≈ the piece's pixel count
+        pixels = cv2.contourArea(contour) + cv2.arcLength(contour, True) / 2 + 1
+        if pixels < MIN_PIECE_AREA:
+            continue
+        eps = min(epsilon, 0.02 * float(np.sqrt(pixels)))
+        poly = cv2.approxPolyDP(contour, eps, True).reshape(-1, 2) if eps > 0.05 else contour.reshape(-1, 2)
+        if len(poly) < 3 and parent >= 0:
             continue
         if parent < 0:
             kept_outer.add(idx)
-        poly = cv2.approxPolyDP(contour, epsilon, True).reshape(-1, 2)
-        if len(poly) < 3:
-            continue
-        kept.append((area if parent < 0 else -area, poly))
-    outers = sorted([k for k in kept if k[0] > 0], key=lambda k: -k[0])
+            outers.append((pixels, poly))
+        else:
+            holes.append((pixels, poly))
     if not outers:
         return None
+    outers.sort(key=lambda k: -k[0])
     merged = outers[0][1]
-    # the remaining outers by size, then holes (negative areas): holes always lie inside a kept outer
-    rest = outers[1:] + sorted([k for k in kept if k[0] < 0], key=lambda k: k[0])
-    for _, poly in rest:
+    # then the other pieces by size, then the holes (each lies inside a kept piece)
+    for _, poly in outers[1:] + sorted(holes, key=lambda k: -k[0]):
         merged = _bridge(merged, poly)
+    if len(merged) < 3:  # a lone 1-2 px wide sliver: repeat a vertex so it is a valid polygon
+        merged = np.concatenate([merged, merged[:1], merged[:1]])[:3]
     return merged.astype(np.int32)
 
 
@@ -150,11 +157,12 @@ LIGHTING_NAMES = tuple(LIGHTING)
 
 @lru_cache(maxsize=8)
 def _vignette(width: int, height: int, strength_key: int) -> np.ndarray:
-    """(H, W, 1) float32 radial falloff; cached per size and strength bucket (0..10)."""
+    """(H, W, 3) uint8 radial falloff (255 = none); cached per size and strength bucket (0..10)."""
     strength = strength_key / 10.0
     ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
     r2 = ((xs - width / 2) / (width / 2)) ** 2 + ((ys - height / 2) / (height / 2)) ** 2
-    return (1.0 - strength * np.clip(r2 / 2.0, 0, 1) ** 0.8).astype(np.float32)[..., None]
+    fall = 1.0 - strength * np.clip(r2 / 2.0, 0, 1) ** 0.8
+    return np.repeat(np.round(fall * 255).astype(np.uint8)[..., None], 3, axis=2)
 
 
 @lru_cache(maxsize=4)
@@ -166,34 +174,34 @@ def _noise_bank(width: int, height: int) -> np.ndarray:
 def apply_camera(image: np.ndarray, rng: np.random.Generator, lighting: str,
                  noise_sigma: tuple[float, float] = (1.5, 7.0), blur_prob: float = 0.35,
                  vignette: float | None = None) -> np.ndarray:
-    """Colour cast, exposure, gamma, vignette, blur and sensor noise, in place of a real camera.
+    """Colour cast, contrast, exposure, gamma, vignette, blur and sensor noise of a real camera.
+
+    All on uint8 with OpenCV (a per-channel look-up table for the tone curve), so a 640×480
+    frame costs a few milliseconds.
 
     Args:
         image: (H, W, 3) uint8 RGB, the scene as lit by neutral light.
         lighting: one of LIGHTING_NAMES; its RGB gains shift colour, so ripeness must be read
             relative to the scene, not from absolute hue.
         noise_sigma: range of the noise SD in 8-bit levels (night doubles it: high ISO).
+        vignette: falloff strength 0..1 at the corners (None: drawn; strong at night).
 
     Returns:
         (H, W, 3) uint8 RGB.
     """
     height, width = image.shape[:2]
     gains, exposure, gamma, contrast = LIGHTING[lighting]
-    gain = np.array(gains, np.float32) * rng.uniform(0.95, 1.05, 3).astype(np.float32)
-    gain *= np.float32(rng.uniform(*exposure))
-    c = np.float32(rng.uniform(*contrast))
-    img = image.astype(np.float32) * (1.0 / 255.0)
-    img = (img - 0.5) * c + 0.5
-    img *= gain
+    gain = np.array(gains, np.float64) * rng.uniform(0.95, 1.05, 3) * rng.uniform(*exposure)
+    c = rng.uniform(*contrast)
+    g = rng.uniform(*gamma)
+    levels = np.arange(256, dtype=np.float64)[:, None] / 255.0
+    curve = np.clip(((levels - 0.5) * c + 0.5) * gain[None, :], 0.0, 1.0) ** g
+    img = cv2.LUT(np.ascontiguousarray(image), np.round(curve * 255).astype(np.uint8).reshape(1, 256, 3))
     if vignette is None:
         vignette = 0.75 if lighting == "night" else rng.uniform(0.0, 0.35)
     key = int(round(np.clip(vignette, 0, 1) * 10))
     if key:
-        img *= _vignette(width, height, key)
-    np.clip(img, 0.0, 1.0, out=img)
-    g = rng.uniform(*gamma)
-    if abs(g - 1.0) > 1e-3:
-        cv2.pow(img, float(g), img)
+        img = cv2.multiply(img, _vignette(width, height, key), scale=1.0 / 255.0)
     if rng.random() < blur_prob:
         if rng.random() < 0.5:  # defocus
             k = 2 * int(rng.integers(1, 3)) + 1
@@ -206,12 +214,10 @@ def apply_camera(image: np.ndarray, rng: np.random.Generator, lighting: str,
             kernel = cv2.warpAffine(kernel, rot, (length, length))
             kernel /= max(float(kernel.sum()), 1e-6)
             img = cv2.filter2D(img, -1, kernel)
-    sigma = rng.uniform(*noise_sigma) * (2.0 if lighting == "night" else 1.0) / 255.0
-    bank = _noise_bank(width, height)
-    oy, ox = rng.integers(0, 32, 2)
-    img += bank[oy:oy + height, ox:ox + width] * np.float32(sigma)
-    np.maximum(img, 0.0, out=img)  # convertScaleAbs would mirror negatives
-    return cv2.convertScaleAbs(img, alpha=255.0)
+    sigma = rng.uniform(*noise_sigma) * (2.0 if lighting == "night" else 1.0)
+    oy, ox = (int(v) for v in rng.integers(0, 32, 2))
+    noise = _noise_bank(width, height)[oy:oy + height, ox:ox + width]
+    return cv2.addWeighted(img, 1.0, noise, float(sigma), 0.0, dtype=cv2.CV_8U)
 
 
 def write_jpeg(path: Path, rgb: np.ndarray) -> None:

@@ -20,8 +20,10 @@ from harvest.datasets.synth.common import mask_to_polygon
 
 # An instance is labelled (and drawn) only if at least this share of its body is visible ...
 MIN_VISIBLE_FRACTION = 0.15
-# ... and at least this share of the image (0.02 % = 61 px at 640×480; at least 8 px).
+# ... and at least this share of the image (0.02 % = 61 px at 640×480), and MIN_VISIBLE_PIXELS.
 MIN_VISIBLE_SHARE = 2e-4
+MIN_VISIBLE_PIXELS = 24  # below this an instance is a few pixels of colour, not a learnable object
+MIN_POLYGON_IOU = 0.9  # the label polygon, filled, must reproduce the visible mask this well
 
 
 @dataclass
@@ -105,36 +107,46 @@ def render_layers(layers: list, background: np.ndarray) -> tuple[np.ndarray, lis
         order, each with its visible polygon.
     """
     height, width = background.shape[:2]
-    owner = np.zeros((height, width), np.int16)
-    patches = [(i, l) for i, l in enumerate(layers) if isinstance(l, Patch)]
-    full_area = {}
-    # pass 1: masks only, to find the instances occlusion leaves mostly hidden
-    for i, layer in enumerate(layers):
-        if isinstance(layer, Polygons):
-            _draw_polygons(layer, owner, None)
+    min_px = max(MIN_VISIBLE_PIXELS, MIN_VISIBLE_SHARE * width * height)
+    hidden: set[int] = set()  # layer indices of dropped instances
+    # Masks only, repeated until stable: drop instances that occlusion leaves mostly hidden or
+    # whose visible part no polygon can describe (IoU < MIN_POLYGON_IOU: a few scattered
+    # crumbs). Dropping one only uncovers pixels of others, so this ends in a few rounds.
+    for _ in range(len(layers) + 1):
+        hidden_groups = {layers[i].group for i in hidden if layers[i].group >= 0}
+        kept = [(i, l) for i, l in enumerate(layers)
+                if (isinstance(l, Patch) and i not in hidden) or (isinstance(l, Polygons) and l.group not in hidden_groups)]
+        owner = np.zeros((height, width), np.int16)
+        for i, layer in kept:
+            if isinstance(layer, Polygons):
+                _draw_polygons(layer, owner, None)
+                continue
+            clip = _clip(layer.x0, layer.y0, *layer.mask.shape, width, height)
+            if clip is not None:
+                owner[clip[0]][layer.mask[clip[1]]] = i + 1
+        counts = np.bincount(owner.ravel(), minlength=len(layers) + 1)
+        newly = {i for i, l in kept if isinstance(l, Patch)
+                 and (counts[i + 1] < min_px or counts[i + 1] < MIN_VISIBLE_FRACTION * max(int(l.mask.sum()), 1))}
+        if newly:
+            hidden |= newly
             continue
-        clip = _clip(layer.x0, layer.y0, *layer.mask.shape, width, height)
-        full_area[i] = int(layer.mask.sum())
-        if clip is not None:
-            owner[clip[0]][layer.mask[clip[1]]] = i + 1
-    counts = np.bincount(owner.ravel(), minlength=len(layers) + 1)
-    min_px = max(8, MIN_VISIBLE_SHARE * width * height)
-    hidden_groups = set()
-    keep = []
-    for i, layer in patches:
-        visible = int(counts[i + 1])
-        if visible < min_px or visible < MIN_VISIBLE_FRACTION * max(full_area[i], 1):
-            if layer.group >= 0:
-                hidden_groups.add(layer.group)
-        else:
-            keep.append(i)
-    kept_layers = [(i, l) for i, l in enumerate(layers)
-                   if (isinstance(l, Patch) and i in keep)
-                   or (isinstance(l, Polygons) and l.group not in hidden_groups)]
-    # pass 2: paint
+        instances = []
+        for i, layer in kept:
+            if not isinstance(layer, Patch):
+                continue
+            img_sl = _clip(layer.x0, layer.y0, *layer.mask.shape, width, height)[0]
+            visible = owner[img_sl] == i + 1
+            poly = mask_to_polygon(visible)
+            x0, y0 = img_sl[1].start, img_sl[0].start
+            if poly is None or _polygon_iou(poly, visible) < MIN_POLYGON_IOU:
+                newly.add(i)
+                continue
+            instances.append(Instance(layer.cls, layer.ripeness, poly + np.array([x0, y0], np.int32), x0, y0, visible))
+        if not newly:
+            break
+        hidden |= newly
     canvas = background.copy()
-    owner[:] = 0
-    for i, layer in kept_layers:
+    for i, layer in kept:
         if isinstance(layer, Polygons):
             _draw_polygons(layer, owner, canvas)
             continue
@@ -145,17 +157,12 @@ def render_layers(layers: list, background: np.ndarray) -> tuple[np.ndarray, lis
         m = layer.mask[patch_sl]
         rgb = np.clip(layer.colour()[patch_sl], 0, 255).astype(np.uint8)
         canvas[img_sl][m] = rgb[m]
-        owner[img_sl][m] = i + 1
-    instances = []
-    for i, layer in kept_layers:
-        if not isinstance(layer, Patch):
-            continue
-        clip = _clip(layer.x0, layer.y0, *layer.mask.shape, width, height)
-        img_sl = clip[0]
-        visible = owner[img_sl] == i + 1
-        poly = mask_to_polygon(visible)
-        if poly is None:
-            continue
-        x0, y0 = img_sl[1].start, img_sl[0].start
-        instances.append(Instance(layer.cls, layer.ripeness, poly + np.array([x0, y0], np.int32), x0, y0, visible))
     return canvas, instances
+
+
+def _polygon_iou(polygon: np.ndarray, mask: np.ndarray) -> float:
+    """IoU of a polygon (pixel indices in the mask's frame) rasterised by cv2.fillPoly vs the mask."""
+    filled = np.zeros(mask.shape, np.uint8)
+    cv2.fillPoly(filled, [polygon.reshape(-1, 1, 2)], 1)
+    filled = filled.astype(bool)
+    return float((filled & mask).sum()) / max(float((filled | mask).sum()), 1.0)
