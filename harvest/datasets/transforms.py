@@ -54,26 +54,26 @@ def clip_polygon(poly: np.ndarray, width: float, height: float) -> np.ndarray:
     Returns:
         (M, 2) float32, possibly with M < 3 when nothing is left.
     """
-    pts = [tuple(p) for p in np.asarray(poly, np.float64)]
-    # each edge: (axis, bound, keep-if-greater)
-    for axis, bound, keep_greater in ((0, 0.0, True), (0, float(width), False),
-                                      (1, 0.0, True), (1, float(height), False)):
-        if not pts:
+    pts = np.asarray(poly, np.float64).reshape(-1, 2)
+    if len(pts) and pts.min() >= 0 and pts[:, 0].max() <= width and pts[:, 1].max() <= height:
+        return pts.astype(np.float32)  # the common case: nothing to clip
+    # each clipping edge: (axis, bound, sign) keeps points with sign * (p[axis] - bound) >= 0
+    for axis, bound, sign in ((0, 0.0, 1.0), (0, float(width), -1.0), (1, 0.0, 1.0), (1, float(height), -1.0)):
+        if len(pts) == 0:
             break
-        inside = (lambda p: p[axis] >= bound) if keep_greater else (lambda p: p[axis] <= bound)
-        out = []
-        for i, cur in enumerate(pts):
-            prev = pts[i - 1]
-            cur_in, prev_in = inside(cur), inside(prev)
-            if cur_in != prev_in:
-                t = (bound - prev[axis]) / (cur[axis] - prev[axis])
-                cross = [prev[0] + t * (cur[0] - prev[0]), prev[1] + t * (cur[1] - prev[1])]
-                cross[axis] = bound
-                out.append(tuple(cross))
-            if cur_in:
-                out.append(cur)
-        pts = out
-    return np.asarray(pts, np.float32).reshape(-1, 2)
+        prev = np.roll(pts, 1, axis=0)
+        cur_in = sign * (pts[:, axis] - bound) >= 0
+        prev_in = sign * (prev[:, axis] - bound) >= 0
+        cross = cur_in != prev_in
+        denom = np.where(cross, pts[:, axis] - prev[:, axis], 1.0)
+        t = (bound - prev[:, axis]) / denom
+        inter = prev + t[:, None] * (pts - prev)
+        inter[:, axis] = bound
+        # per input vertex, in order: the crossing point (if the edge crosses), then the vertex (if inside)
+        both = np.stack([inter, pts], axis=1).reshape(-1, 2)
+        keep = np.stack([cross, cur_in], axis=1).reshape(-1)
+        pts = both[keep]
+    return pts.astype(np.float32).reshape(-1, 2)
 
 
 def tight_boxes(polygons: list[np.ndarray]) -> np.ndarray:

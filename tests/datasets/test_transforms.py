@@ -105,3 +105,17 @@ def test_augment_pipeline_aligned_and_deterministic(seed):
     np.testing.assert_array_equal(a.image, b.image)
     np.testing.assert_array_equal(a.boxes, b.boxes)
     assert set(np.round(a.ripeness, 4)) <= set(np.round(np.linspace(0.1, 1.0, 5), 4).astype(np.float32))
+
+
+def test_clip_area_matches_rasterised_visible_part():
+    from harvest.datasets.seg_dataset import polygon_masks
+
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        t = np.sort(rng.uniform(0, 2 * np.pi, 11))
+        r = rng.uniform(10, 30, 11)
+        centre = rng.uniform(-10, 74, 2)
+        poly = np.stack([centre[0] + r * np.cos(t), centre[1] + r * np.sin(t)], 1)
+        clipped = clip_polygon(poly, 64, 48)
+        visible = polygon_masks([poly.astype(np.float32)], 48, 64)[0].sum()  # rasteriser ignores outside pixels
+        assert abs(polygon_area(clipped) - visible) <= 0.05 * max(visible, 40)
