@@ -86,6 +86,8 @@ def detect_kind(data: Path) -> str:
         return _yaml_kind(data)
     if (data / "train").is_dir() and not (data / "images").exists():
         return "grasp"
+    if len(list(data.glob("*.csv"))) == 1:
+        return "slip"
     raise HarvestError("cannot tell the dataset kind: no data YAML and no train/ class folders here; "
                        "name it with --kind fault|grasp|snap|slip", data)
 
@@ -155,7 +157,9 @@ def _check_grasp(data: Path) -> CheckReport:
         raise HarvestError("GraspData is a folder with train/ and val/ class folders", data)
     report = CheckReport(str(data), "grasp", problems=list(check_grasp(data)))
     per_class = Counter()
-    for split_dir in sorted(p for p in data.iterdir() if p.is_dir()):
+    for split_dir in (data / "train", data / "val"):
+        if not split_dir.is_dir():
+            continue
         files = [f for f in split_dir.rglob("*") if f.is_file() and is_image_file(f)]
         if files:
             report.images[split_dir.name] = len(files)
@@ -169,6 +173,8 @@ def _check_slip(data: Path) -> CheckReport:
         from harvest.datasets.slip import check_slip
     except ImportError:
         raise HarvestError("SlipData checks need harvest.datasets.slip, which this install lacks") from None
+    if data.is_dir() and len(list(data.glob("*.csv"))) == 1:
+        data = next(data.glob("*.csv"))  # a folder holding one SlipData CSV
     if not data.is_file():
         raise HarvestError("SlipData is one CSV file (sequence,frame,...,label)", data)
     report = CheckReport(str(data), "slip", problems=list(check_slip(data)))
