@@ -121,12 +121,7 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
                    names=list(GRASP_NAMES), config=cfg, data_fingerprint=fingerprint,
                    extra={"data": str(root.resolve())})
     if resumed is not None:
-        ckpt, last = resumed
-        check_resume(ckpt, last, spec)
-        run_dir = last.parent.parent
-    else:
-        run_dir = new_run_dir("grasp", out=out)
-        write_args(run_dir, cfg, {"data": str(root.resolve()), "weights": str(weights) if weights else None})
+        check_resume(resumed[0], resumed[1], spec)
 
     generator = seed_everything(int(t["seed"]), deterministic=bool(t["deterministic"]))
     model = build_model(spec.model_name, **model_kwargs)
@@ -134,6 +129,12 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
         fresh = init_from_imagenet(model, weights)
         warn(f"initialised from {weights}; re-initialised {len(fresh)} tensors (the class layer)")
     model = model.to(dev)
+    # the run folder is made only once every input has been accepted
+    if resumed is not None:
+        run_dir = resumed[1].parent.parent
+    else:
+        run_dir = new_run_dir("grasp", out=out)
+        write_args(run_dir, cfg, {"data": str(root.resolve()), "weights": str(weights) if weights else None})
 
     aug = dict(cfg["augment"])
     cache = bool(aug.pop("cache"))
