@@ -74,11 +74,13 @@ def simulate_episode(rng: np.random.Generator, kind: str | None = None, length: 
     wobble_dir = rng.uniform(0, 2 * np.pi)
     jitter = np.cumsum(rng.normal(0, 0.006, (n, 2)), axis=0)
     scale_jitter = np.exp(np.cumsum(rng.normal(0, 0.01, n)))
+    # the soft walls breathe as the arm pulls: the opening is never perfectly still
+    opening_jitter = np.exp(np.cumsum(rng.normal(0, 0.012, n)))
     frames, states = [], np.zeros(n, np.int64)
     for f in range(n):
         pos = base + jitter[f]
         radius = radius0 * scale_jitter[f]
-        opening = opening0
+        opening = opening0 * opening_jitter[f]
         if 0 <= wobble_at <= f < wobble_at + wobble_len and f < onset:
             bump = np.sin(np.pi * (f - wobble_at + 1) / (wobble_len + 1))
             pos = pos + wobble_amp * bump * np.array([np.cos(wobble_dir), np.sin(wobble_dir)])
@@ -90,11 +92,11 @@ def simulate_episode(rng: np.random.Generator, kind: str | None = None, length: 
             else:
                 states[f] = SLIPPED
                 after = f - onset - slide + 1
-                progress = 1.05 if sliver else 1.0 + 0.35 * after
+                progress = 0.85 if sliver else 1.0 + 0.35 * after  # sliver: caught at the rim
             pos = pos + travel * progress * np.array([np.cos(slip_dir), np.sin(slip_dir)])
             fade = 1.0 if (sliver or progress <= 1.0) else max(0.0, 1.0 - 0.3 * (progress - 1.0) / 0.35)
             radius *= (1.0 - shrink * min(progress, 1.0)) * fade
-            opening = opening0 * (1.0 - 0.15 * min(progress, 1.0))  # walls relax onto nothing
+            opening *= 1.0 - 0.15 * min(progress, 1.0)  # walls relax onto nothing
         frames.append(MicroFrame(opening, float(pos[0]), float(pos[1]), float(max(radius, 0.0))))
     return Episode(scene, frames, states, kind)
 
