@@ -11,7 +11,7 @@ compensation:                 # SPEC §3, Table 2
   signal_timeout_s: 1.0       # s; longest wait for target + gripper after the approach, then go on uncompensated
   poll_period_s: 0.033        # s; how often target/gripper are polled while waiting (one 30 fps camera frame)
 
-controller:
+controller:                   # limits on perception calls and robot retries
   position_deadline_s: 0.5    # s; a target/gripper call slower than this is ignored (it would overrun the 1 s window)
   frame_deadline_s: 0.2       # s; a grasp/slip classifier call slower than this is "no signal" (two 10 Hz frames)
   stale_after_s: 0.3          # s; a frame captured longer ago than this is stale, i.e. no signal
@@ -68,7 +68,7 @@ sim:                          # the simulated world
 # monitors lands near the paper's counts (`harvest reproduce success-rate` prints both):
 #   empty_grasp 27/30 = 90.0 %, misgrasp 30/33 = 90.9 %, normal 31/32 = 96.9 %,
 #   slipping 26/32 = 81.3 %, slipped 32/36 = 88.9 %.
-confusion:
+confusion:                    # per-frame classifier confusion of the simulated monitors (see above)
   grasp:                      # classes 0 ripe held, 1 empty, 2 unripe held
     ripe: [0.990, 0.005, 0.005]     # a ripe fruit rarely looks empty/unripe; normal cycles rarely abort
     empty: [0.410, 0.570, 0.020]    # an empty gripper often looks like a partly seen fruit (labelling rule)

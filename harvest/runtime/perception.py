@@ -114,6 +114,7 @@ class Sensor:
         self.deadline_s = deadline_s
         self.stale_after_s = stale_after_s
         self._last_stamp: Optional[float] = None
+        self._warned = False
 
     def read(self) -> Signal:
         if self.fn is None:
@@ -122,7 +123,10 @@ class Sensor:
         try:
             raw = self.fn()
         except Exception as exc:  # a broken model must not stop the robot: treat as no signal
-            log.warning("%s perception raised %s: %s; treating as no signal", self.name, type(exc).__name__, exc)
+            # warn once per sensor; polling would otherwise repeat the same line 30 times a second
+            level = logging.DEBUG if self._warned else logging.WARNING
+            self._warned = True
+            log.log(level, "%s perception raised %s: %s; treating as no signal", self.name, type(exc).__name__, exc)
             return Signal(None, "error")
         finished = self.clock.now()
         if finished - start > self.deadline_s:
@@ -154,3 +158,28 @@ class Perception:
     gripper: Optional[Callable[[], Any]] = None
     grasp: Optional[Callable[[], Any]] = None
     slip: Optional[Callable[[], Any]] = None
+
+
+def with_deadline(fn: Callable[[], Any], seconds: float) -> Callable[[], Any]:
+    """Wrap a real perception callable so a hung call returns ``None`` after ``seconds`` of wall time.
+
+    The controller measures each call on its clock and ignores late answers, but a synchronous
+    call that never returns would stall it; this runs ``fn`` on a worker thread instead (the hung
+    call is abandoned, a fresh worker serves the next one). For robots, not for simulations.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+    from concurrent.futures import TimeoutError as FutureTimeout
+
+    state = {"pool": ThreadPoolExecutor(max_workers=1)}
+
+    def call():
+        future = state["pool"].submit(fn)
+        try:
+            return future.result(timeout=seconds)
+        except FutureTimeout:
+            log.warning("perception call exceeded %.3f s; treating as no signal", seconds)
+            state["pool"].shutdown(wait=False)
+            state["pool"] = ThreadPoolExecutor(max_workers=1)
+            return None
+
+    return call
