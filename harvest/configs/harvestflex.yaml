@@ -68,6 +68,8 @@ sim:                          # the simulated world
 # monitors lands near the paper's counts (`harvest reproduce success-rate` prints both):
 #   empty_grasp 27/30 = 90.0 %, misgrasp 30/33 = 90.9 %, normal 31/32 = 96.9 %,
 #   slipping 26/32 = 81.3 %, slipped 32/36 = 88.9 %.
+# Simulated with these rows (1000 trials per scenario, seed 0): 89.6, 91.9, 96.4, 81.1, 89.9 %.
+# Deciding takes longer than with a perfect classifier, so aborted deflating lasts ~0.5 s (paper 0.42 s).
 confusion:                    # per-frame classifier confusion of the simulated monitors (see above)
   grasp:                      # classes 0 ripe held, 1 empty, 2 unripe held
     ripe: [0.990, 0.005, 0.005]     # a ripe fruit rarely looks empty/unripe; normal cycles rarely abort

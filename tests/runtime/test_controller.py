@@ -301,3 +301,22 @@ def test_cycle_invariants(grasp, slip, target, gripper, fail, k):
     # compensation only from real signals of both
     if record.compensated:
         assert target in ("aligned", "misaligned", "hang") and gripper == "misaligned"
+
+
+def test_with_deadline_abandons_a_hung_call():
+    import threading
+
+    from harvest.runtime.perception import with_deadline
+
+    release = threading.Event()
+    calls = []
+
+    def model():
+        calls.append(1)
+        if len(calls) == 1:
+            release.wait(5.0)  # hangs until released
+        return 1
+
+    wrapped = with_deadline(model, 0.05)
+    assert wrapped() is None and wrapped() == 1
+    release.set()
