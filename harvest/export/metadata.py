@@ -1,0 +1,139 @@
+"""What an exported file says about itself (``meta.json``): enough to use it without this package.
+
+Common keys::
+
+    format "harvest-export", format_version 1, task, model (registry name), model_kwargs,
+    names (class names, index = class id), harvest_version, torch_version, source (checkpoint file
+    name), epoch (epochs the checkpoint had trained),
+    input   {name, shape, dtype, layout, channels, value_scale, mean, std, resize, ...}
+    outputs [{name, shape, meaning}, ...]   in the file's output order
+
+Task keys:
+
+- srrnet ``postprocess``: conf, iou, max_det, ripe_threshold, no_ripeness_classes (ids whose
+  ripeness is meaningless, e.g. ``hand``), mask_threshold 0.5, strides, reg_max.
+- grasp ``rule``: the abort rule (same error class on 2 consecutive frames).
+- slip ``features`` (column order), ``mean``/``std`` (standardise each frame: (x − mean) / std),
+  ``window``, ``horizon``, ``label_rule`` and ``rule`` (the consecutive-prediction rules).
+
+Inputs: the model's input is what its eager ``forward`` takes; ``value_scale``, ``mean`` and
+``std`` say how to get there from uint8 RGB pixels: ``x = (pixel · value_scale − mean) / std``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from harvest.engine.config import default_config
+
+FORMAT = "harvest-export"
+FORMAT_VERSION = 1
+META_FILE = "meta.json"  # TorchScript extra-file name and ONNX metadata_props key
+
+# uint8 pixel → model input, per task (grasp: ImageNet statistics, as the classifier was trained)
+IMAGENET_MEAN = [0.485, 0.456, 0.406]
+IMAGENET_STD = [0.229, 0.224, 0.225]
+NO_RIPENESS_NAMES = ("hand", "background", "gripper")  # classes whose ripeness column is a placeholder
+
+OUTPUT_MEANINGS = {
+    "boxes": "xyxy boxes in input (letterboxed) pixels, one per anchor",
+    "scores": "class probabilities (sigmoid) per anchor",
+    "mask_coeffs": "mask coefficients per anchor; mask logits = coeffs @ protos",
+    "protos": "mask prototypes (logit space) at stride 4 of the input",
+    "ripeness": "ripeness score per anchor in [0, ripeness_max]; ripe when >= postprocess.ripe_threshold",
+    "logits": "class logits; softmax gives probabilities",
+}
+
+
+def _section(ckpt: dict, task: str, name: str) -> dict:
+    """Config section ``name`` of the checkpoint's run, missing keys filled from the packaged defaults."""
+    merged = dict(default_config(task).get(name) or {})
+    merged.update((ckpt.get("config") or {}).get(name) or {})
+    return merged
+
+
+def _plain(value):
+    """Tensors and numpy values → JSON-ready lists and numbers."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[int],
+                   output_shapes: dict[str, list[int]]) -> dict:
+    """The ``meta.json`` payload for an export of ``ckpt``.
+
+    Args:
+        task: ``srrnet`` | ``grasp`` | ``slip``.
+        ckpt: the loaded harvest checkpoint.
+        source: the checkpoint path (only its file name is recorded).
+        input_shape: the example input's shape, e.g. [1, 3, 640, 640] (dim 0 is the batch).
+        output_shapes: output name → shape on that input, in output order.
+    """
+    import torch
+
+    from harvest import __version__
+
+    names = list(ckpt.get("names") or [])
+    meta = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "task": task, "model": ckpt["model"],
+        "model_kwargs": _plain(ckpt.get("model_kwargs") or {}), "names": names,
+        "harvest_version": str(__version__), "torch_version": str(torch.__version__),
+        "source": Path(source).name, "epoch": int(ckpt.get("epoch", 0) or 0),
+        "outputs": [{"name": n, "shape": list(s), "meaning": OUTPUT_MEANINGS[n]} for n, s in output_shapes.items()],
+    }
+    if task == "srrnet":
+        post = _section(ckpt, "srrnet", "postprocess")
+        kwargs = ckpt.get("model_kwargs") or {}
+        meta["input"] = {"name": "images", "shape": list(input_shape), "dtype": "float32", "layout": "NCHW",
+                         "channels": "RGB", "value_scale": 1.0 / 255.0, "mean": [0.0, 0.0, 0.0],
+                         "std": [1.0, 1.0, 1.0], "resize": "letterbox", "pad_value": 114,
+                         "note": "scale the longer side to fit S keeping the aspect ratio, centre it on a "
+                                 "grey (114) S x S canvas; the batch dimension is free"}
+        meta["postprocess"] = {
+            "conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
+            "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
+            "no_ripeness_classes": [i for i, n in enumerate(names) if n.lower() in NO_RIPENESS_NAMES],
+            "mask_threshold": 0.5, "strides": [8, 16, 32], "reg_max": int(kwargs.get("reg_max", 16)),
+            "ripeness_max": float(kwargs.get("ripeness_max", 1.1)),
+        }
+    elif task == "grasp":
+        meta["input"] = {"name": "images", "shape": list(input_shape), "dtype": "float32", "layout": "NCHW",
+                         "channels": "RGB", "value_scale": 1.0 / 255.0, "mean": IMAGENET_MEAN,
+                         "std": IMAGENET_STD, "resize": "stretch",
+                         "note": "resize the frame to S x S (area interpolation when shrinking), then "
+                                 "x = (pixel / 255 - mean) / std per channel; the batch dimension is free"}
+        meta["rule"] = {"consecutive": 2, "abort_classes": [1, 2],
+                        "text": "abort when the same error class (1 empty or 2 unripe) is output on 2 "
+                                "consecutive frames; class 0 continues"}
+    elif task == "slip":
+        extra = ckpt.get("extra") or {}
+        data = _section(ckpt, "slip", "data")
+        from harvest.datasets.slip import FEATURES
+
+        meta["input"] = {"name": "features", "shape": list(input_shape), "dtype": "float32",
+                         "layout": "batch, frame (oldest first), feature",
+                         "note": "the last `window` frames' 7 features, each standardised as "
+                                 "(x - mean) / std; the batch dimension is free"}
+        meta["features"] = list(FEATURES)
+        meta["mean"] = [float(v) for v in _plain(extra["mean"])]
+        meta["std"] = [float(v) for v in _plain(extra["std"])]
+        meta["window"] = int(extra.get("window", data.get("window", 5)))
+        meta["horizon"] = int(extra.get("horizon", data.get("horizon", 3)))
+        meta["label_rule"] = str(extra.get("label_rule", data.get("label_rule", "max")))
+        meta["rule"] = {"consecutive": 2,
+                        "text": "2 consecutive 'slipped' -> abort; 2 consecutive 'slipping' -> secondary "
+                                "snap-off (once per cycle); 2 consecutive 'normal' -> carry on"}
+    else:
+        raise ValueError(f"unknown task '{task}'")
+    return meta
+
+
+def dumps(meta: dict) -> str:
+    """``meta`` as the JSON text stored in the file (sorted keys: byte-identical re-exports)."""
+    return json.dumps(meta, indent=1, sort_keys=True)
