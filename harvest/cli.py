@@ -395,6 +395,47 @@ def info_grasp_cmd(
 # export, demo, reproduce all
 # ---------------------------------------------------------------------------------------------
 
+# -- export (harvest/export/) --
+
+ExportWeights = typer.Option(..., "--weights", help="Checkpoint from 'harvest train' (weights/best.pt).")
+ExportFormat = typer.Option("torchscript", "--format", help="torchscript | onnx (onnx needs harvestflex[export]).")
+ExportOut = typer.Option(None, "--out", help="Output file (default: the weights' path with .torchscript/.onnx).")
+
+
+def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Optional[int]) -> None:
+    from harvest.export.export import export_model, summary_lines
+
+    result = export_model(task, weights, fmt, out=out, imgsz=imgsz)
+    for line in summary_lines(result):
+        typer.echo(line)
+    if not result.parity_ok:
+        typer.echo(f"warning: exported outputs differ from the eager model beyond {result.tolerance:.0e}",
+                   err=True)
+
+
+@export_app.command("srrnet")
+def export_srrnet_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
+                      imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side, multiple "
+                                                          "of 32 (default: the run's train.imgsz).")) -> None:
+    """SRR-Net -> per-anchor decoded boxes, scores, mask coefficients, ripeness + prototypes."""
+    _export("srrnet", weights, fmt, out, imgsz)
+
+
+@export_app.command("grasp")
+def export_grasp_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
+                     imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side "
+                                                         "(default: the run's train.imgsz).")) -> None:
+    """Grasp classifier -> logits (3 classes); ImageNet normalisation in the metadata."""
+    _export("grasp", weights, fmt, out, imgsz)
+
+
+@export_app.command("slip")
+def export_slip_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
+                    imgsz: Optional[int] = typer.Option(None, "--imgsz", hidden=True)) -> None:
+    """Slip LSTM -> logits (3 classes); feature mean/std and window length in the metadata."""
+    _export("slip", weights, fmt, out, imgsz)
+
+
 
 if __name__ == "__main__":  # pragma: no cover
     app()
