@@ -197,12 +197,16 @@ def load_onnx(path: str | Path, threads: int | None = None):
     return session, json.loads(session.get_modelmeta().custom_metadata_map[META_FILE])
 
 
+def _as_list(out) -> list[np.ndarray]:
+    """A module's output (one tensor or a tuple of them) as a list of numpy arrays."""
+    return [t.numpy() for t in (out if isinstance(out, (tuple, list)) else (out,))]
+
+
 def run_exported(handle, fmt: str, x: torch.Tensor) -> list[np.ndarray]:
     """Run a loaded TorchScript module or ONNX Runtime session on ``x``; outputs as numpy arrays."""
     if fmt == "torchscript":
         with torch.no_grad():
-            out = handle(x)
-        return [t.numpy() for t in (out if isinstance(out, (tuple, list)) else (out,))]
+            return _as_list(handle(x))
     name = handle.get_inputs()[0].name
     return handle.run(None, {name: x.numpy()})
 
@@ -210,7 +214,7 @@ def run_exported(handle, fmt: str, x: torch.Tensor) -> list[np.ndarray]:
 def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor) -> dict[str, float]:
     """Relative error per output of the file at ``path`` against ``module`` on input ``x``."""
     with torch.no_grad():
-        eager = [t.numpy() for t in module(x)]
+        eager = _as_list(module(x))
     handle = load_torchscript(path)[0] if fmt == "torchscript" else load_onnx(path)[0]
     exported = run_exported(handle, fmt, x)
     if len(exported) != len(eager):
@@ -249,6 +253,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     example = _example(task, imgsz, window, batch=1, seed=0)
     with torch.no_grad():
         outputs = module(example)
+    outputs = outputs if isinstance(outputs, tuple) else (outputs,)
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)})
     try:

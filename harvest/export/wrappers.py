@@ -65,7 +65,8 @@ class SRRNetExport(nn.Module):
 
 
 class LogitsExport(nn.Module):
-    """A classifier whose ``forward`` returns one logits tensor, as a 1-tuple named ``logits``."""
+    """A classifier returning its logits tensor (one output, named ``logits``): the exported file is
+    a drop-in replacement of the eager model (e.g. for :class:`harvest.classifiers.slip.SlipPredictor`)."""
 
     output_names = ("logits",)
 
@@ -73,8 +74,8 @@ class LogitsExport(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor]:
-        return (self.model(x),)
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model(x)
 
 
 def example_input(task: str, imgsz: int, batch: int = 1, window: int = 5, num_features: int = 7,
