@@ -22,11 +22,21 @@ PARAMS_3_CLASSES = 1_520_931
 
 
 @register_model(MODEL_NAME)
-def grasp_mobilenet_v3_small(num_classes: int = 3, dropout: float = 0.2) -> nn.Module:
-    """torchvision ``mobilenet_v3_small`` from scratch (random init), ``num_classes`` logits."""
+def grasp_mobilenet_v3_small(num_classes: int = 3, dropout: float = 0.2, bn_momentum: float = 0.01) -> nn.Module:
+    """torchvision ``mobilenet_v3_small`` from scratch (random init), ``num_classes`` logits.
+
+    ``bn_momentum``: BatchNorm running-statistics momentum. torchvision's 0.01 suits ImageNet's
+    hundreds of thousands of steps; a few hundred frames give a few hundred steps, after which
+    the running statistics still remember the random init (validation stuck at chance while the
+    training loss falls), so the grasp config uses 0.1. Changes no parameter count.
+    """
     from torchvision.models import mobilenet_v3_small
 
-    return mobilenet_v3_small(weights=None, num_classes=num_classes, dropout=dropout)
+    model = mobilenet_v3_small(weights=None, num_classes=num_classes, dropout=dropout)
+    for module in model.modules():
+        if isinstance(module, nn.BatchNorm2d):
+            module.momentum = bn_momentum
+    return model
 
 
 def count_parameters(model: nn.Module) -> tuple[int, int]:

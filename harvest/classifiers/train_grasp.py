@@ -116,7 +116,8 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
                            "examples", root / "train")
     fingerprint = file_fingerprint(root, train_split.files + val_split.files,
                                    train_split.labels + val_split.labels)
-    model_kwargs = {"num_classes": len(GRASP_NAMES), "dropout": float(cfg["model"]["dropout"])}
+    model_kwargs = {"num_classes": len(GRASP_NAMES), "dropout": float(cfg["model"]["dropout"]),
+                    "bn_momentum": float(cfg["model"]["bn_momentum"])}
     spec = RunSpec(task="grasp", model_name=cfg["model"]["name"], model_kwargs=model_kwargs,
                    names=list(GRASP_NAMES), config=cfg, data_fingerprint=fingerprint,
                    extra={"data": str(root.resolve())})

@@ -4,6 +4,7 @@
 model:
   name: grasp_mobilenet_v3_small   # registry name; torchvision mobilenet_v3_small(num_classes=3)
   dropout: 0.2                     # probability; classifier-head dropout (torchvision's default)
+  bn_momentum: 0.1                 # BatchNorm running-stat momentum; torchvision's 0.01 needs ~1000s of steps, small data has 100s
 
 train:
   epochs: 30                 # passes over train/; a few hundred frames converge in well under 30
