@@ -90,7 +90,8 @@ def prepare_data(data: str | Path, cfg: dict) -> SlipSplit:
         sequences = read_slip_csv(data)
         split = split_windows(sequences, window=d["window"], horizon=d["horizon"], rule=d["label_rule"],
                               val_fraction=d["val_fraction"], seed=cfg["train"]["seed"],
-                              oversample_train=d["oversample"], paper_protocol=d["paper_protocol"])
+                              oversample_train=d["oversample"], paper_protocol=d["paper_protocol"],
+                              oversample_target=d["oversample_target"])
     for item in caught:
         print(f"warning: {item.message}", file=sys.stderr, flush=True)
     return split
@@ -150,7 +151,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
     from harvest.engine.metrics import classification_metrics
     from harvest.engine.plots import plot_confusion, plot_results
     from harvest.engine.registry import build_model
-    from harvest.engine.run import new_run_dir, write_args
+    from harvest.engine.run import new_run_dir, read_results, write_args
     from harvest.engine.schedule import build_scheduler
     from harvest.engine.seed import seed_everything
 
@@ -224,6 +225,10 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
         return row
 
     def after_epoch(run: Path) -> None:
+        # matplotlib costs more than an epoch of this small LSTM: draw every 10th and the last epoch
+        done = len(read_results(run))
+        if done % 10 and done != train["epochs"]:
+            return
         plot_results(run)
         if last_eval:
             plot_confusion(last_eval["confusion"], list(CLASS_NAMES), run / "confusion.png",

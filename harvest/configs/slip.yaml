@@ -7,6 +7,7 @@ data:
   label_rule: max         # max | last | majority over the next `horizon` labels; max = most severe (SPEC §5 Decision)
   val_fraction: 0.3       # share of sequences (or, paper protocol, of each class's windows) held out: paper's 7:3
   oversample: true        # random oversampling of minority classes in the training split (paper: 157 slipping vs 1962 slipped)
+  oversample_target: 1.0  # each minority class is copied up to this fraction of the majority count; 1.0 = full balance (paper)
   paper_protocol: false   # true = oversample BEFORE a per-class 7:3 split as the paper did; duplicates leak into validation
 
 train:

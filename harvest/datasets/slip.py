@@ -337,14 +337,18 @@ def split_sequences(sequences: list[SlipSequence], val_fraction: float, rng: np.
     return sorted(train), sorted(val)
 
 
-def oversample(windows: SlipWindows, rng: np.random.Generator) -> tuple[SlipWindows, np.ndarray]:
-    """Random oversampling: copy windows of each minority class until it matches the majority.
+def oversample(windows: SlipWindows, rng: np.random.Generator,
+               target_fraction: float = 1.0) -> tuple[SlipWindows, np.ndarray]:
+    """Random oversampling: copy windows of each minority class until it has
+    ``target_fraction`` × the majority class's count (1.0: full balance, as the paper).
 
     Returns the oversampled windows (originals first) and, per output window, the index of the
-    original it copies. Classes with no window stay absent.
+    original it copies. Classes with no window stay absent; none is ever undersampled.
     """
+    if not 0.0 < target_fraction <= 1.0:
+        raise HarvestError(f"data.oversample_target must be in (0, 1], got {target_fraction}")
     counts = np.bincount(windows.labels, minlength=NUM_CLASSES)
-    target = counts.max() if len(windows) else 0
+    target = int(round(target_fraction * counts.max())) if len(windows) else 0
     source = [np.arange(len(windows))]
     for c in range(NUM_CLASSES):
         if 0 < counts[c] < target:
@@ -368,13 +372,13 @@ def fit_standardisation(windows: SlipWindows) -> tuple[np.ndarray, np.ndarray]:
 
 def split_windows(sequences: list[SlipSequence], window: int = 5, horizon: int = 3, rule: str = "max",
                   val_fraction: float = 0.3, seed: int = 0, oversample_train: bool = True,
-                  paper_protocol: bool = False) -> SlipSplit:
+                  paper_protocol: bool = False, oversample_target: float = 1.0) -> SlipSplit:
     """Windows for training and validation, by sequence (default) or by the paper's protocol.
 
     Default: split the sequences 7:3, cut windows, oversample the training windows only.
     ``paper_protocol``: cut windows from every sequence, oversample all of them, then split each
     class 7:3 at random, as the paper did; copies of one window then land on both sides, which
-    inflates validation scores, so a warning says so.
+    inflates validation scores, so a warning says so. ``oversample_target``: see :func:`oversample`.
     """
     if not 0.0 < val_fraction < 1.0:
         raise HarvestError(f"val_fraction must be between 0 and 1, got {val_fraction}")
@@ -385,7 +389,7 @@ def split_windows(sequences: list[SlipSequence], window: int = 5, horizon: int =
         everything = make_windows(sequences, window, horizon, rule)
         if len(everything) < 2:
             raise HarvestError(f"only {len(everything)} windows of {window}+{horizon} frames; add longer sequences")
-        pool, source = oversample(everything, rng)
+        pool, source = oversample(everything, rng, oversample_target)
         train_idx, val_idx = [], []
         for c in range(NUM_CLASSES):
             members = np.flatnonzero(pool.labels == c)
@@ -413,7 +417,7 @@ def split_windows(sequences: list[SlipSequence], window: int = 5, horizon: int =
     before = everything.take(np.flatnonzero(in_train))
     val = everything.take(np.flatnonzero(~in_train & np.isin(everything.sequence, val_ids)))
     mean, std = fit_standardisation(before)
-    train = oversample(before, rng)[0] if oversample_train else before
+    train = oversample(before, rng, oversample_target)[0] if oversample_train else before
     missing = [CLASS_NAMES[c] for c, n in before.counts().items() if n == 0]
     if missing:
         notes.append(f"no training window of class {', '.join(missing)}; the model cannot learn it")

@@ -213,6 +213,12 @@ def test_sigkill_resume_is_bit_identical(tmp_path):
     assert cut["epoch"] == full["epoch"] == 3
     for key, value in full["state_dict"].items():
         assert torch.equal(value, cut["state_dict"][key]), key
+    from harvest.engine.run import read_results
+
+    def numbers(rows):
+        return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
+
+    assert numbers(read_results(tmp_path / "cut")) == numbers(read_results(tmp_path / "full"))
     # resuming a finished run, or with other settings, is refused with the reason
     again = run_cli("train", "slip", "--data", csv_path, "--out", tmp_path / "cut", "--resume", check=False)
     assert again.returncode == 2 and "already finished" in again.stderr

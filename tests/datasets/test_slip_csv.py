@@ -210,6 +210,15 @@ def test_oversample_balances_with_copies():
     assert source[:len(w)].tolist() == list(range(len(w)))
 
 
+def test_oversample_to_a_fraction_of_the_majority():
+    w = make_windows([sequence("a", [0] * 8 + [1] * 3 + [2] * 29)])  # windows: 1 normal, 3 slipping, 29 slipped
+    before = w.counts()
+    out, _ = oversample(w, np.random.default_rng(0), target_fraction=0.5)
+    assert out.counts() == {0: 14, 1: 14, 2: before[2]}  # round(0.5 * 29)
+    with pytest.raises(HarvestError, match="oversample_target must be in"):
+        oversample(w, np.random.default_rng(0), target_fraction=0.0)
+
+
 def test_split_needs_two_sequences():
     with pytest.raises(HarvestError, match="need at least 2 sequences"):
         split_windows([sequence("a", [0] * 20)])
