@@ -110,17 +110,30 @@ SetOption = typer.Option(None, "--set", help="Override a config key: --set a.b=v
 # runtime: simulate, reproduce compensation / cycle-time / success-rate   (harvest.runtime)
 # ---------------------------------------------------------------------------------------------
 
+GraspWeightsOption = typer.Option(None, "--grasp-weights", help="Grasp model (best.pt or .torchscript): "
+                                  "decide on synthetic deflating frames instead of the configured confusion.")
+SlipWeightsOption = typer.Option(None, "--slip-weights", help="Slip LSTM (best.pt or .torchscript): decide on "
+                                 "synthetic snap-off episodes instead of the configured confusion.")
+SnapWeightsOption = typer.Option(None, "--snap-weights", help="SnapData SRR-Net: extract the slip features from "
+                                 "the rendered frames (default: the episodes' ground-truth features).")
+
+
 @app.command("simulate")
 def simulate_cmd(
     cycles: int = typer.Option(100, "--cycles", help="Cycles to simulate (scenarios drawn by the config's weights)."),
     seed: int = typer.Option(0, "--seed", help="Same seed, same cycles."),
     overrides: Optional[List[str]] = SetOption,
     out: Optional[Path] = typer.Option(None, "--out", help="Write one row per cycle to FILE.csv."),
+    grasp_weights: Optional[Path] = GraspWeightsOption,
+    slip_weights: Optional[Path] = SlipWeightsOption,
+    snap_weights: Optional[Path] = SnapWeightsOption,
 ) -> None:
     """Simulate harvesting cycles through the real controller; print a per-scenario summary."""
+    from harvest.runtime.models import ModelWeights
     from harvest.runtime.reproduce_cycles import simulate_report
 
-    emit(simulate_report(cycles, seed, overrides or [], out), None)
+    weights = ModelWeights(grasp_weights, slip_weights, snap_weights)
+    emit(simulate_report(cycles, seed, overrides or [], out, weights=weights), None)
 
 
 @reproduce_app.command("compensation")
@@ -162,14 +175,19 @@ def reproduce_success_rate_cmd(
     seed: int = typer.Option(0, "--seed", help="Same seed, same table."),
     overrides: Optional[List[str]] = SetOption,
     out: Optional[Path] = OutOption,
+    grasp_weights: Optional[Path] = GraspWeightsOption,
+    slip_weights: Optional[Path] = SlipWeightsOption,
+    snap_weights: Optional[Path] = SnapWeightsOption,
 ) -> None:
-    """Field success of the recovery responses: simulated with the configured confusions, beside the paper."""
+    """Field success of the recovery responses (configured confusions or real models), beside the paper."""
     from harvest.engine.tables import check_out_path
+    from harvest.runtime.models import ModelWeights
     from harvest.runtime.reproduce_cycles import success_rate_table
 
     if out is not None:
         check_out_path(out)
-    emit(success_rate_table(trials, seed, overrides or []), out)
+    weights = ModelWeights(grasp_weights, slip_weights, snap_weights)
+    emit(success_rate_table(trials, seed, overrides or [], weights=weights), out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -202,8 +220,9 @@ def data_check(
 
     report = check_dataset(data, kind)
     typer.echo(report.to_text())
-    if strict and not report.ok:
-        raise typer.Exit(2)
+    if strict and not report.ok:  # the contract's one error line, after the listed problems
+        raise HarvestError(f"{len(report.problems)} problem(s) found (--strict); fix the files listed above",
+                           report.data)
 
 
 @data_app.command("labelme")
@@ -222,6 +241,100 @@ def data_labelme(
 # ---------------------------------------------------------------------------------------------
 # srrnet: train / eval / eval detections / predict / info / reproduce perception   (harvest.srrnet)
 # ---------------------------------------------------------------------------------------------
+
+# -- train / eval / predict srrnet, reproduce perception (srrnet/train.py, val.py, predict.py, reproduce.py) --
+
+
+@train_app.command("srrnet")
+def train_srrnet_cmd(
+    data: Optional[Path] = typer.Option(None, "--data", help="Dataset YAML (path, train, val, names) or a folder "
+                                                             "holding one; optional with --resume."),
+    model: Optional[str] = typer.Option(None, "--model", help="Scale n, s or m (default n)."),
+    variant: Optional[str] = typer.Option(None, "--variant", help="srr (boxes+masks+ripeness), seg or det."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/srrnet.yaml, 100)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels, multiple of 32 (640)."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step, all processes (16)."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of init, augmentation and data order (0)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/srrnet/exp*)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly from weights/last.pt."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Initialise from a local checkpoint (layers "
+                                                                   "that do not fit, e.g. another class head, "
+                                                                   "are re-initialised and listed)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="DataLoader worker processes (default 0)."),
+    overrides: Optional[List[str]] = SetOption,
+) -> None:
+    """Train SRR-Net (detection + segmentation + ripeness); under torchrun, one process per GPU (DDP)."""
+    from harvest.srrnet.train import train_srrnet
+
+    if resume and out is None:
+        raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
+    result = train_srrnet(data, model=model, variant=variant, epochs=epochs, imgsz=imgsz, batch=batch,
+                          device=device, seed=seed, workers=workers, out=out, resume=out if resume else None,
+                          weights=weights, overrides=overrides or [])
+    if result["table"] is not None:
+        emit(result["table"], None)
+        typer.echo(f"best fitness {result['best_fitness']:.4f}; weights in {result['run_dir']}/weights/")
+
+
+@eval_app.command("srrnet")
+def eval_srrnet_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train srrnet' (best.pt)."),
+    data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
+    split: str = typer.Option("val", "--split", help="Split to score: val, train or test."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
+    conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.001, for mAP)."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.val import evaluate_srrnet
+
+    if out is not None:
+        check_out_path(out)
+    emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device), out)
+
+
+@predict_app.command("srrnet")
+def predict_srrnet_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train srrnet'."),
+    source: Path = typer.Option(..., "--source", help="An image, a folder of images, or a video file."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default runs/predict/exp*)."),
+    conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.25)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
+    save_coco: bool = typer.Option(False, "--save-coco", help="Also write predictions.json (COCO results, "
+                                                              "scoreable by 'harvest eval detections')."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+) -> None:
+    """Annotated images/video plus one JSON per image (boxes, polygons, scores, classes, ripeness, ripe)."""
+    from harvest.srrnet.predict import predict_srrnet
+
+    summary = predict_srrnet(weights, source, out=out, conf=conf, imgsz=imgsz, save_coco=save_coco, device=device)
+    typer.echo(summary.to_text())
+
+
+@reproduce_app.command("perception")
+def reproduce_perception_cmd(
+    data: Path = typer.Option(..., "--data", help="FaultData (or SnapData) dataset YAML or folder."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs for each of det, seg and srr."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (multiple of 32)."),
+    model: str = typer.Option("n", "--model", help="Scale n, s or m for all three."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed shared by the three runs."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N."),
+    runs: Optional[Path] = typer.Option(None, "--runs", help="Folder for the three runs (default runs/perception*)."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Train YOLOv11-like det, YOLOv11-seg-like seg and SRR-Net on the same data and budget; paper's table beside."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.reproduce import reproduce_perception
+
+    if out is not None:
+        check_out_path(out)
+    emit(reproduce_perception(data, epochs=epochs, imgsz=imgsz, model=model, batch=batch, seed=seed,
+                              device=device, runs=runs), out)
+
 
 # -- info srrnet (srrnet/info.py) --
 
@@ -325,6 +438,30 @@ def info_slip_cmd(out: Optional[Path] = OutOption) -> None:
     from harvest.classifiers.slip import slip_info
 
     emit(slip_info(), out)
+
+
+# -- extract slip-features (classifiers/extract.py, adapters.py) --
+
+
+@extract_app.command("slip-features")
+def extract_slip_features_cmd(
+    weights: Path = typer.Option(..., "--weights", help="SRR-Net fine-tuned on SnapData (best.pt or .torchscript)."),
+    source: Path = typer.Option(..., "--source", help="Sequences folder: states.csv (as 'data synth snap' "
+                                                      "writes), <seq>_f<frame>.jpg files, or one folder per sequence."),
+    out: Path = typer.Option(..., "--out", help="SlipData CSV to write."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Network input side (default: the training size)."),
+    conf: Optional[float] = typer.Option(None, "--conf", help="Detection score threshold (default 0.25)."),
+    truth: Optional[Path] = typer.Option(None, "--truth", help="Ground-truth SlipData CSV of the same frames "
+                                                               "(default: slip.csv in --source, if any)."),
+    table_out: Optional[Path] = typer.Option(None, "--report", help="Also write the report table (.json/.csv/.md)."),
+) -> None:
+    """Per frame: SRR-Net masks -> the 7 SlipData features; write SlipData, compare with ground truth."""
+    from harvest.classifiers.extract import extract_slip_features
+    from harvest.engine.tables import check_out_path
+
+    if table_out is not None:
+        check_out_path(table_out)
+    emit(extract_slip_features(weights, source, out, imgsz=imgsz, conf=conf, truth=truth), table_out)
 
 
 # -- grasp (classifiers/grasp.py, train_grasp.py, eval_grasp.py) --
@@ -434,7 +571,6 @@ def export_slip_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out:
                     imgsz: Optional[int] = typer.Option(None, "--imgsz", hidden=True)) -> None:
     """Slip LSTM -> logits (3 classes); feature mean/std and window length in the metadata."""
     _export("slip", weights, fmt, out, imgsz)
-
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,7 +14,8 @@ Ripeness (SPEC §6) is read from, in order: a numeric ``description``, a label s
 (``strawberry_0.85``), a ``ripeness`` key in ``flags`` or ``attributes``. A strawberry without any
 is written as a plain polygon row (ripeness unknown, masked out of the loss) and reported. ``hand``
 gets the placeholder 2. ``rectangle`` shapes become 4-point polygons; other shape types and
-unknown labels are reported and left out, never guessed. The split is a seeded permutation of the
+unknown labels are reported and left out, never guessed; a malformed shape (no label, points that
+are not numbers) or a missing ``shapes`` list leaves out the whole file. The split is a seeded permutation of the
 sorted file names, so the same SRC and seed always give the same split.
 """
 
@@ -39,6 +40,8 @@ from harvest.errors import HarvestError
 DEFAULT_NAMES = ("strawberry", "hand")
 PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (SPEC §6)
 _SUFFIX = re.compile(r"^(.*?)[_ ]([-+]?\d*\.?\d+)$")
+# a malformed shape drops its whole file: converting the rest would label that object as background
+_FILE_LEFT_OUT = "file left out (fix the shape in Labelme)"
 _EXT = {"jpeg": ".jpg", "png": ".png", "bmp": ".bmp", "webp": ".webp", "gif": ".gif"}
 
 
@@ -120,7 +123,7 @@ def parse_shapes(doc, where: str, width: int, height: int,
             problems.append(Problem(kind, where, f"shape {k}: {message}", None, skips))
 
         if not isinstance(shape, dict) or not isinstance(shape.get("label"), str):
-            report("labelme_format", "not a shape with a 'label' string; left out")
+            report("labelme_format", f"not a shape with a 'label' string; {_FILE_LEFT_OUT}", True)
             continue
         label = shape["label"]
         cls, suffix = _class_and_suffix(label, names)
@@ -131,11 +134,11 @@ def parse_shapes(doc, where: str, width: int, height: int,
         kind = shape.get("shape_type") or "polygon"
         pts = _points(shape.get("points"))
         if pts is None:
-            report("labelme_format", "'points' must be a list of [x, y] numbers; left out")
+            report("labelme_format", f"'points' must be a list of [x, y] numbers; {_FILE_LEFT_OUT}", True)
             continue
         if kind == "rectangle":
             if len(pts) != 2:
-                report("labelme_format", f"a rectangle needs 2 points, has {len(pts)}; left out")
+                report("labelme_format", f"a rectangle needs 2 points, has {len(pts)}; {_FILE_LEFT_OUT}", True)
                 continue
             (x0, y0), (x1, y1) = pts
             pts = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float64)
@@ -245,6 +248,8 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[_Item | None, li
                                                       f"the image ({info.width}x{info.height}); re-save it in "
                                                       "Labelme; file left out")]
     shapes, shape_problems = parse_shapes(doc, where, info.width, info.height, names)
+    if any(p.skips_image for p in shape_problems):  # no shapes list, or a malformed shape
+        return None, shape_problems
     ext = ext if ext in (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff") else \
         _EXT.get(info.format, ".png")
     name = "_".join(path.relative_to(src).with_suffix("").parts)

@@ -1,0 +1,571 @@
+# The hostile-input corpus (issue 7): inputs a user, a colleague's lab or an attacker could hand the
+# toolkit, each with the outcome it must get. tests/test_hostile.py runs every case through the CLI.
+#
+#   id        the case; its committed files (if any) are in cases/<id>/
+#   input     which reader is attacked
+#   make      fixtures from generate.py, made at test time in the copy of cases/<id>/ (binaries)
+#   argv      the command line; {case} = the copied case folder, {tmp} = an empty scratch folder
+#   exit      expected exit status (default 2)
+#   error     substrings the single 'error:' line on stderr must contain (the file and the problem)
+#   output    substrings stdout/stderr must contain elsewhere (data check lists problems as file:line: ...)
+#   allow_new label_cache: the label cache may appear beside the copied dataset (nothing else may)
+#   subprocess  also run it as a real process (proves no traceback reaches stderr)
+#   skip_if   cuda: only meaningful on a machine without CUDA
+#
+# Beyond each case's own expectations every case must write nothing outside its copy (and there only
+# the label cache), never create a PWNED file, and never print a traceback.
+
+cases:
+  # -- label rows (FaultData / SnapData .txt): `data check --strict` reports file:line and fails --
+  - id: label-non-numeric
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: value 4 'abc' is not a number"]
+    error: ["{case}/data.yaml", "1 problem"]
+    subprocess: true
+  - id: label-nan
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: value 2 is nan; every value must be a finite number"]
+    error: ["{case}/data.yaml", "1 problem"]
+  - id: label-inf-coordinate
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: value 4 is inf"]
+    error: ["1 problem"]
+  - id: label-overflow-1e999
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: value 4 is 1e999; every value must be a finite number"]
+    error: ["1 problem"]
+  - id: label-box-row
+    input: label row (4 values after the class, a detection box)
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: 4 values after the class id: a detection box"]
+    error: ["1 problem"]
+  - id: label-two-point-polygon
+    input: label row (ripeness + 2 vertices)
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: 5 values after the class id"]
+    error: ["1 problem"]
+  - id: label-only-class
+    input: label row (a class id and nothing else)
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:2: 0 values after the class id: a row needs a polygon of at least 3 vertices"]
+    error: ["1 problem"]
+  - id: label-class-too-large
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: class id 7 is not one of names (0: strawberry, 1: hand)"]
+    error: ["1 problem"]
+  - id: label-negative-class
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: class id -1 is not one of names"]
+    error: ["1 problem"]
+  - id: label-fractional-class
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: class id 0.5 is not one of names"]
+    error: ["1 problem"]
+  - id: label-negative-coords
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: coordinate -0.4 is outside [0, 1]"]
+    error: ["1 problem"]
+  - id: label-coords-in-pixels
+    input: label row (pixels instead of normalised)
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/val/b.txt:1: coordinate 44 is outside [0, 1]", "normalised by the image width and height"]
+    error: ["1 problem"]
+  - id: label-ripeness-out-of-range
+    input: label row
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt:1: ripeness 5 of class 'strawberry' is outside [0, 1.1]"]
+    error: ["1 problem"]
+  - id: label-not-utf8
+    input: label file with binary content
+    make: [{fixture: text_file, path: labels/train/a.txt, text: "\u00ff\u00fe\u0000\u0001", encoding: latin-1}, yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt"]
+    error: ["1 problem"]
+
+  # -- images: refused before decoding where the header says enough ---------------------------------
+  - id: image-zero-bytes
+    input: image
+    make: [yolo_base, {fixture: zero_bytes, path: images/train/c.jpg}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.jpg: image file is empty (0 bytes)"]
+    error: ["1 problem"]
+  - id: image-truncated-jpeg
+    input: image
+    make: [yolo_base, {fixture: truncated, path: images/train/c.jpg}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.jpg: jpeg file is truncated"]
+    error: ["1 problem"]
+  - id: image-truncated-png
+    input: image
+    make: [yolo_base, {fixture: truncated, path: images/val/c.png}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/val/c.png: png file is truncated"]
+    error: ["1 problem"]
+  - id: image-text-named-jpg
+    input: image (a text file with an image name)
+    make: [yolo_base, {fixture: text_file, path: images/train/c.jpg}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.jpg: OpenCV cannot decode this file"]
+    error: ["1 problem"]
+  - id: image-png-decompression-bomb
+    input: image (header claims 100000 x 100000)
+    make: [yolo_base, {fixture: png_bomb, path: images/train/c.png}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.png: header claims 100000x100000 pixels", "decompression bomb"]
+    error: ["1 problem"]
+  - id: image-jpeg-decompression-bomb
+    input: image (SOF claims 65535 x 65535)
+    make: [yolo_base, {fixture: jpeg_bomb, path: images/val/c.jpg}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/val/c.jpg: header claims 65535x65535 pixels"]
+    error: ["1 problem"]
+  - id: grasp-truncated-image
+    input: GraspData image
+    make: [grasp_base, {fixture: truncated, path: train/0_ripe/bad.jpg}]
+    argv: [data, check, "{case}", --kind, grasp, --strict]
+    output: ["train/0_ripe/bad.jpg: jpeg file is truncated"]
+    error: ["{case}", "1 problem"]
+  - id: grasp-decompression-bomb
+    input: GraspData image
+    make: [grasp_base, {fixture: png_bomb, path: val/1_empty/bomb.png}]
+    argv: [data, check, "{case}", --kind, grasp, --strict]
+    output: ["val/1_empty/bomb.png: header claims 100000x100000 pixels"]
+    error: ["1 problem"]
+  - id: train-srrnet-only-broken-images
+    input: image, through training (every image unusable)
+    make: [{fixture: truncated, path: images/train/a.png}, {fixture: zero_bytes, path: images/val/b.png}, yolo_base]
+    argv: [train, srrnet, --data, "{case}", --epochs, "1", --imgsz, "32", --batch, "1", --out, "{tmp}/run"]
+    error: ["train", "no usable image"]
+    allow_new: label_cache
+
+  # -- dataset YAMLs: safe_load only, nothing downloaded or run ---------------------------------------
+  - id: yaml-not-a-mapping
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}/data.yaml"]
+    error: ["{case}/data.yaml", "must be a mapping"]
+  - id: yaml-missing-names
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "missing 'names'"]
+  - id: yaml-missing-val
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "missing 'val'"]
+  - id: yaml-names-a-number
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "names must be a non-empty list"]
+  - id: yaml-names-with-gap
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "without gaps"]
+  - id: yaml-nc-disagrees
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "nc: 3 disagrees with the 2 names"]
+  - id: yaml-syntax-error
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml:", "not valid YAML"]
+  - id: yaml-path-nowhere
+    input: dataset YAML
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "does not exist"]
+  - id: yaml-download-shell-command
+    input: dataset YAML with an ultralytics-style download script and no images
+    argv: [train, srrnet, --data, "{case}", --epochs, "1", --imgsz, "32", --batch, "1", --out, "{tmp}/run"]
+    error: ["{case}/data.yaml", "does not exist"]
+    subprocess: true
+  - id: yaml-python-object-tag
+    input: dataset YAML with !!python/object/apply:os.system
+    make: [yolo_base]
+    argv: [train, srrnet, --data, "{case}", --epochs, "1", --imgsz, "32", --out, "{tmp}/run"]
+    error: ["{case}/data.yaml:", "not valid YAML"]
+  - id: yaml-alias-bomb
+    input: dataset YAML (nested aliases, "billion laughs")
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "names must be a non-empty list"]
+  - id: yaml-train-list-of-numbers
+    input: dataset YAML
+    make: [yolo_base]
+    argv: [data, check, "{case}"]
+    error: ["{case}/data.yaml", "'train' must be a folder"]
+  - id: yaml-folder-without-yaml
+    input: dataset folder
+    argv: [train, srrnet, --data, "{case}", --epochs, "1", --imgsz, "32", --out, "{tmp}/run"]
+    error: ["{case}", "folder holds no dataset YAML"]
+  - id: data-check-nothing-there
+    input: dataset path
+    argv: [data, check, "{tmp}/nowhere"]
+    error: ["{tmp}/nowhere", "not found"]
+
+  # -- Labelme JSON: `data labelme` converts what it can; with nothing convertible it fails -----------
+  - id: labelme-not-json
+    input: Labelme JSON
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "not readable JSON"]
+  - id: labelme-top-level-list
+    input: Labelme JSON
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "top level is not an object"]
+  - id: labelme-missing-shapes
+    input: Labelme JSON
+    make: [labelme_image]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "no 'shapes' list"]
+  - id: labelme-points-not-numbers
+    input: Labelme JSON
+    make: [labelme_image]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "'points' must be a list of [x, y] numbers"]
+  - id: labelme-points-huge
+    input: Labelme JSON (a coordinate of 1e999)
+    make: [labelme_image]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "'points' must be a list of [x, y] numbers"]
+  - id: labelme-bad-base64
+    input: Labelme JSON (embedded imageData)
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "imageData"]
+  - id: labelme-image-missing
+    input: Labelme JSON
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "image 'gone.png' not found and no imageData embedded"]
+  - id: labelme-image-is-text
+    input: Labelme JSON (its image is a text file)
+    make: [{fixture: text_file, path: a.png}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "OpenCV cannot decode"]
+  - id: labelme-size-mismatch
+    input: Labelme JSON
+    make: [labelme_image]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "640x480 disagree with the image (64x64)"]
+  - id: labelme-val-fraction-too-large
+    input: CLI option
+    argv: [data, labelme, "{case}", --out, "{tmp}/out", --val-fraction, "1.5"]
+    make: [labelme_image]
+    error: ["--val-fraction must be in [0, 1)"]
+
+  # -- SlipData CSV: the first blocking problem, as file:line ----------------------------------------
+  - id: slip-missing-column
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:1:", "missing column(s) 'label'"]
+  - id: slip-non-numeric-cell
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:3:", "column 'gripper_area' value 'abc' is not a number"]
+  - id: slip-frames-out-of-order
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:5:", "frame 2 of sequence 's' comes after frame 3 (line 4)", "sort the rows"]
+  - id: slip-duplicate-frame
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:7:", "frame 4 of sequence 's' appears again"]
+  - id: slip-label-7
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:5:", "label '7' is not one of 0 (normal), 1 (slipping), 2 (slipped)"]
+  - id: slip-nan-feature
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:4:", "column 'strawberry_area' is nan"]
+  - id: slip-empty-file
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv", "the file is empty"]
+  - id: slip-header-only
+    input: SlipData CSV
+    argv: [eval, slip, --weights, "{case}/w.pt", --data, "{case}/slip.csv"]
+    make: [{fixture: checkpoint, path: w.pt, task: slip, model: slip_lstm, num_classes: null}]
+    error: ["{case}/w.pt", "feature standardisation"]
+  - id: slip-wrong-cell-count
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:4:", "row has 5 cells but the header has 10"]
+  - id: slip-fractional-frame
+    input: SlipData CSV
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:4:", "frame '2.5' is not an integer"]
+  - id: slip-not-utf8
+    input: SlipData CSV with binary content
+    make: [{fixture: text_file, path: slip.csv, text: "\u00ff\u00fe\u0000sequence", encoding: latin-1}]
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv"]
+
+  # -- compensation trials CSV (reproduce compensation --trials) --------------------------------------
+  - id: trials-missing-column
+    input: trials CSV
+    argv: [reproduce, compensation, --trials, "{case}/trials.csv"]
+    error: ["{case}/trials.csv:1:", "missing column(s) ze"]
+    subprocess: true
+  - id: trials-non-numeric
+    input: trials CSV
+    argv: [reproduce, compensation, --trials, "{case}/trials.csv"]
+    error: ["{case}/trials.csv:3:", "column 'xs': '70O' is not a number"]
+  - id: trials-infinite
+    input: trials CSV
+    argv: [reproduce, compensation, --trials, "{case}/trials.csv"]
+    error: ["{case}/trials.csv:2:", "column 'ye': 'inf' is not a finite number"]
+  - id: trials-unknown-column
+    input: trials CSV
+    argv: [reproduce, compensation, --trials, "{case}/trials.csv"]
+    error: ["{case}/trials.csv:1:", "unknown column(s) dz"]
+  - id: trials-not-found
+    input: trials CSV
+    argv: [reproduce, compensation, --trials, "{tmp}/none.csv"]
+    error: ["{tmp}/none.csv", "trials file not found"]
+
+  # -- COCO results files (eval detections PRED.json) ----------------------------------------------
+  - id: coco-not-json
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json:2:", "not valid JSON"]
+  - id: coco-not-a-list
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "must be a JSON list"]
+  - id: coco-missing-bbox
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "entry 0: missing 'bbox'"]
+  - id: coco-nan-score
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "entry 0: 'score' must be a confidence in [0, 1], got nan"]
+  - id: coco-negative-size
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "width and height must be >= 0"]
+  - id: coco-unknown-image
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "image_id 'zzz' is not an image of split 'val'"]
+    allow_new: label_cache
+  - id: coco-category-out-of-range
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "category_id"]
+    allow_new: label_cache
+  - id: coco-bad-rle
+    input: COCO results JSON
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "entry 0: 'segmentation' is not a valid RLE"]
+
+  # -- config overrides (--set) -------------------------------------------------------------------
+  - id: set-unknown-key
+    input: config override
+    argv: [simulate, --cycles, "2", --set, "compensation.tolerence_mm=5"]
+    error: ["--set", "unknown config key 'compensation.tolerence_mm'", "compensation.tolerance_mm"]
+  - id: set-wrong-type
+    input: config override
+    argv: [simulate, --cycles, "2", --set, "compensation.tolerance_mm=ten"]
+    error: ["--set", "compensation.tolerance_mm expects a number, got 'ten'"]
+  - id: set-malformed
+    input: config override
+    argv: [reproduce, cycle-time, --cycles, "2", --set, "tolerance_mm"]
+    error: ["--set", "override 'tolerance_mm' must look like key=value"]
+  - id: set-train-epochs-not-integer
+    input: config override of a training config
+    make: [yolo_base]
+    argv: [train, srrnet, --data, "{case}", --set, "train.epochs=ten", --out, "{tmp}/run"]
+    error: ["--set", "train.epochs expects an integer, got 'ten'"]
+  - id: set-list-for-bool
+    input: config override of a training config
+    argv: [train, slip, --data, "{tmp}/none.csv", --set, "train.deterministic=[1, 2]", --out, "{tmp}/run"]
+    error: ["--set", "train.deterministic expects true or false"]
+
+  # -- checkpoints: one weights_only loader, clear refusals -----------------------------------------
+  - id: ckpt-text-file
+    input: checkpoint
+    make: [grasp_base]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "not a PyTorch checkpoint"]
+  - id: ckpt-zero-bytes
+    input: checkpoint
+    make: [grasp_base, {fixture: zero_bytes, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "empty file (0 bytes)"]
+  - id: ckpt-truncated
+    input: checkpoint (half of a torch.save file)
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, cut: 0.5}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "truncated or corrupt checkpoint"]
+  - id: ckpt-pickle-runs-command
+    input: checkpoint whose unpickling would run `touch PWNED` (torch.save zip)
+    make: [grasp_base, {fixture: malicious_pickle, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "refused: this file needs unsafe unpickling"]
+    subprocess: true
+  - id: ckpt-raw-pickle-runs-command
+    input: checkpoint whose unpickling would run `touch PWNED` (bare pickle)
+    make: [{fixture: malicious_pickle, path: w.pt, container: raw}]
+    argv: [export, slip, --weights, "{case}/w.pt", --out, "{tmp}/slip.torchscript"]
+    error: ["{case}/w.pt", "refused"]
+  - id: ckpt-init-weights-runs-command
+    input: --weights for initialisation whose unpickling would run `touch PWNED`
+    make: [yolo_base, {fixture: malicious_pickle, path: init.pt}]
+    argv: [train, srrnet, --data, "{case}", --weights, "{case}/init.pt", --epochs, "1", --imgsz, "32",
+           --out, "{tmp}/run"]
+    error: ["{case}/init.pt", "refused: this file needs unsafe unpickling"]
+    allow_new: label_cache
+  - id: ckpt-for-another-model
+    input: checkpoint (a slip checkpoint given to the grasp evaluator)
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, task: slip, model: slip_lstm, num_classes: null}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "checkpoint is for task 'slip', expected 'grasp'"]
+  - id: ckpt-wrong-class-count
+    input: checkpoint (5 classes where GraspData has 3)
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, num_classes: 5}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "num_classes '5', expected '3'"]
+  - id: ckpt-plain-state-dict
+    input: checkpoint (a bare state dict)
+    make: [grasp_base, {fixture: state_dict, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "not a harvest checkpoint"]
+  - id: ckpt-newer-format
+    input: checkpoint
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, format_version: 99}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "format version 99 is newer"]
+  - id: ckpt-weights-do-not-fit
+    input: checkpoint (edited weights)
+    make: [grasp_base, {fixture: checkpoint, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "checkpoint weights do not fit model 'grasp_mobilenet_v3_small'"]
+  - id: ckpt-missing
+    input: checkpoint
+    make: [grasp_base]
+    argv: [eval, grasp, --weights, "{case}/best.pt", --data, "{case}"]
+    error: ["{case}/best.pt", "checkpoint not found"]
+  - id: ckpt-resume-without-last
+    input: run folder
+    argv: [train, slip, --data, "{tmp}/none.csv", --resume, --out, "{tmp}"]
+    error: ["{tmp}", "no weights/last.pt"]
+  - id: exported-torchscript-as-checkpoint
+    input: exported TorchScript file given where a checkpoint is expected
+    make: [{fixture: torchscript, path: grasp.torchscript}]
+    argv: [export, grasp, --weights, "{case}/grasp.torchscript", --out, "{tmp}/again.torchscript"]
+    error: ["{case}/grasp.torchscript"]
+  - id: export-unknown-format
+    input: CLI option
+    make: [{fixture: checkpoint, path: w.pt}]
+    argv: [export, grasp, --weights, "{case}/w.pt", --format, tflite, --out, "{tmp}/m.tflite"]
+    error: ["unknown --format 'tflite'"]
+
+  # -- command-line options -----------------------------------------------------------------------
+  - id: option-negative-epochs
+    input: CLI option
+    argv: [train, slip, --data, "{tmp}/none.csv", --epochs, "-1", --out, "{tmp}/run"]
+    error: ["--epochs must be at least 1, got -1"]
+  - id: option-zero-epochs-srrnet
+    input: CLI option
+    make: [yolo_base]
+    argv: [train, srrnet, --data, "{case}", --epochs, "0", --out, "{tmp}/run"]
+    error: ["--epochs", "train.epochs must be at least 1, got 0"]
+  - id: option-zero-imgsz-srrnet
+    input: CLI option
+    make: [yolo_base]
+    argv: [train, srrnet, --data, "{case}", --imgsz, "0", --out, "{tmp}/run"]
+    error: ["--imgsz must be a multiple of 32"]
+  - id: option-zero-imgsz-grasp
+    input: CLI option
+    make: [grasp_base]
+    argv: [train, grasp, --data, "{case}", --imgsz, "0", --out, "{tmp}/run"]
+    error: ["train.imgsz must be at least 1, got 0"]
+  - id: option-zero-batch-grasp
+    input: CLI option
+    make: [grasp_base]
+    argv: [train, grasp, --data, "{case}", --batch, "0", --out, "{tmp}/run"]
+    error: ["train.batch must be at least 1, got 0"]
+  - id: option-cuda-on-cpu-machine
+    input: CLI option
+    make: [grasp_base]
+    argv: [train, grasp, --data, "{case}", --device, cuda, --epochs, "1", --imgsz, "32", --out, "{tmp}/run"]
+    error: ["device 'cuda' requested but CUDA is not available on this machine; use --device cpu"]
+    skip_if: cuda
+    subprocess: true
+  - id: option-unknown-device
+    input: CLI option
+    make: [grasp_base, {fixture: checkpoint, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}", --device, tpu]
+    error: ["unknown device 'tpu'; use cpu, cuda or cuda:N"]
+  - id: option-unknown-model-scale
+    input: CLI option
+    make: [yolo_base]
+    argv: [train, srrnet, --data, "{case}", --model, xl, --out, "{tmp}/run"]
+    error: ["--model", "unknown model scale 'xl'"]
+  - id: option-variant-bogus
+    input: CLI option
+    make: [yolo_base]
+    argv: [train, srrnet, --data, "{case}", --variant, bogus, --out, "{tmp}/run"]
+    error: ["--variant", "unknown variant 'bogus'"]
+  - id: option-info-unknown-scale
+    input: CLI option
+    argv: [info, srrnet, --model, xl]
+    error: ["xl"]
+  - id: option-info-zero-imgsz
+    input: CLI option
+    argv: [info, srrnet, --imgsz, "0"]
+    error: ["--imgsz must be a positive multiple of 32"]
+  - id: option-negative-cycles
+    input: CLI option
+    argv: [simulate, --cycles, "-5"]
+    error: ["--cycles must be at least 1, got -5"]
+  - id: option-epochs-not-a-number
+    input: CLI option
+    argv: [train, slip, --data, "{tmp}/none.csv", --epochs, many]
+    error: ["Invalid value for '--epochs'", "train slip --help"]
+  - id: option-unknown-check-kind
+    input: CLI option
+    make: [yolo_base]
+    argv: [data, check, "{case}", --kind, lidar]
+    error: ["unknown dataset kind 'lidar'"]
+  - id: option-synth-zero-size
+    input: CLI option
+    argv: [data, synth, fault, --out, "{tmp}/synth", --train, "1", --val, "1", --size, "0"]
+    error: ["size"]
+  - id: option-table-out-unknown-extension
+    input: CLI option
+    argv: [reproduce, compensation, --out, "{tmp}/table.txt"]
+    error: ["{tmp}/table.txt"]

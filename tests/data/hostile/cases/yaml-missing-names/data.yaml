@@ -1,0 +1,3 @@
+path: .
+train: images/train
+val: images/val

@@ -1,0 +1,2 @@
+- images/train
+- images/val

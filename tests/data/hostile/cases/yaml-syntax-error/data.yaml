@@ -1,0 +1,4 @@
+path: .
+train: images/train
+names: [strawberry, hand
+val: images/val

@@ -1,0 +1,4 @@
+path: .
+train: [1, 2]
+val: images/val
+names: [strawberry, hand]
