@@ -74,7 +74,8 @@ class SRRLoss:
 
     Call: ``loss(outputs, targets, image_size=None)`` with the model's output dict, the targets dict and
     the network input size (H, W) in pixels (default: ``targets["images"].shape[-2:]``)
-    → ``{"loss": total, "box", "cls", "dfl"[, "mask"][, "ripeness"]}`` (scalars; ``loss`` carries the gradient, the parts are detached).
+    → ``{"loss": total, "box", "cls", "dfl"[, "mask"][, "ripeness"]}`` (scalars; ``loss`` carries the
+    gradient, the parts are detached).
     """
 
     def __init__(self, num_classes: int, variant: str = "srr", gains: dict | None = None, reg_max: int = 16,
