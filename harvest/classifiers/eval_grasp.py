@@ -63,7 +63,7 @@ def evaluate_grasp(weights: str | Path, data: str | Path, split: str = "val", ba
     Returns:
         The result :class:`~harvest.engine.tables.Table`; ``data`` payload keys "measured"/"paper".
     """
-    from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
+    from harvest.engine.checkpoint import build_from_checkpoint, checkpoint_entry, load_checkpoint
     from harvest.engine.device import select_device
     from harvest.engine.plots import plot_confusion
 
@@ -76,7 +76,7 @@ def evaluate_grasp(weights: str | Path, data: str | Path, split: str = "val", ba
     else:
         root, name = data, split
     found = load_split(root, name)
-    imgsz = int(ckpt["config"]["train"]["imgsz"])
+    imgsz = int(checkpoint_entry(ckpt, weights, "config.train.imgsz"))
     loader = DataLoader(GraspDataset(found, imgsz, augment_cfg=None, cache=False), batch_size=batch)
     measured = score_loader(model, loader, dev)
     if confusion_png is not None:

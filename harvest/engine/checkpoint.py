@@ -173,6 +173,21 @@ def load_checkpoint(path: str | Path, expect: dict | None = None) -> dict:
     return obj
 
 
+def checkpoint_entry(ckpt: dict, path: str | Path, dotted: str) -> Any:
+    """``ckpt["a"]["b"]`` for ``dotted`` "a.b"; a checkpoint without it is refused naming the key.
+
+    For entries a command needs beyond what :func:`load_checkpoint` guarantees (``config.train.imgsz``,
+    ``extra.mean``): a hand-edited or foreign file then gets an error, not a KeyError.
+    """
+    node: Any = ckpt
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise HarvestError(f"checkpoint lacks '{dotted}'; it is incomplete or was edited — use a "
+                               "weights/best.pt or last.pt written by 'harvest train'", path)
+        node = node[part]
+    return node
+
+
 def load_state_dict_file(path: str | Path) -> dict[str, torch.Tensor]:
     """Weights for initialisation (``--weights``): a plain state dict or a harvest checkpoint's weights.
 

@@ -569,3 +569,59 @@ cases:
     input: CLI option
     argv: [reproduce, compensation, --out, "{tmp}/table.txt"]
     error: ["{tmp}/table.txt"]
+
+  # -- exported files (TorchScript) given to the simulator's real-model path ----------------------
+  - id: exported-for-another-task
+    input: exported TorchScript (a slip model given as the grasp model)
+    make: [{fixture: torchscript, path: slip.torchscript, meta: '{"task": "slip", "names": ["normal", "slipping", "slipped"]}'}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/slip.torchscript"]
+    error: ["{case}/slip.torchscript", "exported model is for task 'slip', expected 'grasp'"]
+  - id: exported-without-metadata
+    input: exported TorchScript without meta.json
+    make: [{fixture: torchscript, path: grasp.torchscript}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
+  - id: exported-metadata-not-json
+    input: exported TorchScript with a broken meta.json
+    make: [{fixture: torchscript, path: grasp.torchscript, meta: "{task: grasp"}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
+  - id: exported-metadata-a-list
+    input: exported TorchScript whose meta.json is not an object
+    make: [{fixture: torchscript, path: grasp.torchscript, meta: "[1, 2]"}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
+  - id: exported-metadata-without-input
+    input: exported TorchScript whose meta.json lacks the input shape
+    make: [{fixture: torchscript, path: grasp.torchscript, meta: '{"task": "grasp", "names": ["ripe", "empty", "unripe"]}'}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
+  - id: exported-truncated
+    input: exported TorchScript cut in half
+    make: [{fixture: torchscript, path: grasp.torchscript, meta: '{"task": "grasp"}', cut: 0.5}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "truncated or corrupt"]
+  - id: exported-model-missing
+    input: model file path
+    argv: [simulate, --cycles, "2", --slip-weights, "{tmp}/slip.torchscript"]
+    error: ["{tmp}/slip.torchscript", "slip model not found"]
+  - id: simulate-pickle-runs-command
+    input: --grasp-weights whose unpickling would run `touch PWNED`
+    make: [{fixture: malicious_pickle, path: best.pt}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/best.pt"]
+    error: ["{case}/best.pt", "refused: this file needs unsafe unpickling"]
+  - id: ckpt-without-config
+    input: checkpoint (real weights, the run's config removed)
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, weights: model, drop: [config]}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "checkpoint lacks 'config.train.imgsz'"]
+  - id: simulate-ckpt-without-config
+    input: --grasp-weights checkpoint (real weights, the run's config removed)
+    make: [{fixture: checkpoint, path: w.pt, weights: model, drop: [config]}]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/w.pt"]
+    error: ["{case}/w.pt", "checkpoint lacks 'config.train.imgsz'"]
+  - id: simulate-slip-ckpt-without-standardisation
+    input: --slip-weights checkpoint without the feature mean/std
+    make: [{fixture: checkpoint, path: w.pt, task: slip, model: slip_lstm, num_classes: null, weights: model}]
+    argv: [simulate, --cycles, "2", --slip-weights, "{case}/w.pt"]
+    error: ["{case}/w.pt", "checkpoint lacks 'extra.mean'"]

@@ -138,18 +138,26 @@ def malicious_pickle(case_dir: Path, tmp: Path, path: str, container: str = "tor
 
 def checkpoint(case_dir: Path, tmp: Path, path: str, task: str = "grasp", model: str = "grasp_mobilenet_v3_small",
                num_classes: int | None = 3, format: str = "harvest-checkpoint", format_version: int = 1,
-               weights: str = "tiny", cut: float | None = None) -> None:
-    """A harvest-format checkpoint dict with the given facts (weights: a made-up tensor or none).
+               weights: str = "tiny", cut: float | None = None, drop: tuple = ()) -> None:
+    """A harvest-format checkpoint dict with the given facts.
 
-    ``cut``: keep only this share of the file's bytes (a truncated write).
+    ``weights``: "tiny" (one made-up tensor), "model" (the registry model's real weights) or "none".
+    ``cut``: keep only this share of the file's bytes (a truncated write). ``drop``: keys to leave out.
     """
     import torch
 
     kwargs = {} if num_classes is None else {"num_classes": num_classes}
+    if weights == "model":
+        from harvest.engine.registry import build_model
+
+        tensors = build_model(model, **kwargs).state_dict()
+    else:
+        tensors = {"features.0.weight": torch.zeros(2, 2)} if weights == "tiny" else {}
     obj = {"format": format, "format_version": format_version, "task": task, "model": model,
-           "model_kwargs": kwargs, "names": ["ripe", "empty", "unripe"],
-           "state_dict": {"features.0.weight": torch.zeros(2, 2)} if weights == "tiny" else {},
+           "model_kwargs": kwargs, "names": ["ripe", "empty", "unripe"], "state_dict": tensors,
            "ema": None, "config": {"train": {"imgsz": 32}}, "extra": {}}
+    for key in drop:
+        obj.pop(key)
     target = case_dir / path
     target.parent.mkdir(parents=True, exist_ok=True)
     torch.save(obj, target)
@@ -167,13 +175,20 @@ def state_dict(case_dir: Path, tmp: Path, path: str) -> None:
     torch.save({"weight": torch.zeros(3, 3)}, target)
 
 
-def torchscript(case_dir: Path, tmp: Path, path: str) -> None:
-    """An exported TorchScript file (what 'harvest export' writes), given where a checkpoint is expected."""
+def torchscript(case_dir: Path, tmp: Path, path: str, meta: str | None = None, cut: float | None = None) -> None:
+    """A TorchScript file like 'harvest export' writes: a scripted module with ``meta`` as its meta.json.
+
+    ``meta``: the metadata text (None: no meta.json at all). ``cut``: keep only this share of the bytes.
+    """
     import torch
 
     target = case_dir / path
     target.parent.mkdir(parents=True, exist_ok=True)
-    torch.jit.script(torch.nn.Linear(2, 3)).save(str(target))
+    extra = {} if meta is None else {"meta.json": meta}
+    torch.jit.script(torch.nn.Linear(2, 3)).save(str(target), _extra_files=extra)
+    if cut is not None:
+        data = target.read_bytes()
+        target.write_bytes(data[: int(len(data) * cut)])
 
 
 FIXTURES = {
