@@ -1,0 +1,317 @@
+"""Training SRR-Net through the shared engine (``harvest train srrnet``).
+
+    train_srrnet(DATA, model="n", variant="srr", epochs=25, imgsz=256, batch=16, seed=0, out=RUN)
+
+What one run does: the train split through the augmentation pipeline (mosaic closed in the last
+``train.close_mosaic`` epochs), batches with any number of instances per image, the
+:class:`~harvest.srrnet.loss.SRRLoss` of the variant, SGD or AdamW (no weight decay on BatchNorm
+weights and biases) with a linear warm-up and a decaying LR, EMA weights, AMP on CUDA, gradient
+clipping, and after every epoch a validation of the EMA weights (:func:`harvest.srrnet.val.validate`,
+conf 0.001), a ``results.csv`` row, ``weights/last.pt`` (atomic) and ``best.pt`` on the best
+fitness (see ``val.py``), and ``results.png``. ``harvest.engine.loop.fit`` runs the epochs and
+makes ``resume`` exact. Under ``torchrun`` the same call trains with DDP (``ddp.py``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+import torch
+from torch import nn
+from torch.utils.data import DataLoader
+
+from harvest.errors import HarvestError
+
+# command-line options and the config keys they set
+OPTION_KEYS = {"model": "model.scale", "variant": "model.variant", "epochs": "train.epochs",
+               "imgsz": "train.imgsz", "batch": "train.batch", "device": "train.device", "seed": "train.seed",
+               "workers": "train.workers"}
+AUTO_SGD_FROM_STEPS = 10000  # optimizer "auto": below this many steps AdamW converges faster (as YOLO decides)
+
+
+def options_to_overrides(options: dict) -> list[str]:
+    """``{"epochs": 3, "batch": None}`` → ``["train.epochs=3"]`` (None = not given on the command line)."""
+    return [f"{OPTION_KEYS[name]}={value}" for name, value in options.items() if value is not None]
+
+
+def validate_config(cfg: dict) -> None:
+    """Refuse impossible settings before any data is read."""
+    from harvest.srrnet.model import SCALES, VARIANTS
+    from harvest.srrnet.val import check_imgsz
+
+    t, m = cfg["train"], cfg["model"]
+    if m["scale"] not in SCALES:
+        raise HarvestError(f"unknown model scale '{m['scale']}'; use one of {', '.join(SCALES)}", "--model")
+    if m["variant"] not in VARIANTS:
+        raise HarvestError(f"unknown variant '{m['variant']}'; use one of {', '.join(VARIANTS)}", "--variant")
+    for key in ("epochs", "batch"):
+        if t[key] < 1:
+            raise HarvestError(f"train.{key} must be at least 1, got {t[key]}", f"--{key}")
+    check_imgsz(int(t["imgsz"]))
+    if t["workers"] < 0:
+        raise HarvestError(f"train.workers must be >= 0, got {t['workers']}", "--workers")
+    if t["optimizer"] not in ("auto", "sgd", "adamw"):
+        raise HarvestError(f"unknown train.optimizer '{t['optimizer']}'; use auto, sgd or adamw", "--set")
+    if not t["lr"] > 0:
+        raise HarvestError(f"train.lr must be positive, got {t['lr']}", "--set")
+    if t["close_mosaic"] < 0:
+        raise HarvestError(f"train.close_mosaic must be >= 0, got {t['close_mosaic']}", "--set")
+    if cfg["val"]["every"] < 1:
+        raise HarvestError(f"val.every must be at least 1, got {cfg['val']['every']}", "--set")
+
+
+def build_optimizer(model: nn.Module, cfg: dict, num_classes: int, total_steps: int) -> torch.optim.Optimizer:
+    """SGD (Nesterov) or AdamW with two groups: conv/linear weights decay, BatchNorm weights and biases do not.
+
+    ``auto`` picks AdamW at lr ``0.002·5/(4+nc)`` (beta1 0.9) for runs under 10000 steps and SGD at
+    0.01 otherwise — YOLO's rule: adaptive steps learn faster in short runs, SGD generalises in long ones.
+    """
+    t = cfg["train"]
+    decay, no_decay = [], []
+    for module in model.modules():
+        for name, p in module.named_parameters(recurse=False):
+            if not p.requires_grad:
+                continue
+            is_norm = isinstance(module, nn.modules.batchnorm._BatchNorm)
+            (no_decay if is_norm or name == "bias" or p.ndim <= 1 else decay).append(p)
+    kind, lr, momentum = t["optimizer"], float(t["lr"]), float(t["momentum"])
+    if kind == "auto":
+        kind, lr, momentum = ("adamw", round(0.002 * 5 / (4 + num_classes), 6), 0.9) \
+            if total_steps < AUTO_SGD_FROM_STEPS else ("sgd", 0.01, 0.9)
+    groups = [{"params": decay, "weight_decay": float(t["weight_decay"])},
+              {"params": no_decay, "weight_decay": 0.0}]
+    if kind == "sgd":
+        return torch.optim.SGD(groups, lr=lr, momentum=momentum, nesterov=True)
+    return torch.optim.AdamW(groups, lr=lr, betas=(momentum, 0.999))
+
+
+def init_from_weights(model: nn.Module, path: str | Path) -> tuple[list[str], list[str]]:
+    """Copy every tensor of ``path`` whose name and shape fit ``model``; returns (loaded, skipped) names.
+
+    A checkpoint for other classes leaves the class-logit layers at their fresh initialisation
+    (their shapes differ); everything else — backbone, neck, box, mask and ripeness branches — is
+    taken over, as fine-tuning FaultData weights on SnapData wants (SPEC §5).
+
+    Raises:
+        HarvestError: the file is not a checkpoint/state dict, or nothing in it fits.
+    """
+    from harvest.engine.checkpoint import load_state_dict_file
+
+    source = load_state_dict_file(path)
+    own = model.state_dict()
+    loaded = [k for k, v in own.items() if k in source and tuple(source[k].shape) == tuple(v.shape)]
+    skipped = [k for k in own if k not in loaded]
+    if not loaded:
+        raise HarvestError("no tensor of these weights fits this SRR-Net (another architecture or scale?); pass "
+                           "weights of an SRR-Net of the same --model scale", path)
+    model.load_state_dict({k: source[k] for k in loaded}, strict=False)
+    return loaded, skipped
+
+
+def _resolve(data, options: dict, overrides: Iterable[str], resume):
+    """(config, data path, (checkpoint, last.pt) or None) for a fresh or a resumed run."""
+    from harvest.engine.checkpoint import load_checkpoint
+    from harvest.engine.config import apply_overrides, load_config
+
+    explicit = options_to_overrides(options) + list(overrides or ())
+    if resume is None:
+        if data is None:
+            raise HarvestError("--data DATA is required (a dataset YAML or a folder holding one)")
+        return load_config("srrnet", explicit), Path(data), None
+    resume = Path(resume)
+    last = resume / "weights" / "last.pt" if resume.is_dir() else resume
+    if not last.is_file():
+        raise HarvestError("no weights/last.pt here, nothing to resume; pass the run folder as --out", resume)
+    ckpt = load_checkpoint(last, expect={"task": "srrnet"})
+    cfg = apply_overrides(ckpt["config"], explicit)
+    root = Path(data) if data is not None else Path(ckpt["extra"]["data"])
+    return cfg, root, (ckpt, last)
+
+
+def data_fingerprint(train_set, val_set) -> str:
+    """Digest of both splits' image and label files (path, size): a resumed run must see the same data."""
+    from harvest.engine.run import fingerprint
+
+    rows = []
+    for split, dataset in (("train", train_set), ("val", val_set)):
+        root = dataset.spec.root
+        for entry in dataset.entries:
+            for path in (entry.image, entry.label):
+                try:
+                    rel = path.relative_to(root).as_posix()
+                except ValueError:
+                    rel = path.as_posix()
+                rows.append((split, rel, path.stat().st_size if path.exists() else -1))
+    return fingerprint(rows)
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: str | None = None,
+                 epochs: int | None = None, imgsz: int | None = None, batch: int | None = None,
+                 device: str | None = None, seed: int | None = None, workers: int | None = None,
+                 out: str | Path | None = None, resume: str | Path | None = None,
+                 weights: str | Path | None = None, overrides: Iterable[str] = ()) -> dict:
+    """Train SRR-Net on a YOLO-seg dataset (FaultData/SnapData layout).
+
+    Args:
+        data: dataset YAML or a folder holding one (on resume: None → the run's data).
+        model, variant, epochs, imgsz, batch, device, seed, workers: command-line options; None →
+            ``configs/srrnet.yaml`` (or, on resume, the run's value; a differing one is refused).
+        out: run folder (default ``runs/srrnet/exp*``). resume: a run folder or its ``last.pt``.
+        weights: local checkpoint/state dict to initialise from (tensors that do not fit are skipped).
+        overrides: ``--set key=value`` items.
+
+    Returns:
+        ``{"run_dir", "best", "last", "best_fitness", "results", "table"}``: ``results`` is the
+        evaluator output of ``best.pt`` on the whole val split, ``table`` its :class:`Table`
+        (None on ranks other than 0).
+    """
+    from harvest.datasets.seg_dataset import YoloSegDataset, collate
+    from harvest.engine.device import select_device
+    from harvest.engine.ema import ModelEMA
+    from harvest.engine.loop import RunSpec, check_resume, fit, warn
+    from harvest.engine.plots import plot_results
+    from harvest.engine.registry import build_model
+    from harvest.engine.run import new_run_dir, write_args
+    from harvest.engine.schedule import build_scheduler
+    from harvest.engine.seed import seed_everything
+    from harvest.srrnet import ddp
+    from harvest.srrnet.loss import SRRLoss
+    from harvest.srrnet.val import metrics_row, no_ripeness_classes, validate
+
+    if resume is not None and weights is not None:
+        raise HarvestError("--weights initialises a new run; a resumed run continues from its own last.pt — "
+                           "pass one of --resume or --weights")
+    options = {"model": model, "variant": variant, "epochs": epochs, "imgsz": imgsz, "batch": batch,
+               "device": device, "seed": seed, "workers": workers}
+    cfg, root, resumed = _resolve(data, options, overrides, resume)
+    validate_config(cfg)
+    t, vcfg, m = cfg["train"], cfg["val"], cfg["model"]
+    dist = ddp.dist_from_env()
+    dev = ddp.init_distributed(dist, select_device(t["device"]))
+    if t["batch"] < dist.world_size:
+        raise HarvestError(f"--batch {t['batch']} is smaller than the {dist.world_size} processes; "
+                           "give every process at least one image", "--batch")
+    train_set = YoloSegDataset(root, "train", t["imgsz"], augment=True, augment_cfg=cfg["augment"],
+                               seed=int(t["seed"]), cache=bool(t["cache"]), verbose=dist.is_main)
+    val_set = YoloSegDataset(root, "val", t["imgsz"], augment=False, cache=bool(t["cache"]), verbose=dist.is_main)
+    names = list(train_set.names)
+    skip = no_ripeness_classes(names)
+    model_kwargs = {"num_classes": len(names), "variant": m["variant"], "reg_max": int(m["reg_max"]),
+                    "num_masks": int(m["num_masks"]), "ripeness_max": float(m["ripeness_max"])}
+    spec = RunSpec(task="srrnet", model_name=f"srrnet_{m['scale']}", model_kwargs=model_kwargs, names=names,
+                   config=cfg, data_fingerprint=data_fingerprint(train_set, val_set),
+                   extra={"data": str(train_set.spec.yaml_path.resolve()), "imgsz": int(t["imgsz"])})
+
+    generator = seed_everything(int(t["seed"]), deterministic=bool(t["deterministic"]))
+    net = build_model(spec.model_name, **model_kwargs)
+    if weights is not None:
+        loaded, skipped = init_from_weights(net, weights)
+        if dist.is_main:
+            shown = ", ".join(skipped[:8]) + (f", … ({len(skipped) - 8} more)" if len(skipped) > 8 else "")
+            warn(f"initialised {len(loaded)} of {len(loaded) + len(skipped)} tensors from {weights}"
+                 + (f"; re-initialised {len(skipped)} that do not fit (e.g. the class head): {shown}"
+                    if skipped else ""))
+    net = net.to(dev)
+    # the run folder appears only once every input, --weights included, has been accepted
+    scratch = None
+    if resumed is not None:
+        ckpt, last = resumed
+        check_resume(ckpt, last, spec)
+        run_dir = last.parent.parent
+    elif dist.is_main:
+        run_dir = new_run_dir("srrnet", out=out)
+        write_args(run_dir, cfg, {"data": spec.extra["data"], "weights": str(weights) if weights else None,
+                                  "world_size": dist.world_size})
+    if not dist.is_main:  # other ranks write their (identical) checkpoints to a scratch folder, deleted at the end
+        scratch = Path(tempfile.mkdtemp(prefix=f"harvest-rank{dist.rank}-"))
+        run_dir = scratch
+    ema = ModelEMA(net, decay=float(t["ema_decay"]), tau=float(t["ema_tau"])) if t["ema"] else None
+    trained = ddp.DDPView(net, dev) if dist.enabled else net
+
+    start_epoch = int(resumed[0]["epoch"]) if resumed is not None else 0
+    sampler = ddp.EpochSampler(len(train_set), generator, start_epoch, dist.rank, dist.world_size)
+    items = ddp.EpochItems(train_set, int(t["epochs"]), int(t["close_mosaic"]))
+    per_rank = max(1, int(t["batch"]) // dist.world_size)
+    train_loader = DataLoader(items, batch_size=per_rank, sampler=sampler, num_workers=int(t["workers"]),
+                              collate_fn=functools.partial(collate, mask_stride=4), persistent_workers=False,
+                              pin_memory=dev.type == "cuda")
+    steps_per_epoch = len(train_loader)
+    total_steps = int(t["epochs"]) * steps_per_epoch
+    optimizer = build_optimizer(net, cfg, len(names), total_steps)
+    warmup = max(int(math.ceil(float(t["warmup_epochs"]) * steps_per_epoch)), int(t["warmup_min_steps"])) \
+        if t["warmup_epochs"] > 0 else 0
+    scheduler = build_scheduler(optimizer, total_steps=total_steps, warmup_steps=warmup, kind=t["schedule"],
+                                final_fraction=float(t["final_lr_fraction"]))
+    criterion = SRRLoss.from_config(cfg, len(names), m["variant"], no_ripeness_classes=skip)
+    needs_masks = m["variant"] != "det"
+    world = dist.world_size
+
+    def train_step(model_, batch_, device_):
+        images = batch_["images"].to(device_, non_blocking=True)
+        targets = {k: batch_[k].to(device_, non_blocking=True) for k in ("batch_idx", "classes", "boxes", "ripeness")}
+        if needs_masks:
+            targets["masks"] = batch_["masks"].to(device_, non_blocking=True)
+        parts = criterion(model_(images), targets, image_size=tuple(images.shape[-2:]))
+        if world > 1:  # DDP averages gradients over processes: scale back to the gradient of the full batch
+            parts["loss"] = parts["loss"] * world
+        return parts
+
+    max_val = int(vcfg["max_images_cpu"]) if dev.type == "cpu" else 0
+    epoch_counter = {"next": start_epoch}
+    post = cfg["postprocess"]
+
+    def evaluate(model_, device_):
+        epoch = epoch_counter["next"]
+        epoch_counter["next"] += 1
+        last_epoch = epoch + 1 == int(t["epochs"])
+        if not dist.is_main or not (last_epoch or (epoch + 1) % int(vcfg["every"]) == 0):
+            return {"fitness": None}
+        results = validate(ddp.unwrap(model_), val_set, device_, conf=float(vcfg["conf"]), iou=float(vcfg["iou"]),
+                           max_det=int(vcfg["max_det"]), multi_label=bool(vcfg["multi_label"]),
+                           batch=int(vcfg["batch"]), max_images=max_val,
+                           ripe_threshold=float(post["ripe_threshold"]))
+        row = metrics_row(results)
+        row["seconds"] = results["all"]["seconds"]
+        return row
+
+    if dist.is_main:
+        _log(f"srrnet_{m['scale']} {m['variant']}: {len(train_set)} train / {len(val_set)} val images "
+             f"({', '.join(names)}), imgsz {t['imgsz']}, batch {t['batch']}"
+             + (f" over {world} processes" if world > 1 else "")
+             + f", {steps_per_epoch} steps/epoch, {type(optimizer).__name__} lr {optimizer.param_groups[0]['initial_lr']:g}, "
+               f"warm-up {warmup} steps, device {dev}"
+             + (f"; per-epoch validation on the first {max_val} val images (CPU)" if 0 < max_val < len(val_set) else ""))
+    try:
+        result = fit(trained, optimizer, scheduler, train_loader, train_step, evaluate, spec=spec, run_dir=run_dir,
+                     device=dev, generator=generator, epochs=int(t["epochs"]), ema=ema, amp=bool(t["amp"]),
+                     grad_clip=float(t["grad_clip"]), max_bad_steps=int(t["max_bad_steps"]),
+                     resume=resumed[0] if resumed else None,
+                     after_epoch=plot_results if dist.is_main else None)
+        ddp.barrier(dist)
+    finally:
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+        ddp.shutdown(dist)
+    if not dist.is_main:
+        return {"run_dir": None, "best": None, "last": None, "best_fitness": result["best_fitness"],
+                "results": None, "table": None}
+    final = final_evaluation(result["best"], root, dev, workers=int(t["workers"]))
+    return {"run_dir": run_dir, "best": result["best"], "last": result["last"],
+            "best_fitness": result["best_fitness"], "results": final.data, "table": final}
+
+
+def final_evaluation(best: Path, data: str | Path, device: torch.device, workers: int = 0):
+    """``best.pt`` scored on the whole val split (what ``harvest eval srrnet`` prints)."""
+    from harvest.srrnet.val import evaluate_srrnet
+
+    return evaluate_srrnet(best, data, "val", device=str(device), workers=workers)
