@@ -35,3 +35,37 @@ augment:              # training augmentations (harvest/datasets/transforms.py);
   hsv_s: 0.7          # saturation gain range 1 ± hsv_s: camera and lighting differences
   hsv_v: 0.4          # brightness gain range 1 ± hsv_v: day, overcast, LED and night lighting
   min_area: 8.0       # px² at the output size: smaller visible remnants of clipped instances are dropped
+
+train:                # harvest train srrnet (srrnet/train.py); command-line options set these keys
+  epochs: 100         # passes over the train split; YOLO11 trains 100+ from scratch, fine-tuning needs fewer
+  imgsz: 640          # px, side of the square network input (multiple of 32); the paper's camera is 640x480
+  batch: 16           # images per optimizer step over all processes (DDP splits it across GPUs)
+  device: cpu         # cpu | cuda | cuda:N; under torchrun each process takes cuda:<LOCAL_RANK>
+  seed: 0             # seeds init, augmentation and data order: same seed on CPU, bit-identical weights
+  workers: 0          # DataLoader worker processes (0: load in the main process; robot PCs have few cores)
+  deterministic: false  # torch deterministic kernels (exact on GPU too, slower); CPU runs are exact anyway
+  optimizer: auto     # auto | sgd | adamw. auto: AdamW at lr 0.002·5/(4+nc) for short runs (< 10000 steps), else SGD 0.01, as YOLO does
+  lr: 0.01            # base learning rate for sgd/adamw chosen explicitly (auto picks its own, see above)
+  momentum: 0.937     # SGD momentum / AdamW beta1 (YOLO11 default; auto+AdamW uses 0.9)
+  weight_decay: 0.0005  # L2 on conv/linear weights only; BatchNorm weights and all biases get none
+  warmup_epochs: 3.0  # epochs of linear LR warm-up (at least warmup_min_steps steps): avoids early BN/loss blow-ups
+  warmup_min_steps: 100  # optimizer steps of warm-up at least, so tiny datasets still warm up (YOLO: 100)
+  schedule: linear    # linear | cosine | constant decay after warm-up (YOLO11 default: linear)
+  final_lr_fraction: 0.01  # LR at the last step as a fraction of the base LR (YOLO11 lrf 0.01)
+  ema: true           # keep an exponential moving average of the weights; validated and saved as best
+  ema_decay: 0.9999   # asymptotic EMA decay per step (YOLO default)
+  ema_tau: 2000.0     # steps of the EMA decay ramp: early weights change fast, the average must follow
+  amp: true           # mixed precision on CUDA (ignored on CPU, where it is slower and not exact)
+  grad_clip: 10.0     # max L2 norm of all gradients (YOLO11 clips at 10): one bad batch cannot wreck the run
+  max_bad_steps: 5    # non-finite losses in a row before rolling back to the epoch's start
+  close_mosaic: 10    # final epochs without mosaic: the model ends on whole, undistorted images like at inference
+  cache: true         # reuse the label cache (.harvest-cache.npz beside labels/); images are always read lazily
+
+val:                  # per-epoch validation during training and harvest eval srrnet (srrnet/val.py)
+  conf: 0.001         # score threshold for mAP: low, so the PR curve reaches high recall (YOLO's val default)
+  iou: 0.7            # NMS IoU threshold, as YOLO11 validation
+  max_det: 300        # detections per image kept after NMS
+  multi_label: true   # an anchor may give one detection per class above conf (YOLO val): higher recall
+  batch: 16           # images per forward pass in validation
+  max_images_cpu: 200 # per-epoch validation on CPU uses at most this many val images (0: all); eval srrnet uses all
+  every: 1            # validate every N epochs (and always the last); other epochs repeat the last metrics
