@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.slip import CLASS_NAMES, NUM_CLASSES, SlipSequence, make_windows, read_slip_csv
+from harvest.datasets.slip import (CLASS_NAMES, NUM_CLASSES, SlipSequence, make_windows, read_slip_csv,
+                                   resolve_slip_csv)
 from harvest.errors import HarvestError
 
 SPLITS = ("auto", "val", "all")
@@ -140,8 +141,7 @@ def evaluate_slip(weights: str | Path, data: str | Path, *, split: str = "auto",
     mean = np.asarray(extra["mean"], np.float32)
     std = np.asarray(extra["std"], np.float32)
     window, horizon, rule = int(extra["window"]), int(extra["horizon"]), str(extra["label_rule"])
-    if not data.is_file():
-        raise HarvestError("SlipData CSV not found; check --data", data)
+    data = resolve_slip_csv(data)
     same_data = data_fingerprint(data) == ckpt.get("data_fingerprint")
     if split == "val" and not same_data:
         raise HarvestError("--split val needs the CSV this model was trained on (its contents differ); pass "

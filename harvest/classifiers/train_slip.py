@@ -17,7 +17,8 @@ from typing import Iterable, Iterator
 import torch
 from torch import nn
 
-from harvest.datasets.slip import CLASS_NAMES, NUM_CLASSES, SlipSplit, read_slip_csv, split_windows
+from harvest.datasets.slip import (CLASS_NAMES, NUM_CLASSES, SlipSplit, read_slip_csv, resolve_slip_csv,
+                                   split_windows)
 from harvest.errors import HarvestError
 
 MODEL_NAME = "slip_lstm"
@@ -91,7 +92,7 @@ def prepare_data(data: str | Path, cfg: dict) -> SlipSplit:
         split = split_windows(sequences, window=d["window"], horizon=d["horizon"], rule=d["label_rule"],
                               val_fraction=d["val_fraction"], seed=cfg["train"]["seed"],
                               oversample_train=d["oversample"], paper_protocol=d["paper_protocol"],
-                              oversample_target=d["oversample_target"])
+                              oversample_target=d.get("oversample_target", 1.0))  # absent in older runs
     for item in caught:
         print(f"warning: {item.message}", file=sys.stderr, flush=True)
     return split
@@ -133,7 +134,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
     """Train the slip LSTM on a SlipData CSV.
 
     Args:
-        data: the SlipData CSV.
+        data: the SlipData CSV (or a folder holding ``slip.csv``).
         out: run folder (``runs/slip/exp*`` when None); with ``resume`` the run to continue.
         resume: continue ``out`` from ``weights/last.pt`` (same data and settings, or refused).
         weights: initial weights (a slip checkpoint or state dict); ignored on resume.
@@ -168,8 +169,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
                          paper_protocol=paper_protocol, base=resume_ckpt["config"] if resume_ckpt else None)
     train = cfg["train"]
     torch_device = select_device(train["device"])
-    if not data.is_file():
-        raise HarvestError("SlipData CSV not found; check --data", data)
+    data = resolve_slip_csv(data)
     split = prepare_data(data, cfg)
     log(counts_table(split.counts).to_terminal())
     for note in split.notes:

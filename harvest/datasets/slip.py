@@ -183,6 +183,27 @@ def _integer(raw: str) -> int | None:
     return int(value) if math.isfinite(value) and value.is_integer() else None
 
 
+def resolve_slip_csv(path: str | Path) -> Path:
+    """The SlipData CSV behind ``path``: the file itself, or ``slip.csv`` / the only ``.csv`` of a folder
+    (``harvest data synth slip --out DIR`` writes ``DIR/slip.csv``).
+
+    Raises:
+        HarvestError: when the path does not exist or a folder holds no (or several) CSV files.
+    """
+    path = Path(path)
+    if path.is_dir():
+        if (path / "slip.csv").is_file():
+            return path / "slip.csv"
+        found = sorted(path.glob("*.csv"))
+        if len(found) == 1:
+            return found[0]
+        raise HarvestError(f"folder holds {len(found)} CSV files and no slip.csv; pass the SlipData CSV itself",
+                           path)
+    if not path.is_file():
+        raise HarvestError("SlipData CSV not found; check --data", path)
+    return path
+
+
 def check_slip(csv_path: str | Path) -> list[Problem]:
     """Every problem in a SlipData CSV (``harvest data check --kind slip``), in file order.
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from harvest.datasets.slip import (COLUMNS, SlipSequence, check_slip, future_label, make_windows, oversample,
-                                   read_slip_csv, split_windows)
+                                   read_slip_csv, resolve_slip_csv, split_windows)
 from harvest.errors import HarvestError
 
 HEADER = ",".join(COLUMNS)
@@ -78,6 +78,19 @@ def test_errors_name_file_and_line(tmp_path, rows, header, expected):
     assert str(info.value) == expected.format(p=path)
     blocking = [p for p in check_slip(path) if p.skips_image]
     assert str(blocking[0]) == expected.format(p=path)
+
+
+def test_a_folder_resolves_to_its_slip_csv(tmp_path):
+    path = write_csv(tmp_path, [row()])
+    assert resolve_slip_csv(tmp_path) == path
+    (tmp_path / "other.csv").write_text(HEADER + "\n")
+    assert resolve_slip_csv(tmp_path) == path  # slip.csv wins over other CSVs
+    path.unlink()
+    (tmp_path / "more.csv").write_text(HEADER + "\n")
+    with pytest.raises(HarvestError, match="folder holds 2 CSV files and no slip.csv"):
+        resolve_slip_csv(tmp_path)
+    with pytest.raises(HarvestError, match="SlipData CSV not found"):
+        resolve_slip_csv(tmp_path / "nope.csv")
 
 
 def test_missing_and_empty_files(tmp_path):
