@@ -21,6 +21,7 @@ from harvest.errors import HarvestError
 from harvest.reference import paper_tables
 from harvest.runtime.controller import HARVESTED, STAGES, CycleRecord
 from harvest.runtime.settings import SCENARIOS, controller_settings, sim_settings
+from harvest.runtime.models import ModelWeights, frame_functions
 from harvest.runtime.simulator import simulate
 
 FAILURES = ("fruit_dropped", "empty_placement", "unripe_harvested")
@@ -39,11 +40,18 @@ def _check_count(value: int, option: str) -> None:
 
 
 def run_simulation(cycles: int, seed: int, overrides: Sequence[str] = (),
-                   scenarios: Optional[Sequence[str]] = None) -> List[CycleRecord]:
-    """Simulate ``cycles`` cycles with the config (scenarios drawn by weight unless given)."""
+                   scenarios: Optional[Sequence[str]] = None,
+                   weights: Optional[ModelWeights] = None) -> List[CycleRecord]:
+    """Simulate ``cycles`` cycles with the config (scenarios drawn by weight unless given).
+
+    ``weights``: real models for the grasp/slip decisions (see ``runtime/models.py``); None = the
+    config's confusion matrices.
+    """
     _check_count(cycles, "--cycles")
     sim, controller = _settings(overrides)
-    return simulate(sim, controller, cycles, seed, scenarios=scenarios)
+    grasp_frame, slip_frame = frame_functions(weights, sim) if weights is not None else (None, None)
+    return simulate(sim, controller, cycles, seed, scenarios=scenarios, grasp_frame=grasp_frame,
+                    slip_frame=slip_frame)
 
 
 def _mean_sd(values: Sequence[float]) -> Tuple[float, float]:
@@ -190,14 +198,17 @@ SUCCESS = (
 )
 
 
-def success_rate_table(trials: int, seed: int, overrides: Sequence[str] = ()) -> Table:
-    """Simulated field success per scenario beside the paper's counts."""
+def success_rate_table(trials: int, seed: int, overrides: Sequence[str] = (),
+                       weights: Optional[ModelWeights] = None) -> Table:
+    """Simulated field success per scenario beside the paper's counts (``weights``: real models)."""
     _check_count(trials, "--trials")
     sim, controller = _settings(overrides)
+    grasp_frame, slip_frame = frame_functions(weights, sim) if weights is not None else (None, None)
     paper = paper_tables()["field_success"]
     rows, data = [], {}
     for i, (name, criterion, success) in enumerate(SUCCESS):
-        records = simulate(sim, controller, trials, seed + i, scenarios=[name] * trials)
+        records = simulate(sim, controller, trials, seed + i, scenarios=[name] * trials,
+                           grasp_frame=grasp_frame, slip_frame=slip_frame)
         ok = sum(1 for r in records if success(r))
         p_ok, p_fail = paper[name]["success"], paper[name]["failure"]
         p_n = p_ok + p_fail
@@ -207,23 +218,28 @@ def success_rate_table(trials: int, seed: int, overrides: Sequence[str] = ()) ->
         data[name] = {"criterion": criterion,
                       "measured": {"success": ok, "failure": trials - ok, "rate": rate},
                       "paper": {"success": p_ok, "failure": p_fail, "rate": p_rate}}
+    notes = ["simulated with the per-frame confusion rows of configs/harvestflex.yaml, which were set so "
+             "the expected rates land near the paper's; change them with --set confusion.grasp.empty=[...]"]
+    if weights is not None and weights.any:
+        notes = weights.describe() + ["decisions without a model given use the confusion rows of "
+                                      "configs/harvestflex.yaml"]
     return Table(title=f"Robot response success in repeated trials ({trials} simulated per scenario, seed {seed})",
                  columns=["scenario", "success means", "paper", "paper %", "simulated", "simulated %",
                           "simulated at paper's n"],
-                 rows=rows, data=data, digits=1,
-                 notes=["simulated with the per-frame confusion rows of configs/harvestflex.yaml, which were set so "
-                        "the expected rates land near the paper's; change them with --set confusion.grasp.empty=[...]"])
+                 rows=rows, data=data, digits=1, notes=notes)
 
 
 # -- one call per command -----------------------------------------------------------------------
 
 def simulate_report(cycles: int, seed: int, overrides: Sequence[str] = (),
-                    cycles_out: Optional[str | Path] = None) -> Table:
+                    cycles_out: Optional[str | Path] = None, weights: Optional[ModelWeights] = None) -> Table:
     """``harvest simulate``: simulate, write the per-cycle CSV (if asked), return the summary table."""
     if cycles_out is not None and Path(cycles_out).suffix.lower() != ".csv":
         raise HarvestError("simulate --out writes the per-cycle table as CSV; use a name ending in .csv", cycles_out)
-    records = run_simulation(cycles, seed, overrides)
+    records = run_simulation(cycles, seed, overrides, weights=weights)
     table = simulate_summary(records, seed)
+    if weights is not None and weights.any:
+        table.notes.extend(weights.describe())
     if cycles_out is not None:
         written = write_cycles_csv(records, cycles_out)
         table.notes.append(f"per-cycle table: {written} (stage columns sum to total_s)")

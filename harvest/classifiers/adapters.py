@@ -1,0 +1,364 @@
+"""Trained models as per-frame perception callables for the runtime (SPEC §4, §5).
+
+The runtime is torch-free and takes plain callables; this module builds them from files:
+
+    grasp = load_grasp("grasp/best.pt")          # or an exported .torchscript file
+    probs = grasp(image)                          # (H, W, 3) uint8 RGB -> (3,) probabilities
+    snap = load_snap_features("snap/best.pt")     # SnapData-fine-tuned SRR-Net
+    features = snap(image)                        # -> (7,) SlipData features of this frame
+    slip = load_slip("slip/best.pt")              # SlipPredictor: push features, get (3,) or None
+    path = SlipPath(snap, slip)                   # frame -> features -> LSTM window -> (3,) | None
+
+A per-frame call allocates no input: the model is loaded once, inputs live in preallocated
+buffers that are filled in place (resize into a fixed uint8 array, normalise in place), and the
+forward pass runs under ``torch.inference_mode``. The returned probability/feature arrays are
+reused by the next call: the controller converts them to a class at once; copy to keep them.
+Buffers are rebuilt only when the camera's resolution changes. The forward pass itself of course
+makes its intermediate tensors (PyTorch's allocator recycles them).
+
+Both an eager harvest checkpoint (``weights/best.pt``, loaded with ``weights_only``) and a
+TorchScript file written by ``harvest export`` are accepted; the file's kind is read from the
+archive, not from its name. Eager SRR-Net runs through the same decoding wrapper as the export
+(:class:`harvest.export.wrappers.SRRNetExport`), so both kinds share one post-processing path.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional, Sequence
+
+import cv2
+import numpy as np
+import torch
+
+from harvest.datasets.grasp import IMAGENET_MEAN, IMAGENET_STD
+from harvest.datasets.synth.episodes import features_from_masks
+from harvest.datasets.transforms import letterbox_params
+from harvest.errors import HarvestError
+from harvest.srrnet.postprocess import Letterbox, assemble_masks, nms
+
+PAD_VALUE = 114  # letterbox border grey, as SRR-Net was trained
+
+
+# ---------------------------------------------------------------------------------------- loading
+
+def is_torchscript(path: str | Path) -> bool:
+    """True when ``path`` is a TorchScript archive (it holds compiled ``code/``), not a ``torch.save`` file."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return any("/code/" in name for name in archive.namelist())
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+@dataclass
+class LoadedModel:
+    """A model ready for per-frame inference and what its inputs need.
+
+    Attributes:
+        module: eval-mode callable; grasp/slip return logits (or a 1-tuple of them), srrnet the export
+            layout (boxes xyxy input px, scores, mask_coeffs, protos[, ripeness]).
+        kind: ``eager`` | ``torchscript``. task: ``grasp`` | ``slip`` | ``srrnet``.
+        names: class names (index = class id). imgsz: square input side (None for slip).
+        info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``.
+        path: the file it came from.
+    """
+
+    module: Any
+    kind: str
+    task: str
+    names: list
+    imgsz: Optional[int]
+    info: dict = field(default_factory=dict)
+    path: str = ""
+
+
+def _load_eager(path: Path, task: str) -> LoadedModel:
+    from harvest.engine.checkpoint import build_from_checkpoint, checkpoint_entry, load_checkpoint
+
+    ckpt = load_checkpoint(path, expect={"task": task})
+    model = build_from_checkpoint(ckpt, path)
+    config = ckpt.get("config") or {}
+    extra = ckpt.get("extra") or {}
+    names = list(ckpt.get("names") or [])
+    if task == "grasp":
+        imgsz = int(checkpoint_entry(ckpt, path, "config.train.imgsz"))
+        return LoadedModel(model, "eager", task, names, imgsz, {}, str(path))
+    if task == "slip":
+        info = {"mean": checkpoint_entry(ckpt, path, "extra.mean"), "std": checkpoint_entry(ckpt, path, "extra.std"),
+                "window": int(extra.get("window", 5))}
+        return LoadedModel(model, "eager", task, names, None, info, str(path))
+    from harvest.export.wrappers import SRRNetExport
+
+    imgsz = int(extra.get("imgsz") or config["train"]["imgsz"])
+    post = config.get("postprocess") or {}
+    info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
+            "max_det": int(post.get("max_det", 300))}
+    return LoadedModel(SRRNetExport(model.fuse(), imgsz).eval(), "eager", task, names, imgsz, info, str(path))
+
+
+def _load_torchscript(path: Path, task: str) -> LoadedModel:
+    from harvest.export.export import load_torchscript
+
+    try:
+        module, meta = load_torchscript(path)
+    except json.JSONDecodeError as exc:  # no meta.json (reads as "") or a broken one
+        raise HarvestError(f"this TorchScript file has no readable meta.json ({exc.msg}); it was not written by "
+                           f"'harvest export {task} --format torchscript' — re-export it", path) from None
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise HarvestError(f"cannot load this TorchScript file ({str(exc).splitlines()[0]}); export it with "
+                           f"'harvest export {task} --format torchscript'", path) from None
+    if not isinstance(meta, dict):
+        raise HarvestError(f"this TorchScript file's meta.json is a {type(meta).__name__}, not an object; "
+                           f"re-export it with 'harvest export {task} --format torchscript'", path)
+    if meta.get("task") != task:
+        raise HarvestError(f"exported model is for task '{meta.get('task')}', expected '{task}'; pass a "
+                           f"file from 'harvest export {task}'", path)
+    try:
+        return _torchscript_model(module, meta, path, task)
+    except (KeyError, IndexError, TypeError, ValueError) as exc:  # a hand-edited or foreign meta.json
+        raise HarvestError(f"this TorchScript file's meta.json lacks or garbles {exc}; re-export it with "
+                           f"'harvest export {task} --format torchscript'", path) from None
+
+
+def _torchscript_model(module, meta: dict, path: Path, task: str) -> LoadedModel:
+    names = list(meta.get("names") or [])
+    if task == "slip":
+        info = {"mean": meta["mean"], "std": meta["std"], "window": int(meta.get("window", 5))}
+        return LoadedModel(module, "torchscript", task, names, None, info, str(path))
+    imgsz = int(meta["input"]["shape"][-1])
+    info = {}
+    if task == "srrnet":
+        post = meta.get("postprocess") or {}
+        info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
+                "max_det": int(post.get("max_det", 300))}
+    return LoadedModel(module, "torchscript", task, names, imgsz, info, str(path))
+
+
+def load_model(path: str | Path, task: str) -> LoadedModel:
+    """Load a harvest checkpoint or an exported TorchScript file of ``task`` for inference on the CPU.
+
+    Raises:
+        HarvestError: missing file, unsafe or foreign checkpoint, or a model of another task.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise HarvestError(f"{task} model not found; pass weights/best.pt from 'harvest train {task}' or a "
+                           f"file from 'harvest export {task}'", path)
+    return _load_torchscript(path, task) if is_torchscript(path) else _load_eager(path, task)
+
+
+def _first(out):
+    """A model's logits whether it returns a tensor (eager) or a 1-tuple (exported)."""
+    return out[0] if isinstance(out, (tuple, list)) else out
+
+
+# ------------------------------------------------------------------------------------------ grasp
+
+class GraspClassifier:
+    """Micro-camera frame → grasp class probabilities, with preallocated buffers.
+
+    Args:
+        model: maps (1, 3, S, S) float32 ImageNet-normalised RGB → (1, 3) logits (or a 1-tuple).
+        imgsz: the square side S it was trained at.
+
+    ``__call__(image)``: (H, W, 3) uint8 RGB → (3,) float32 probabilities (0 ripe held, 1 empty,
+    2 unripe held), the same preprocessing as training (``harvest.datasets.grasp.preprocess``).
+    """
+
+    def __init__(self, model, imgsz: int, mean: Sequence[float] = IMAGENET_MEAN,
+                 std: Sequence[float] = IMAGENET_STD):
+        self.model = model.eval() if hasattr(model, "eval") else model
+        self.imgsz = int(imgsz)
+        self.resized = np.empty((self.imgsz, self.imgsz, 3), np.uint8)
+        self._chw = torch.from_numpy(self.resized).permute(2, 0, 1)  # a view: no copy per frame
+        self.input = torch.empty(1, 3, self.imgsz, self.imgsz)
+        std_t = torch.tensor(std, dtype=torch.float32).view(3, 1, 1)
+        self._scale = 1.0 / (255.0 * std_t)          # x / 255 / std in one multiply
+        self._shift = torch.tensor(mean, dtype=torch.float32).view(3, 1, 1) / std_t
+        self.probs = np.zeros(3, np.float32)
+
+    def preprocess(self, image: np.ndarray) -> torch.Tensor:
+        """Fill ``self.input`` from one frame (area interpolation when shrinking) and return it."""
+        h, w = image.shape[:2]
+        interp = cv2.INTER_AREA if (h > self.imgsz or w > self.imgsz) else cv2.INTER_LINEAR
+        out = cv2.resize(image, (self.imgsz, self.imgsz), dst=self.resized, interpolation=interp)
+        if out is not self.resized:  # OpenCV declined the buffer (e.g. a non-contiguous frame)
+            np.copyto(self.resized, out)
+        with torch.inference_mode():
+            self.input[0].copy_(self._chw)
+            self.input.mul_(self._scale).sub_(self._shift)
+        return self.input
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        self.preprocess(image)
+        with torch.inference_mode():
+            logits = _first(self.model(self.input))
+            self.probs[:] = torch.softmax(logits[0].float(), dim=-1).numpy()
+        return self.probs
+
+
+def load_grasp(path: str | Path) -> GraspClassifier:
+    """A :class:`GraspClassifier` from a grasp checkpoint or exported TorchScript file."""
+    loaded = load_model(path, "grasp")
+    return GraspClassifier(loaded.module, loaded.imgsz)
+
+
+# ------------------------------------------------------------------------------------------- slip
+
+class _Logits:
+    """Calls a module and hands back its logits tensor (exported classifiers return a 1-tuple)."""
+
+    def __init__(self, module):
+        self.module = module.eval() if hasattr(module, "eval") else module
+
+    def eval(self):
+        return self
+
+    def __call__(self, x):
+        return _first(self.module(x))
+
+
+def load_slip(path: str | Path):
+    """A :class:`harvest.classifiers.slip.SlipPredictor` from a slip checkpoint or TorchScript file."""
+    from harvest.classifiers.slip import SlipPredictor
+
+    loaded = load_model(path, "slip")
+    return SlipPredictor(_Logits(loaded.module), loaded.info["mean"], loaded.info["std"], loaded.info["window"])
+
+
+# ---------------------------------------------------------------------------------------- srr-net
+
+class SnapFeatures:
+    """Micro-camera frame → SlipData's 7 features from a SnapData SRR-Net's masks (SPEC §5).
+
+    Args:
+        model: the export layout: (1, 3, S, S) float in [0, 1], letterboxed → (boxes (1, A, 4) xyxy
+            input px, scores (1, A, C), mask_coeffs (1, A, K), protos (1, K, S/4, S/4), ...).
+        imgsz: S. names: class names; must include ``strawberry`` and ``background``.
+        conf, iou, max_det: detection threshold, NMS IoU, detections kept.
+
+    ``__call__(image)``: (H, W, 3) uint8 RGB → (7,) float64 features: strawberry, gripper and
+    background pixel shares (sum 1; strawberry = union of its masks, background = union of the
+    background masks outside the strawberry, gripper = the rest) and the strawberry's box w, h,
+    centre x, y normalised to the image (zeros when no strawberry is detected). Masks are
+    assembled at the resolution the network sees (the frame letterboxed into S), which the
+    shares do not depend on beyond pixel rounding.
+    """
+
+    def __init__(self, model, imgsz: int, names: Sequence[str], conf: float = 0.25, iou: float = 0.7,
+                 max_det: int = 100):
+        lowered = [str(n).lower() for n in names]
+        if "strawberry" not in lowered or "background" not in lowered:
+            raise HarvestError(f"this SRR-Net's classes are {list(names)}; slip features need a model "
+                               "fine-tuned on SnapData (classes strawberry, background): "
+                               "'harvest train srrnet --data SNAP_DIR'")
+        self.model = model.eval() if hasattr(model, "eval") else model
+        self.imgsz = int(imgsz)
+        self.strawberry, self.background = lowered.index("strawberry"), lowered.index("background")
+        self.conf, self.iou, self.max_det = float(conf), float(iou), int(max_det)
+        self.canvas = np.full((self.imgsz, self.imgsz, 3), PAD_VALUE, np.uint8)
+        self._chw = torch.from_numpy(self.canvas).permute(2, 0, 1)
+        self.input = torch.empty(1, 3, self.imgsz, self.imgsz)
+        self.features = np.zeros(7, np.float64)
+        self._shape: Optional[tuple] = None
+        self.detections = 0  # detections kept on the last frame
+
+    def _layout(self, h: int, w: int) -> None:
+        """Letterbox geometry and the resize buffer for frames of (h, w); rebuilt only on a new size."""
+        params = letterbox_params((h, w), self.imgsz)
+        new_w, new_h = round(w * params.scale[0]), round(h * params.scale[1])
+        left, top = params.pad
+        self.canvas[:] = PAD_VALUE
+        self._resized = np.empty((new_h, new_w, 3), np.uint8)
+        self._window = (slice(top, top + new_h), slice(left, left + new_w))
+        self._interp = cv2.INTER_AREA if params.scale[0] < 1 else cv2.INTER_LINEAR
+        self._pad = torch.tensor([left, top, left, top], dtype=torch.float32)
+        self._limits = torch.tensor([new_w, new_h, new_w, new_h], dtype=torch.float32)
+        # masks on the letterboxed content itself: "original" pixel = input pixel − pad
+        self._content = Letterbox((1.0, 1.0), (float(left), float(top)), (new_h, new_w))
+        self._shape = (h, w)
+
+    def preprocess(self, image: np.ndarray) -> torch.Tensor:
+        """Letterbox one frame into ``self.input`` (values in [0, 1]) and return it."""
+        h, w = image.shape[:2]
+        if self._shape != (h, w):
+            self._layout(h, w)
+        out = cv2.resize(image, self._resized.shape[1::-1], dst=self._resized, interpolation=self._interp)
+        if out is not self._resized:
+            np.copyto(self._resized, out)
+        self.canvas[self._window] = self._resized
+        with torch.inference_mode():
+            self.input[0].copy_(self._chw)
+            self.input.mul_(1.0 / 255.0)
+        return self.input
+
+    def masks(self, outputs) -> tuple[np.ndarray, np.ndarray]:
+        """(fruit, background) (h', w') bool masks on the letterboxed content from the model outputs."""
+        boxes, scores, coeffs, protos = outputs[0][0], outputs[1][0], outputs[2][0], outputs[3][0]
+        anchor, cls, _ = nms(boxes.float(), scores.float(), self.conf, self.iou, self.max_det)
+        self.detections = int(anchor.numel())
+        h, w = self._content.orig_size
+        if self.detections == 0:
+            empty = np.zeros((h, w), bool)
+            return empty, empty
+        box = boxes[anchor].float() - self._pad
+        box = torch.minimum(box.clamp(min=0), self._limits)
+        masks = assemble_masks(coeffs[anchor], protos, box, (self.imgsz, self.imgsz), self._content).numpy()
+        classes = cls.numpy()
+        fruit = masks[classes == self.strawberry].any(0) if (classes == self.strawberry).any() else np.zeros((h, w), bool)
+        back = masks[classes == self.background].any(0) if (classes == self.background).any() else np.zeros((h, w), bool)
+        return fruit, back & ~fruit
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        self.preprocess(image)
+        with torch.inference_mode():
+            outputs = self.model(self.input)
+            fruit, back = self.masks(outputs)
+        self.features[:] = features_from_masks(fruit, back)
+        return self.features
+
+
+def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Optional[int] = None) -> SnapFeatures:
+    """A :class:`SnapFeatures` from a SnapData SRR-Net checkpoint or exported TorchScript file.
+
+    ``conf`` defaults to the model's ``postprocess.conf`` (0.25); ``imgsz`` to its training size
+    (an eager checkpoint only: an exported file is fixed to the size it was traced at).
+    """
+    loaded = load_model(path, "srrnet")
+    size = loaded.imgsz
+    module = loaded.module
+    if imgsz is not None and int(imgsz) != size:
+        if loaded.kind == "torchscript":
+            raise HarvestError(f"this exported SRR-Net is fixed to imgsz {size}; drop --imgsz or re-export "
+                               f"with 'harvest export srrnet --imgsz {imgsz}'", path)
+        if int(imgsz) < 32 or int(imgsz) % 32:
+            raise HarvestError(f"--imgsz {imgsz} must be a positive multiple of 32 for SRR-Net")
+        from harvest.export.wrappers import SRRNetExport
+
+        module, size = SRRNetExport(module.model, int(imgsz)).eval(), int(imgsz)
+    if conf is not None and not 0.0 <= float(conf) <= 1.0:
+        raise HarvestError(f"--conf {conf} must be a score in [0, 1], e.g. 0.25")
+    return SnapFeatures(module, size, loaded.names, conf=loaded.info["conf"] if conf is None else conf,
+                        iou=loaded.info["iou"])
+
+
+class SlipPath:
+    """The snap-off perception path: frame → SRR-Net features → LSTM window → (3,) probabilities.
+
+    ``__call__(image)`` returns None until the window is full (the monitor treats it as no
+    signal); ``reset()`` at the start of every snap-off forgets the previous frames.
+    """
+
+    def __init__(self, features: Callable[[np.ndarray], np.ndarray], predictor):
+        self.features = features
+        self.predictor = predictor
+
+    def reset(self) -> None:
+        self.predictor.reset()
+
+    def __call__(self, image: np.ndarray):
+        return self.predictor.push(self.features(image))
