@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from harvest.errors import HarvestError
-from harvest.srrnet.rle import polygons_to_mask, rle_decode, rle_encode
+from harvest.datasets.images import MAX_PIXELS
+from harvest.srrnet.rle import polygons_to_mask, rle_decode, rle_encode, rle_runs
 
 ENTRY_KEYS = ("image_id", "category_id", "bbox", "score")
 OPTIONAL_KEYS = ("segmentation", "ripeness")
@@ -163,9 +164,12 @@ def _parse_entry(entry, index: int, path: Path) -> dict:
 def _check_segmentation(segmentation, fail) -> None:
     if isinstance(segmentation, dict):
         try:
-            rle_decode(segmentation)
+            height, width, _ = rle_runs(segmentation)  # validated without decoding the mask
         except ValueError as exc:
             fail(f"'segmentation' is not a valid RLE ({exc})")
+        if height * width > MAX_PIXELS:
+            fail(f"'segmentation' RLE size {height}x{width} is larger than any image harvest reads "
+                 f"({MAX_PIXELS} pixels); masks must be at the image's resolution")
         return
     if isinstance(segmentation, list):
         parts = segmentation if segmentation and isinstance(segmentation[0], list) else [segmentation]

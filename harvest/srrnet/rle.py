@@ -36,6 +36,19 @@ def rle_decode(rle: dict) -> np.ndarray:
         ValueError: malformed ``size``/``counts`` or runs that do not add up to H*W; the caller
             turns it into a HarvestError naming the file and entry.
     """
+    height, width, runs = rle_runs(rle)
+    return counts_to_mask(runs, height, width)
+
+
+def rle_runs(rle: dict) -> tuple[int, int, np.ndarray]:
+    """Validate a COCO RLE without decoding it: ``(height, width, (R,) int64 run lengths)``.
+
+    Checking a results file this way costs nothing per pixel, so an RLE claiming a huge size
+    cannot make validation allocate its mask (the size is compared with the image's later).
+
+    Raises:
+        ValueError: as :func:`rle_decode`.
+    """
     size = rle.get("size")
     if not (isinstance(size, (list, tuple)) and len(size) == 2 and all(_is_int(v) and v >= 0 for v in size)):
         raise ValueError("RLE 'size' must be [height, width] with non-negative integers")
@@ -43,11 +56,16 @@ def rle_decode(rle: dict) -> np.ndarray:
     counts = rle.get("counts")
     if isinstance(counts, (bytes, str)):
         runs = string_to_counts(counts.decode("ascii") if isinstance(counts, bytes) else counts)
-    elif isinstance(counts, (list, tuple)) and all(_is_int(v) and v >= 0 for v in counts):
+    elif isinstance(counts, (list, tuple)) and all(_is_int(v) and 0 <= v < 2 ** 62 for v in counts):
         runs = np.asarray(counts, dtype=np.int64)
     else:
         raise ValueError("RLE 'counts' must be a COCO counts string or a list of non-negative integers")
-    return counts_to_mask(runs, height, width)
+    if runs.size and runs.min() < 0:
+        raise ValueError("RLE counts must be non-negative")
+    total = int(runs.sum(dtype=object)) if runs.size else 0  # Python ints: no int64 wrap-around
+    if total != height * width:
+        raise ValueError(f"RLE counts add up to {total} pixels but size is {height}x{width} = {height * width}")
+    return height, width, runs
 
 
 def mask_to_counts(mask: np.ndarray) -> np.ndarray:
@@ -110,6 +128,8 @@ def string_to_counts(text: str) -> np.ndarray:
             more = bool(group & 0x20)
             pos += 1
             shift += 5
+            if shift > 60:  # beyond int64: no real mask has such a run
+                raise ValueError("RLE counts string holds a value too large for a run length")
             if not more and (group & 0x10):
                 x |= -1 << shift  # sign-extend
         if len(runs) > 2:

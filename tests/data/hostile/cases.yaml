@@ -390,6 +390,16 @@ cases:
     make: [yolo_base]
     argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
     error: ["{case}/pred.json", "entry 0: 'segmentation' is not a valid RLE"]
+  - id: coco-rle-bomb
+    input: COCO results JSON (an RLE claiming a 100000 x 100000 mask)
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "RLE size 100000x100000 is larger than any image"]
+  - id: coco-rle-overflow
+    input: COCO results JSON (an RLE counts string encoding a run beyond int64)
+    make: [yolo_base]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "value too large for a run length"]
 
   # -- config overrides (--set) -------------------------------------------------------------------
   - id: set-unknown-key
