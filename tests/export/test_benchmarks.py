@@ -1,0 +1,55 @@
+"""Smoke runs of the latency benchmarks and run_all on tiny settings (they measure, never assert speed)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+ENV = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO))
+
+
+def _run(*args, timeout=600):
+    proc = subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=REPO, env=ENV,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+def test_latency_prints_table_and_end_to_end_stages():
+    out = _run("benchmarks/latency.py", "--sizes", "64", "--imgsz", "64", "--models", "n", "--rounds", "1",
+               "--warmup", "1", "--threads", "1", "--frame", "96x64", "--candidates", "10")
+    assert "| srrnet-n | 64 |" in out and "| srrnet-n + decode | 64 |" in out
+    assert "| srrnet-n seg | 64 | 2,842,998 |" in out  # the seg variant has YOLO11n-seg's parameter count
+    assert "| postprocess (NMS, masks) |" in out and "| total |" in out
+    last = out.strip().splitlines()[-1]
+    try:
+        import ultralytics  # noqa: F401
+        assert last.startswith("ratio srrnet-n / yolo11n-seg: ")
+    except ImportError:
+        assert "no yolo11n-seg baseline" in last
+
+
+def test_export_latency_reports_ratios_to_eager():
+    out = _run("benchmarks/export_latency.py", "--models", "slip", "--rounds", "2", "--warmup", "1", "--threads", "1")
+    rows = [line for line in out.splitlines() if line.startswith("| slip lstm 5x7 |")]
+    assert [r.split("|")[2].strip() for r in rows] == ["eager", "torchscript", "onnxruntime"]
+    assert rows[0].rstrip(" |").endswith("1.00")
+
+
+def test_run_all_writes_a_markdown_report(tmp_path):
+    report = tmp_path / "REPORT.md"
+    out = _run("benchmarks/run_all.py", "--only", "export_latency", "--quick", "--out", str(report),
+               "--args", "export_latency=--models slip --rounds 1 --threads 1")
+    assert f"wrote {report}" in out
+    text = report.read_text()
+    assert text.startswith("# harvest benchmark report")
+    assert "| [export_latency](#export-latency) | 0 |" in text
+    assert "benchmarks/export_latency.py --models slip --rounds 1 --threads 1 --quick" in text
+    assert "| slip lstm 5x7 | onnxruntime |" in text
+
+
+def test_run_all_rejects_an_unknown_benchmark(tmp_path):
+    proc = subprocess.run([sys.executable, "benchmarks/run_all.py", "--only", "nope", "--out", str(tmp_path / "r.md")],
+                          capture_output=True, text=True, cwd=REPO, env=ENV, timeout=120)
+    assert proc.returncode != 0 and "no benchmark 'nope'" in proc.stderr
