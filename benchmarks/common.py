@@ -106,10 +106,26 @@ def machine_lines(threads: int | None = None, device: str = "cpu") -> list[str]:
 
     lines = [f"machine: {cpu_model()}, {os.cpu_count()} logical cores, load average (1/5/15 min) {load_average()}",
              f"python {platform.python_version()}, torch {torch.__version__}"
-             + (f", torch threads {threads}" if threads else "")]
+             + (f", torch threads {threads}" if threads else "")
+             + f", OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}"]
     if device.startswith("cuda") and torch.cuda.is_available():
         lines.append(f"gpu: {torch.cuda.get_device_name(torch.device(device))}")
     return lines
+
+
+def apply_omp_wait(policy: str) -> None:
+    """Set OpenMP's wait policy for this process; must run before torch is imported.
+
+    ``passive``: idle OpenMP threads sleep instead of spinning. On a CPU shared with other busy
+    processes, spinning threads of a 2-thread forward pass wait at every barrier for a peer that
+    has been descheduled: measured here, 3-10 s instead of ~0.2 s per SRR-Net-n forward at 320
+    with a load average of 10 on 2 cores. ``active``: spin (slightly faster on an idle machine).
+    ``default``: leave the environment as it is.
+    """
+    if "torch" in sys.modules and policy != "default":
+        raise RuntimeError("apply_omp_wait must run before torch is imported")
+    if policy in ("passive", "active"):
+        os.environ["OMP_WAIT_POLICY"] = policy.upper()
 
 
 def set_threads(threads: int) -> None:

@@ -23,11 +23,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (machine_lines, make_random_checkpoint, markdown_table, measure_interleaved,  # noqa: E402
-                    set_threads)
+from common import (apply_omp_wait, machine_lines, make_random_checkpoint, markdown_table,  # noqa: E402
+                    measure_interleaved, set_threads)
 
 
-def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, formats: list[str]) -> dict:
+def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, formats: list[str],
+                   spinning: bool) -> dict:
     """name → zero-argument callable for one task (eager + each exported format)."""
     from harvest.export.export import export_model, load_onnx, load_torchscript, prepare
     from harvest.export.wrappers import example_input
@@ -40,7 +41,7 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
         ts = load_torchscript(export_model(task, ckpt, "torchscript").path)[0]
         out["torchscript"] = lambda: ts(x)
     if "onnx" in formats:
-        session = load_onnx(export_model(task, ckpt, "onnx").path, threads=threads)[0]
+        session = load_onnx(export_model(task, ckpt, "onnx").path, threads=threads, allow_spinning=spinning)[0]
         feed = {session.get_inputs()[0].name: x.numpy()}
         out["onnxruntime"] = lambda: session.run(None, feed)
     return out
@@ -55,10 +56,13 @@ def main(argv=None) -> None:
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
     parser.add_argument("--models", default="srrnet,grasp,slip", help="comma-separated subset")
     parser.add_argument("--quick", action="store_true", help="SRR-Net at 320, grasp at 128, 5 rounds")
+    parser.add_argument("--omp-wait", choices=("passive", "active", "default"), default="passive",
+                        help="OpenMP wait policy (passive: robust on a shared, loaded CPU; see common.py)")
     args = parser.parse_args(argv)
     if args.quick:
         args.imgsz, args.grasp_imgsz, args.rounds, args.warmup = 320, 128, 5, 2
 
+    apply_omp_wait(args.omp_wait)  # before torch is imported
     import torch
 
     set_threads(args.threads)
@@ -80,7 +84,8 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory() as tmp, torch.inference_mode():
         for task in [m.strip() for m in args.models.split(",") if m.strip()]:
             with torch.inference_mode(False):  # exporting traces outside inference mode
-                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats)
+                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats,
+                                     spinning=args.omp_wait != "passive")
             timings = measure_interleaved(fns, rounds=args.rounds, warmup=args.warmup)
             base = timings["eager"].median_ms
             for name, timing in timings.items():

@@ -29,7 +29,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import machine_lines, markdown_table, measure_interleaved, set_threads  # noqa: E402
+from common import (apply_omp_wait, machine_lines, markdown_table, measure_interleaved,  # noqa: E402
+                    set_threads)
 
 BASELINE = "yolo11n-seg"
 
@@ -176,12 +177,15 @@ def main(argv=None) -> None:
     parser.add_argument("--max-det", type=int, default=30, help="end-to-end: detections kept per image")
     parser.add_argument("--no-e2e", action="store_true", help="skip the end-to-end measurement")
     parser.add_argument("--quick", action="store_true", help="320 only, 5 rounds (smoke run)")
+    parser.add_argument("--omp-wait", choices=("passive", "active", "default"), default="passive",
+                        help="OpenMP wait policy (passive: robust on a shared, loaded CPU; see common.py)")
     args = parser.parse_args(argv)
     args.sizes = sorted({int(s) for s in args.sizes.split(",") if s} | {args.imgsz})
     args.models = [m.strip() for m in args.models.split(",") if m.strip()]
     if args.quick:
         args.imgsz, args.sizes, args.rounds, args.warmup = 320, [320], 5, 1
 
+    apply_omp_wait(args.omp_wait)  # before torch is imported
     import torch
 
     set_threads(args.threads)

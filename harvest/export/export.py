@@ -184,8 +184,14 @@ def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict]:
     return module.eval(), json.loads(extra[META_FILE])
 
 
-def load_onnx(path: str | Path, threads: int | None = None):
-    """(onnxruntime.InferenceSession, metadata) of an exported ONNX file, on the CPU."""
+def load_onnx(path: str | Path, threads: int | None = None, allow_spinning: bool | None = None):
+    """(onnxruntime.InferenceSession, metadata) of an exported ONNX file, on the CPU.
+
+    Args:
+        threads: intra-op threads (None: ONNX Runtime's default, one per core).
+        allow_spinning: False makes idle worker threads sleep instead of spin, which keeps latency
+            stable on a CPU shared with other busy processes (None: ONNX Runtime's default, spin).
+    """
     import json
 
     _, ort = _require_onnx()
@@ -193,6 +199,8 @@ def load_onnx(path: str | Path, threads: int | None = None):
     if threads:
         options.intra_op_num_threads = int(threads)
         options.inter_op_num_threads = 1
+    if allow_spinning is not None:
+        options.add_session_config_entry("session.intra_op.allow_spinning", "1" if allow_spinning else "0")
     session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     return session, json.loads(session.get_modelmeta().custom_metadata_map[META_FILE])
 
