@@ -135,7 +135,13 @@ class Sensor:
         if isinstance(raw, Reading):
             stamp, raw = raw.stamp, raw.value
         if stamp is not None:
-            if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+            if isinstance(stamp, bool) or not isinstance(stamp, (int, float)):
+                return Signal(None, "invalid")
+            try:  # an int beyond float range (10**400) overflows here; it is no time either
+                stamp = float(stamp)
+            except OverflowError:
+                return Signal(None, "invalid")
+            if not math.isfinite(stamp):
                 return Signal(None, "invalid")
             if self._last_stamp is not None and stamp <= self._last_stamp:
                 return Signal(None, "repeat")
@@ -144,7 +150,10 @@ class Sensor:
                 return Signal(None, "stale")
         if raw is None:
             return Signal(None, "missing")
-        value = self.convert(raw)
+        try:
+            value = self.convert(raw)
+        except Exception:  # noqa: BLE001 - a value that breaks conversion (10**400, a raising __float__) is no signal
+            value = None
         if value is None:
             return Signal(None, "invalid")
         return Signal(value, "ok")
