@@ -49,11 +49,14 @@ def _cuda_available() -> bool:
 
 
 def tree(root: Path) -> dict[str, str]:
-    """Every file (sha256) and folder ("dir") below ``root``, by relative path."""
+    """Every file (sha256), folder ("dir") and link (its target) below ``root``, by relative path."""
     out = {}
     for path in sorted(root.rglob("*")):
         rel = path.relative_to(root).as_posix()
-        out[rel] = "dir" if path.is_dir() else hashlib.sha256(path.read_bytes()).hexdigest()
+        if path.is_symlink():  # never read through a link: the corpus links to /dev/zero
+            out[rel] = f"link:{os.readlink(path)}"
+        else:
+            out[rel] = "dir" if path.is_dir() else hashlib.sha256(path.read_bytes()).hexdigest()
     return out
 
 
@@ -116,6 +119,8 @@ def test_corpus_is_large_and_small():
 def test_hostile_case(case, isolated, monkeypatch):
     if case.get("skip_if") == "cuda" and _cuda_available():
         pytest.skip("needs a machine without CUDA")
+    if case.get("skip_if") == "no_dev_zero" and not Path("/dev/zero").exists():
+        pytest.skip("needs /dev/zero and symbolic links")
     argv, values = prepare(case, isolated)
     monkeypatch.chdir(isolated / "cwd")
     before = tree(isolated)

@@ -10,6 +10,7 @@ silently train on half an image.
 
 from __future__ import annotations
 
+import stat
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,21 @@ from harvest.errors import HarvestError
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff", ".gif")
 MAX_PIXELS = 178_956_970  # ~ 13k x 13k; far above any camera frame, far below a bomb's claim
+MAX_FILE_BYTES = 512 * 2**20  # an image (or label) file larger than this is refused before it is read
+
+
+def not_a_regular_file(path: Path, max_bytes: int = MAX_FILE_BYTES) -> str | None:
+    """Why ``path`` must not be read whole, or None: a device/FIFO (a link to /dev/zero would be read
+    forever) or a file over ``max_bytes``. Missing files are left to the caller's own message."""
+    try:
+        info = path.stat()
+    except OSError:
+        return None
+    if not stat.S_ISREG(info.st_mode):
+        return "not a regular file (a device, FIFO or folder, e.g. a link to /dev/zero); replace it with the file"
+    if info.st_size > max_bytes:
+        return f"file is {info.st_size / 2**20:.0f} MB (> {max_bytes // 2**20} MB); this is not a camera frame or label"
+    return None
 
 
 @dataclass(frozen=True)
@@ -126,6 +142,9 @@ def inspect_image(path: str | Path, max_pixels: int = MAX_PIXELS,
         (info, problems): ``info`` is None when the file cannot be used; every problem skips the image.
     """
     path = Path(path)
+    refused = not_a_regular_file(path)
+    if refused:
+        return None, [Problem("unreadable_image", str(path), refused)]
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -178,6 +197,9 @@ def read_image(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
         HarvestError: empty, truncated, too large (by its header) or undecodable file.
     """
     path = Path(path)
+    refused = not_a_regular_file(path)
+    if refused:
+        raise HarvestError(refused, path)
     try:
         data = path.read_bytes()
     except OSError as exc:

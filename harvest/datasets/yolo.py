@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from harvest.datasets.images import MAX_PIXELS, ImageInfo, inspect_image, is_image_file
+from harvest.datasets.images import MAX_PIXELS, ImageInfo, inspect_image, is_image_file, not_a_regular_file
 from harvest.datasets.problems import Problem
 from harvest.errors import HarvestError
 
@@ -283,6 +283,9 @@ def parse_label_text(text: str, where: str, names: list[str]) -> tuple[LabelRows
 
 def read_label_file(path: Path, names: list[str]) -> tuple[LabelRows, list[Problem]]:
     """Parse one label file; a missing file is a background image (no rows, no problem)."""
+    refused = not_a_regular_file(path)
+    if refused:
+        return LabelRows(), [Problem("unreadable_label", str(path), refused)]
     try:
         data = path.read_bytes()
     except FileNotFoundError:

@@ -152,6 +152,20 @@ cases:
     argv: [data, check, "{case}", --kind, grasp, --strict]
     output: ["val/1_empty/bomb.png: header claims 100000x100000 pixels"]
     error: ["1 problem"]
+  - id: label-link-to-dev-zero
+    input: label file that is a symbolic link to /dev/zero (reading it never ends)
+    make: [{fixture: symlink, path: labels/train/a.txt}, yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt: not a regular file"]
+    error: ["1 problem"]
+    skip_if: no_dev_zero
+  - id: image-list-names-dev-zero
+    input: a train.txt image list naming /dev/zero
+    make: [yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["/dev/zero: not a regular file"]
+    error: ["1 problem"]
+    skip_if: no_dev_zero
   - id: train-srrnet-only-broken-images
     input: image, through training (every image unusable)
     make: [{fixture: truncated, path: images/train/a.png}, {fixture: zero_bytes, path: images/val/b.png}, yolo_base]

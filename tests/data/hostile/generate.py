@@ -88,6 +88,13 @@ def text_file(case_dir: Path, tmp: Path, path: str, text: str = "this is not an 
     _write_new(case_dir / path, text.encode(encoding))
 
 
+def symlink(case_dir: Path, tmp: Path, path: str, to: str = "/dev/zero") -> None:
+    """``path`` as a symbolic link to ``to`` (a device that never ends when read)."""
+    target = case_dir / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    os.symlink(to, target)
+
+
 def _png_chunk(kind: bytes, body: bytes) -> bytes:
     return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
 
@@ -198,6 +205,7 @@ FIXTURES = {
     "truncated": truncated,
     "zero_bytes": zero_bytes,
     "text_file": text_file,
+    "symlink": symlink,
     "png_bomb": png_bomb,
     "jpeg_bomb": jpeg_bomb,
     "malicious_pickle": malicious_pickle,

@@ -1,0 +1,4 @@
+path: .
+train: train.txt
+val: images/val
+names: [strawberry, hand]
