@@ -222,3 +222,13 @@ def test_sigkill_resume_is_bit_identical(tmp_path):
     # resuming a finished run, or with other settings, is refused with the reason
     again = run_cli("train", "slip", "--data", csv_path, "--out", tmp_path / "cut", "--resume", check=False)
     assert again.returncode == 2 and "already finished" in again.stderr
+
+
+@pytest.mark.slow
+def test_lstm_learns_a_predictable_slip(tmp_path):
+    """With a cue before the slip (the fruit drifts down first) the LSTM must predict it: macro-F1 >= 0.8."""
+    from harvest.classifiers.train_slip import train_slip
+
+    csv_path = write_episodes(tmp_path / "slip.csv", sequences=150, seed=0)
+    result = train_slip(csv_path, out=tmp_path / "run", epochs=25, seed=0, log=lambda *_: None)
+    assert result["best_fitness"] >= 0.8, result["metrics"]
