@@ -34,6 +34,7 @@ COLUMNS = ("sequence", "frame", *FEATURES, "label")
 CLASS_NAMES = ("normal", "slipping", "slipped")
 NUM_CLASSES = len(CLASS_NAMES)
 LABEL_RULES = ("max", "last", "majority")
+MAX_LINE_CHARS = 100_000  # below csv's field size limit (131072), far above any real row
 
 
 @dataclass
@@ -73,7 +74,12 @@ def _parse(path: Path) -> tuple[list[SlipSequence], list[Problem]]:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         return [], [Problem("unreadable", src, f"cannot read the file as UTF-8 text ({exc}); save it as a UTF-8 CSV")]
-    reader = csv.reader(text.splitlines())
+    lines = text.splitlines()
+    for number, raw_line in enumerate(lines, start=1):  # beyond csv's field limit it raises, not reports
+        if len(raw_line) > MAX_LINE_CHARS:
+            return [], [Problem("line_too_long", src, f"line has {len(raw_line)} characters (a SlipData row has "
+                                "about 60); is this the SlipData CSV?", number)]
+    reader = csv.reader(lines)
     header = None
     for header in reader:
         if any(cell.strip() for cell in header):

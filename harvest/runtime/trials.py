@@ -14,7 +14,6 @@ physical error after compensation. The packaged file is the paper's 20 trials.
 from __future__ import annotations
 
 import csv
-import io
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -27,6 +26,7 @@ from harvest.runtime.compensation import Compensation, compensate
 REQUIRED = ("trial", "xs", "ys", "zs", "xe", "ye", "ze")
 OPTIONAL = ("dx_visual", "dy_visual", "dx_physical", "dy_physical", "xc", "yc", "zc", "ex_after", "ey_after")
 PACKAGED = "harvest/reference/table2_compensation.csv"
+MAX_LINE_CHARS = 100_000  # below csv's field size limit (131072), far above any real row
 
 
 @dataclass
@@ -70,7 +70,11 @@ def _number(cell: str, column: str, path: str, line: int, required: bool) -> Opt
 
 def parse_trials(text: str, path: str) -> List[Trial]:
     """Trials from CSV ``text``; errors name ``path`` and the 1-based line."""
-    reader = csv.reader(io.StringIO(text))
+    lines = text.splitlines()  # any line ending, even a lone '\r', which csv would refuse with csv.Error
+    for number, raw_line in enumerate(lines, start=1):
+        if len(raw_line) > MAX_LINE_CHARS:  # beyond csv's field size limit it raises instead of reporting
+            raise HarvestError(f"line has {len(raw_line)} characters; is this a trials CSV?", path, number)
+    reader = csv.reader(lines)
     try:
         header = [h.strip() for h in next(reader)]
     except StopIteration:

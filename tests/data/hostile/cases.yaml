@@ -332,6 +332,11 @@ cases:
     input: SlipData CSV
     argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
     error: ["{case}/slip.csv:4:", "frame '2.5' is not an integer"]
+  - id: slip-huge-cell
+    input: SlipData CSV with a 200000-character cell (beyond csv's field limit)
+    make: [{fixture: long_line, path: slip.csv, head: "sequence,frame,strawberry_area,gripper_area,background_area,w,h,x,y,label\ns,0,", tail: ",0.5,0.2,0.4,0.4,0.5,0.5,0\n"}]
+    argv: [train, slip, --data, "{case}/slip.csv", --epochs, "1", --out, "{tmp}/run"]
+    error: ["{case}/slip.csv:2:", "line has 200030 characters"]
   - id: slip-not-utf8
     input: SlipData CSV with binary content
     make: [{fixture: text_file, path: slip.csv, text: "\u00ff\u00fe\u0000sequence", encoding: latin-1}]
@@ -356,6 +361,11 @@ cases:
     input: trials CSV
     argv: [reproduce, compensation, --trials, "{case}/trials.csv"]
     error: ["{case}/trials.csv:1:", "unknown column(s) dz"]
+  - id: trials-huge-cell
+    input: trials CSV with a 200000-character cell
+    make: [{fixture: long_line, path: trials.csv, head: "trial,xs,ys,zs,xe,ye,ze\n1,", tail: ",230,600,690,220,590\n"}]
+    argv: [reproduce, compensation, --trials, "{case}/trials.csv"]
+    error: ["{case}/trials.csv:2:", "line has 200022 characters"]
   - id: trials-not-found
     input: trials CSV
     argv: [reproduce, compensation, --trials, "{tmp}/none.csv"]

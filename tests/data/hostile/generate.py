@@ -88,6 +88,11 @@ def text_file(case_dir: Path, tmp: Path, path: str, text: str = "this is not an 
     _write_new(case_dir / path, text.encode(encoding))
 
 
+def long_line(case_dir: Path, tmp: Path, path: str, head: str, cell: int = 200_000, tail: str = "") -> None:
+    """A text file ``head`` + a ``cell``-character number + ``tail`` (beyond csv's field size limit)."""
+    _write_new(case_dir / path, (head + "1" * cell + tail).encode())
+
+
 def symlink(case_dir: Path, tmp: Path, path: str, to: str = "/dev/zero") -> None:
     """``path`` as a symbolic link to ``to`` (a device that never ends when read)."""
     target = case_dir / path
@@ -206,6 +211,7 @@ FIXTURES = {
     "zero_bytes": zero_bytes,
     "text_file": text_file,
     "symlink": symlink,
+    "long_line": long_line,
     "png_bomb": png_bomb,
     "jpeg_bomb": jpeg_bomb,
     "malicious_pickle": malicious_pickle,
