@@ -61,7 +61,9 @@ def to_class(value: Any, num_classes: int = NUM_CLASSES) -> Optional[int]:
     """
     if value is None or isinstance(value, bool):
         return None
-    if isinstance(value, (int, float)) or hasattr(value, "__index__") or _is_numpy_scalar(value):
+    # numpy arrays of any shape define __index__ (raising unless 0-d): only scalars go this way
+    if isinstance(value, (int, float)) or _is_numpy_scalar(value) or (
+            hasattr(value, "__index__") and getattr(value, "shape", ()) == ()):
         number = float(value)
         if not math.isfinite(number) or not number.is_integer():
             return None

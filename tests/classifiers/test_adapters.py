@@ -143,3 +143,17 @@ def test_wrong_models_are_refused(ckpts, tmp_path):
         adapters.load_snap_features(fault)
     with pytest.raises(HarvestError, match="multiple of 32"):
         adapters.load_snap_features(ckpts["srrnet"], imgsz=50)
+
+
+def test_adapter_outputs_drive_the_monitors(ckpts):
+    """Probability arrays straight from an adapter are read as classes (numpy vectors, not 'no signal')."""
+    from harvest.runtime.monitors import WATCHING, GraspMonitor
+    from harvest.runtime.perception import to_class
+
+    classifier = adapters.load_grasp(ckpts["grasp"])
+    image = frames(1)[0]
+    probs = classifier(image)
+    assert to_class(probs) == int(np.argmax(probs))
+    monitor = GraspMonitor(2)
+    monitor.update(classifier(image))
+    assert monitor.update(classifier(image)) != WATCHING
