@@ -127,7 +127,7 @@ def end_to_end(args, device: str, sync) -> list[list]:
     w, h = args.frame
     frame = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
     stages = {"letterbox + to tensor": [], "model": [], "postprocess (NMS, masks)": [], "total": []}
-    detections = []
+    detections, jitter = [], None
     with torch.inference_mode():
         for i in range(args.warmup + args.rounds):
             t0 = time.perf_counter()
@@ -140,6 +140,11 @@ def end_to_end(args, device: str, sync) -> list[list]:
             t2 = time.perf_counter()
             frame_conf = conf
             if frame_conf is None:  # untrained: admit the top --candidates anchors (see module docstring)
+                # a fresh head scores every anchor of a level alike (its bias prior); a fixed spread
+                # of logits stands in for a trained net's, so the top-k cut is well defined
+                if jitter is None:
+                    jitter = torch.randn(raw["cls_logits"].shape, generator=torch.Generator().manual_seed(0))
+                raw["cls_logits"] = raw["cls_logits"] + jitter.to(raw["cls_logits"])
                 scores = raw["cls_logits"].amax(-1).flatten().float().sigmoid()
                 frame_conf = float(scores.topk(min(args.candidates + 1, scores.numel())).values[-1])
             dets = postprocess(raw, (args.imgsz, args.imgsz), [Letterbox(lb.scale, lb.pad, lb.orig_size)],
