@@ -17,42 +17,61 @@ from harvest.srrnet.postprocess import Letterbox, postprocess
 
 REPO = Path(__file__).resolve().parents[2]
 CONSUMER = REPO / "docs" / "export_consumer.py"
+CONSUMER_ONNX = REPO / "docs" / "export_consumer_onnx.py"
 
 # -I: no PYTHONPATH, no user site, no script/cwd on sys.path; harvest blocked even though the venv
 # has it installed, and the block is verified before the consumer runs
 HARNESS = """
 import runpy, sys
-sys.modules["harvest"] = None
-try:
-    import harvest
-    raise SystemExit("harvest is importable in the consumer process")
-except ImportError:
-    pass
-sys.argv = [sys.argv[1]] + sys.argv[2:]
+blocked = sys.argv[1].split(",")
+for name in blocked:
+    sys.modules[name] = None
+for name in blocked:
+    try:
+        __import__(name)
+        raise SystemExit(name + " is importable in the consumer process")
+    except ImportError:
+        pass
+sys.argv = sys.argv[2:]
 runpy.run_path(sys.argv[0], run_name="__main__")
 """
 
 
 @pytest.fixture(scope="module")
-def srrnet_file(checkpoints, tmp_path_factory):
-    out = tmp_path_factory.mktemp("consumer") / "srrnet.torchscript"
-    return export_model("srrnet", checkpoints["srrnet"], "torchscript", out=out).path
+def srrnet_files(checkpoints, tmp_path_factory):
+    """{fmt: exported SRR-Net file}."""
+    root = tmp_path_factory.mktemp("consumer")
+    return {fmt: export_model("srrnet", checkpoints["srrnet"], fmt, out=root / f"srrnet.{fmt}").path
+            for fmt in ("torchscript", "onnx")}
 
 
-def _run_consumer(model: Path, image: Path, conf: float, cwd: Path) -> list[dict]:
-    proc = subprocess.run([sys.executable, "-I", "-c", HARNESS, str(CONSUMER), str(model), str(image), str(conf)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+def _write_image(image: np.ndarray, folder: Path, fmt: str) -> Path:
+    """The frame as the consumer of ``fmt`` reads it: a PNG (torch) or a .npy RGB array (onnx)."""
+    if fmt == "torchscript":
+        path = folder / "frame.png"
+        cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    else:
+        path = folder / "frame.npy"
+        np.save(path, image)
+    return path
+
+
+def _run_consumer(fmt: str, model: Path, image: Path, conf: float, cwd: Path) -> list[dict]:
+    # torch consumer: harvest blocked; ONNX consumer: harvest, torch and torchvision blocked
+    blocked, script = ("harvest", CONSUMER) if fmt == "torchscript" else ("harvest,torch,torchvision", CONSUMER_ONNX)
+    proc = subprocess.run([sys.executable, "-I", "-c", HARNESS, blocked, str(script), str(model), str(image),
+                           str(conf)], capture_output=True, text=True, cwd=cwd, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_consumer_example_matches_harvest_postprocess(srrnet_file, checkpoints, tmp_path):
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_consumer_example_matches_harvest_postprocess(srrnet_files, checkpoints, tmp_path, fmt):
     # a 32 x 64 image fits a 64 x 64 input at scale 1 with 16 px of grey above and below: the
     # consumer's letterbox then reproduces harvest's input exactly, so detections must agree
     rng = np.random.default_rng(0)
     image = rng.integers(0, 256, (32, 64, 3), dtype=np.uint8)
-    path = tmp_path / "frame.png"
-    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    path = _write_image(image, tmp_path, fmt)
     canvas = np.full((64, 64, 3), 114, np.uint8)
     canvas[16:48] = image
     x = torch.from_numpy(canvas).permute(2, 0, 1)[None].float() / 255
@@ -66,7 +85,7 @@ def test_consumer_example_matches_harvest_postprocess(srrnet_file, checkpoints, 
     want = postprocess(raw, (64, 64), [Letterbox((1.0, 1.0), (0.0, 16.0), (32, 64))], conf=conf, iou=0.7,
                        no_ripeness_classes=(1,))[0]
 
-    got = _run_consumer(srrnet_file, path, conf, tmp_path)
+    got = _run_consumer(fmt, srrnet_files[fmt], path, conf, tmp_path)
     assert len(got) == len(want) > 0
     for det, box, score, cls, rip, mask in zip(got, want.boxes, want.scores, want.classes, want.ripeness,
                                                want.masks):
@@ -81,11 +100,11 @@ def test_consumer_example_matches_harvest_postprocess(srrnet_file, checkpoints, 
         assert abs(det["mask_area"] - int(mask.sum())) <= max(2, 0.02 * mask.sum())
 
 
-def test_consumer_letterboxes_a_larger_image(srrnet_file, tmp_path):
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_consumer_letterboxes_a_larger_image(srrnet_files, tmp_path, fmt):
     image = np.random.default_rng(1).integers(0, 256, (90, 160, 3), dtype=np.uint8)
-    path = tmp_path / "big.png"
-    cv2.imwrite(str(path), image)
-    got = _run_consumer(srrnet_file, path, 0.0, tmp_path)
+    path = _write_image(image, tmp_path, fmt)
+    got = _run_consumer(fmt, srrnet_files[fmt], path, 0.0, tmp_path)
     assert 0 < len(got) <= 300
     for det in got:
         x1, y1, x2, y2 = det["box"]
