@@ -211,8 +211,11 @@ def main(argv=None) -> None:
         print(markdown_table(["stage", "median ms", "min-max ms"], end_to_end(args, device, sync)))
     print(f"\nload average after the run: {machine_lines()[0].split('load average (1/5/15 min) ')[1]}")
     if (BASELINE, args.imgsz) in timings and ("srrnet-n", args.imgsz) in timings:
-        ratio = timings[("srrnet-n", args.imgsz)].median_ms / timings[(BASELINE, args.imgsz)].median_ms
-        print(f"ratio srrnet-n / {BASELINE}: {ratio:.2f}")
+        ours, base = timings[("srrnet-n", args.imgsz)], timings[(BASELINE, args.imgsz)]
+        # other processes only ever add time, so the fast tail is the least load-sensitive estimate
+        print(f"ratio of 10th percentiles srrnet-n / {BASELINE} (less sensitive to load): "
+              f"{ours.p10_ms / base.p10_ms:.2f}")
+        print(f"ratio srrnet-n / {BASELINE}: {ours.median_ms / base.median_ms:.2f}")
     else:
         print(f"(no {BASELINE} baseline: ultralytics is not importable here; run this script with a "
               "Python that has it, e.g. a separate venv, to get the ratio line)")
