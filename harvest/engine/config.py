@@ -18,7 +18,7 @@ import yaml
 
 from harvest.errors import HarvestError
 
-CONFIG_NAMES = ("harvestflex", "srrnet", "grasp", "slip")
+CONFIG_NAMES = ("harvestflex", "srrnet", "grasp", "slip", "demo")
 
 
 def _read_yaml(path: Path | None, text: str, label: str) -> dict:
