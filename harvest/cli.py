@@ -573,5 +573,75 @@ def export_slip_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out:
     _export("slip", weights, fmt, out, imgsz)
 
 
+# -- demo, reproduce all / grasp / slip (harvest/demo.py, harvest/reproduce_all.py) --
+
+
+@app.command("demo")
+def demo_cmd(
+    out: Optional[Path] = typer.Option(None, "--out", help="New or empty folder (default runs/demo, runs/demo2, ...)."),
+    profile: str = typer.Option("quick", "--profile", help="quick (2 CPU cores, ~15 min) | paper (paper's sizes, GPU)."),
+    overrides: Optional[List[str]] = SetOption,
+) -> None:
+    """Generate the four synthetic datasets, train every model, reproduce every table (configs/demo.yaml)."""
+    from harvest.demo import run_demo
+
+    run_demo(out, profile, overrides or [], log=typer.echo)
+
+
+@reproduce_app.command("all")
+def reproduce_all_cmd(
+    demo: Optional[Path] = typer.Option(None, "--demo", help="A 'harvest demo' folder: its data and weights."),
+    fault_data: Optional[Path] = typer.Option(None, "--fault-data", help="FaultData YAML or folder."),
+    fault_weights: Optional[Path] = typer.Option(None, "--fault-weights", help="SRR-Net trained on FaultData."),
+    snap_data: Optional[Path] = typer.Option(None, "--snap-data", help="SnapData YAML or folder."),
+    snap_weights: Optional[Path] = typer.Option(None, "--snap-weights", help="SRR-Net fine-tuned on SnapData."),
+    grasp_data: Optional[Path] = typer.Option(None, "--grasp-data", help="GraspData folder."),
+    grasp_weights: Optional[Path] = typer.Option(None, "--grasp-weights", help="Grasp classifier checkpoint."),
+    slip_data: Optional[Path] = typer.Option(None, "--slip-data", help="SlipData CSV."),
+    slip_weights: Optional[Path] = typer.Option(None, "--slip-weights", help="Slip LSTM checkpoint."),
+    cycles: int = typer.Option(2000, "--cycles", help="Simulated cycles for the cycle-time table."),
+    trials: int = typer.Option(300, "--trials", help="Simulated trials per scenario for the success-rate table."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the simulations."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N for scoring the models."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Folder for <table>.json and <table>.md files."),
+    overrides: Optional[List[str]] = SetOption,
+) -> None:
+    """Every reproduction on given data/weights (or a demo folder); tables whose inputs are missing are skipped."""
+    from harvest.reproduce_all import ReproduceInputs, reproduce_all
+
+    inputs = ReproduceInputs.from_demo(demo) if demo is not None else ReproduceInputs()
+    inputs = inputs.merged(fault_data=fault_data, fault_weights=fault_weights, snap_data=snap_data,
+                           snap_weights=snap_weights, grasp_data=grasp_data, grasp_weights=grasp_weights,
+                           slip_data=slip_data, slip_weights=slip_weights)
+    if out is None and demo is not None:
+        out = demo / "tables"
+    results = reproduce_all(inputs, out, cycles=cycles, trials=trials, seed=seed, device=device,
+                            overrides=overrides or [], log=lambda m: typer.echo(m, err=True))
+    emit([t for tables in results.values() for t in tables], None)
+    if out is not None:
+        typer.echo(f"wrote {len(results)} table file pairs (.json, .md) to {out}")
+
+
+@reproduce_app.command("grasp")
+def reproduce_grasp_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Grasp classifier checkpoint (best.pt)."),
+    data: Path = typer.Option(..., "--data", help="GraspData folder (its val/ is scored)."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """The paper's grasp-classifier table (per-class P/R/F1, accuracy, confusion) beside its values."""
+    eval_grasp_cmd(weights=weights, data=data, split="val", device=device, confusion=None, out=out)
+
+
+@reproduce_app.command("slip")
+def reproduce_slip_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Slip LSTM checkpoint (best.pt)."),
+    data: Path = typer.Option(..., "--data", help="SlipData CSV the model was trained on (its val windows)."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """The paper's slip-classifier table (per-class P/R/F1, confusion, episodes) beside its values."""
+    eval_slip_cmd(weights=weights, data=data, out=out, split="auto", plots=None, max_plots=12)
+
+
 if __name__ == "__main__":  # pragma: no cover
     app()
