@@ -1,0 +1,76 @@
+"""harvest demo and harvest reproduce all: wiring, refusals, and (slow) the whole pipeline on tiny data."""
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from harvest.cli import app
+from harvest.demo import demo_dir
+from harvest.errors import HarvestError
+from harvest.reproduce_all import ReproduceInputs
+
+runner = CliRunner()
+
+TINY = [
+    "quick.fault.train=16", "quick.fault.val=8", "quick.fault.size=128x96",
+    "quick.srrnet.imgsz=64", "quick.srrnet.epochs=1", "quick.srrnet.snap_epochs=1", "quick.srrnet.snap_imgsz=64",
+    "quick.snap.train=40", "quick.snap.val=20", "quick.snap.size=64x48",
+    "quick.grasp.train=30", "quick.grasp.val=15", "quick.grasp.size=64x48",
+    "quick.grasp_train.imgsz=64", "quick.grasp_train.epochs=1",
+    "quick.slip.train=30", "quick.slip.val=10", "quick.slip_train.epochs=2",
+    "quick.simulate.cycles=30", "quick.simulate.trials=2",
+]
+
+
+def test_demo_refuses_a_non_empty_folder(tmp_path):
+    (tmp_path / "x.txt").write_text("keep me")
+    with pytest.raises(HarvestError, match="new or empty"):
+        demo_dir(tmp_path)
+    assert (tmp_path / "x.txt").read_text() == "keep me"
+
+
+def test_demo_unknown_profile_and_key_are_one_line_errors(tmp_path):
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path / "d"), "--profile", "huge"])
+    assert result.exit_code == 2 and result.output.startswith("error: ") and "quick, paper" in result.output
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path / "d"), "--set", "quick.nope=1"])
+    assert result.exit_code == 2 and "unknown config key 'quick.nope'" in result.output
+
+
+def test_from_demo_finds_the_layout(tmp_path):
+    (tmp_path / "data" / "fault").mkdir(parents=True)
+    (tmp_path / "runs" / "grasp" / "weights").mkdir(parents=True)
+    (tmp_path / "runs" / "grasp" / "weights" / "best.pt").write_bytes(b"")
+    inputs = ReproduceInputs.from_demo(tmp_path)
+    assert inputs.fault_data == tmp_path / "data" / "fault"
+    assert inputs.grasp_weights == tmp_path / "runs" / "grasp" / "weights" / "best.pt"
+    assert inputs.fault_weights is None and inputs.slip_data is None
+    assert inputs.merged(slip_data=tmp_path / "s.csv").slip_data == tmp_path / "s.csv"
+
+
+def test_reproduce_all_without_models_gives_the_runtime_tables(tmp_path):
+    result = runner.invoke(app, ["reproduce", "all", "--cycles", "40", "--trials", "5", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    for name in ("compensation", "cycle_time", "success_rate"):
+        assert (tmp_path / f"{name}.json").is_file() and (tmp_path / f"{name}.md").is_file()
+    assert not (tmp_path / "perception.json").exists()
+    table2 = next(iter(json.loads((tmp_path / "compensation.json").read_text()).values()))
+    assert table2["all_points_match"] and table2["all_stats_match"]
+
+
+@pytest.mark.slow
+def test_demo_end_to_end_on_tiny_data(tmp_path):
+    out = tmp_path / "demo"
+    args = ["demo", "--out", str(out)]
+    for item in TINY:
+        args += ["--set", item]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["tables"]) == {"compensation", "cycle_time", "success_rate", "perception", "grasp", "slip"}
+    for paths in summary["tables"].values():
+        assert all(Path(path).is_file() for path in paths)
+    assert all(Path(weights).is_file() for weights in summary["weights"].values())
+    assert (out / "data" / "slip_extracted.csv").is_file()
+    assert summary["plots"], "the demo draws plots"
