@@ -223,6 +223,10 @@ def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: 
                     if skipped else ""))
     net = net.to(dev)
     # the run folder appears only once every input, --weights included, has been accepted
+    if resumed is None and out is not None and ((Path(out) / "results.csv").exists() or (Path(out) / "weights").exists()):
+        # checked on every rank before rank 0 creates anything, so no process is left waiting for another
+        raise HarvestError("this folder already holds a run; pass --resume to continue it or choose another --out",
+                           out)
     scratch = None
     if resumed is not None:
         ckpt, last = resumed
