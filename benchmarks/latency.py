@@ -110,9 +110,8 @@ def end_to_end(args, device: str, sync) -> list[list]:
     import numpy as np
     import torch
 
-    from harvest.datasets.sample import Sample
-    from harvest.datasets.transforms import letterbox
-    from harvest.srrnet.postprocess import Letterbox, postprocess
+    from harvest.srrnet.postprocess import postprocess
+    from harvest.srrnet.predict import Predictor
 
     if args.weights:
         from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
@@ -123,16 +122,18 @@ def end_to_end(args, device: str, sync) -> list[list]:
         names = list(ckpt.get("names") or [])
     else:
         model, conf, names = build_srrnet("n", device, False)[0], None, ["strawberry", "hand"]
-    no_ripeness = tuple(i for i, n in enumerate(names) if n.lower() in ("hand", "background", "gripper"))
+    # the predict command's own letterbox and settings; its __call__ is split here to time the stages
+    predictor = Predictor(model, names, args.imgsz, conf=0.25 if conf is None else conf, max_det=args.max_det,
+                          device=torch.device(device))
     w, h = args.frame
     frame = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
-    stages = {"letterbox + to tensor": [], "model": [], "postprocess (NMS, masks)": [], "total": []}
+    stages = {"letterbox + to tensor (Predictor.prepare)": [], "model": [], "postprocess (NMS, masks)": [], "total": []}
     detections, jitter = [], None
     with torch.inference_mode():
         for i in range(args.warmup + args.rounds):
             t0 = time.perf_counter()
-            sample, lb = letterbox(Sample(image=frame), args.imgsz)
-            x = torch.from_numpy(sample.image).to(device).permute(2, 0, 1)[None].float().div_(255.0)
+            x, box = predictor.prepare(frame)
+            x = x.to(device)
             sync()
             t1 = time.perf_counter()
             raw = model(x)
@@ -147,8 +148,9 @@ def end_to_end(args, device: str, sync) -> list[list]:
                 raw["cls_logits"] = raw["cls_logits"] + jitter.to(raw["cls_logits"])
                 scores = raw["cls_logits"].amax(-1).flatten().float().sigmoid()
                 frame_conf = float(scores.topk(min(args.candidates + 1, scores.numel())).values[-1])
-            dets = postprocess(raw, (args.imgsz, args.imgsz), [Letterbox(lb.scale, lb.pad, lb.orig_size)],
-                               conf=frame_conf, max_det=args.max_det, no_ripeness_classes=no_ripeness)
+            dets = postprocess(raw, (args.imgsz, args.imgsz), [box], conf=frame_conf, iou=predictor.iou,
+                               max_det=predictor.max_det, ripe_threshold=predictor.ripe_threshold,
+                               no_ripeness_classes=predictor.no_ripeness)
             sync()
             t3 = time.perf_counter()
             if i >= args.warmup:

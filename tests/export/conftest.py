@@ -51,3 +51,9 @@ def checkpoints(tmp_path_factory):
         "grasp": make_checkpoint(root / "grasp.pt", "grasp", config={"train": {"imgsz": 64}}),
         "slip": make_checkpoint(root / "slip.pt", "slip"),
     }
+
+
+@pytest.fixture
+def checkpoint_factory():
+    """:func:`make_checkpoint`, for tests that need a checkpoint with other kwargs or config."""
+    return make_checkpoint

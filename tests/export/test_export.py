@@ -162,3 +162,13 @@ def test_missing_onnx_extra_says_how_to_install(checkpoints, tmp_path, monkeypat
     with pytest.raises(HarvestError, match=r"pip install 'harvestflex\[export\]'"):
         export_model("slip", checkpoints["slip"], "onnx", out=tmp_path / "slip.onnx")
     assert not (tmp_path / "slip.onnx").exists()
+
+
+@pytest.mark.parametrize("variant, names", [("det", ["boxes", "scores"]),
+                                            ("seg", ["boxes", "scores", "mask_coeffs", "protos"])])
+def test_srrnet_variants_export_their_own_outputs(tmp_path, checkpoint_factory, variant, names):
+    ckpt = checkpoint_factory(tmp_path / f"{variant}.pt", "srrnet", model_kwargs={"variant": variant},
+                           config={"train": {"imgsz": 64}})
+    result = export_model("srrnet", ckpt, "torchscript", out=tmp_path / f"{variant}.torchscript")
+    assert [o["name"] for o in result.metadata["outputs"]] == names
+    assert result.parity_ok, result.max_rel_error
