@@ -26,7 +26,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from harvest.srrnet.ops import decode_boxes, make_anchors
+from harvest.srrnet.ops import dist2bbox, make_anchors
 
 
 class SRRNetExport(nn.Module):
@@ -55,7 +55,11 @@ class SRRNetExport(nn.Module):
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, ...]:
         raw = self.model(images)
-        boxes = decode_boxes(raw["box_logits"], self.anchor_points, self.anchor_strides, self.reg_max)
+        # the head's DFL module (a fixed 1x1 conv over the bins) rather than ops.dfl_expectation:
+        # its bin weights are a module tensor, so the traced file has no CPU-only constant and
+        # runs wherever torch.jit.load(..., map_location=...) puts it
+        distances = self.model.head.dfl(raw["box_logits"].transpose(1, 2)).transpose(1, 2)  # (B, A, 4)
+        boxes = dist2bbox(distances, self.anchor_points) * self.anchor_strides
         out = [boxes, raw["cls_logits"].sigmoid()]
         if "mask_coeffs" in raw:
             out += [raw["mask_coeffs"], raw["protos"]]
