@@ -3,7 +3,7 @@
 Stages (each prints a header; trainings show their own per-epoch bars):
 
  1-4  generate synthetic FaultData, SnapData, GraspData and SlipData
- 5    train SRR-Net on FaultData
+ 5    train SRR-Net on FaultData (and, when configured, the det/seg baselines on the same budget)
  6    fine-tune it on SnapData (initialised from the FaultData weights, SPEC §5)
  7    extract SlipData from the SnapData sequences with the fine-tuned SRR-Net
  8    train the grasp classifier (MobileNetV3-Small)
@@ -80,11 +80,14 @@ def run_demo(out: str | Path | None = None, profile: str = "quick", overrides: I
     if profile not in PROFILES:
         raise HarvestError(f"unknown --profile '{profile}'; use one of {', '.join(PROFILES)}")
     cfg = load_config("demo", overrides)[profile]
+    baselines = list(cfg["srrnet"]["baselines"])
+    if any(v not in ("det", "seg") for v in baselines):
+        raise HarvestError(f"{profile}.srrnet.baselines takes det and/or seg, got {baselines}", "--set")
     root = demo_dir(out)
     data, runs, tables_dir = root / "data", root / "runs", root / "tables"
     seed, device = int(cfg["seed"]), str(cfg["device"])
     s = cfg["srrnet"]
-    stages = _Stages(10, log)
+    stages = _Stages(10 + len(baselines), log)
     log(f"harvest demo, profile '{profile}', into {root}")
 
     for kind in ("fault", "snap", "grasp", "slip"):
@@ -96,6 +99,11 @@ def run_demo(out: str | Path | None = None, profile: str = "quick", overrides: I
                        lambda: train_srrnet(data / "fault", model=s["model"], variant="srr", epochs=s["epochs"],
                                             imgsz=s["imgsz"], batch=s["batch"], device=device, seed=seed,
                                             out=runs / "srrnet_fault"))
+    for variant in baselines:
+        stages.run(f"train the {variant} baseline on FaultData (same budget)",
+                   lambda variant=variant: train_srrnet(data / "fault", model=s["model"], variant=variant,
+                                                        epochs=s["epochs"], imgsz=s["imgsz"], batch=s["batch"],
+                                                        device=device, seed=seed, out=runs / f"srrnet_fault_{variant}"))
     snap = stages.run(f"fine-tune SRR-Net on SnapData ({s['snap_epochs']} epochs, {s['snap_imgsz']} px)",
                       lambda: train_srrnet(data / "snap", model=s["model"], variant="srr", epochs=s["snap_epochs"],
                                            imgsz=s["snap_imgsz"], batch=s["batch"], device=device, seed=seed,

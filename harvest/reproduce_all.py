@@ -9,6 +9,7 @@ A demo folder (``harvest demo --out DIR``) has this layout, which ``--demo DIR``
     DIR/data/{fault,snap,grasp,slip}/            synthetic datasets
     DIR/data/slip_extracted.csv                  SlipData extracted by the SnapData SRR-Net
     DIR/runs/{srrnet_fault,srrnet_snap,grasp,slip}/weights/best.pt
+    DIR/runs/srrnet_fault_{det,seg}/weights/best.pt  (optional baselines for the perception table)
     DIR/tables/<name>.{json,md}                  what this module writes
 """
 
@@ -38,6 +39,8 @@ class ReproduceInputs:
     slip_data: Optional[Path] = None
     slip_weights: Optional[Path] = None
     slip_extracted: Optional[Path] = None
+    fault_det_weights: Optional[Path] = None  # the YOLOv11 row: variant det on FaultData
+    fault_seg_weights: Optional[Path] = None  # the YOLOv11-seg row: variant seg on FaultData
 
     @classmethod
     def from_demo(cls, root: str | Path) -> "ReproduceInputs":
@@ -54,7 +57,9 @@ class ReproduceInputs:
                    snap_data=existing(data / "snap"), snap_weights=existing(runs / "srrnet_snap/weights/best.pt"),
                    grasp_data=existing(data / "grasp"), grasp_weights=existing(runs / "grasp/weights/best.pt"),
                    slip_data=existing(data / "slip/slip.csv"), slip_weights=existing(runs / "slip/weights/best.pt"),
-                   slip_extracted=existing(data / "slip_extracted.csv"))
+                   slip_extracted=existing(data / "slip_extracted.csv"),
+                   fault_det_weights=existing(runs / "srrnet_fault_det/weights/best.pt"),
+                   fault_seg_weights=existing(runs / "srrnet_fault_seg/weights/best.pt"))
 
     def merged(self, **given) -> "ReproduceInputs":
         """A copy with the non-None ``given`` fields replaced."""
@@ -64,22 +69,25 @@ class ReproduceInputs:
 
 
 def _perception(inputs: ReproduceInputs, device: str) -> list[Table]:
-    """SRR-Net scored on FaultData (and SnapData) val splits, in the paper's perception layout."""
+    """SRR-Net (and the det/seg baselines when given) scored on the FaultData and SnapData val splits."""
     from harvest.engine.checkpoint import load_checkpoint
     from harvest.srrnet.reproduce import paper_dataset, perception_table
     from harvest.srrnet.val import evaluate_srrnet
 
     tables = []
-    for data, weights in ((inputs.fault_data, inputs.fault_weights), (inputs.snap_data, inputs.snap_weights)):
-        if data is None or weights is None:
+    fault_models = {"YOLOv11": inputs.fault_det_weights, "YOLOv11-seg": inputs.fault_seg_weights,
+                    "SRR-Net": inputs.fault_weights}
+    for data, models in ((inputs.fault_data, fault_models), (inputs.snap_data, {"SRR-Net": inputs.snap_weights})):
+        models = {label: w for label, w in models.items() if w is not None}
+        if data is None or "SRR-Net" not in models:
             continue
-        scored = evaluate_srrnet(weights, data, "val", device=device)
-        ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
+        measured = {label: evaluate_srrnet(w, data, "val", device=device).data for label, w in models.items()}
+        ckpt = load_checkpoint(models["SRR-Net"], expect={"task": "srrnet"})
         names = list(ckpt["names"])
         t = ckpt["config"]["train"]
         budget = (f"{ckpt['model']}, {t['epochs']} epochs, imgsz {t['imgsz']}, batch {t['batch']}, "
-                  f"seed {t['seed']} (weights {weights})")
-        tables.append(perception_table({"SRR-Net": scored.data}, names, paper_dataset(names), {}, budget))
+                  f"seed {t['seed']} (weights {models['SRR-Net']})")
+        tables.append(perception_table(measured, names, paper_dataset(names), {}, budget))
     return tables
 
 

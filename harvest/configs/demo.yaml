@@ -32,28 +32,27 @@ quick:
     batch: 16                  # images per step
     snap_imgsz: 128            # px for the SnapData fine-tune and the feature extraction
     snap_epochs: 6             # SnapData fine-tune epochs (starts from the FaultData weights)
-    perception_variants: [srr] # variants trained for the perception table; [det, seg, srr] for all three
+    baselines: []              # also train these variants for the perception table, e.g. [det, seg] (YOLOv11, YOLOv11-seg rows)
   grasp_train:                 # MobileNetV3-Small
     imgsz: 96                  # px; the paper uses 224
-    epochs: 20
-    batch: 32
+    epochs: 20                 # epochs over the grasp train split
+    batch: 32                  # images per step
   slip_train:                  # the paper's LSTM
-    epochs: 30
-    batch: 64
+    epochs: 30                 # epochs over the (oversampled) training windows
+    batch: 64                  # windows per step
   simulate:
     cycles: 300                # simulated cycles for the cycle-time table (confusion-matrix classifiers)
     trials: 40                 # trials per scenario for the success-rate table on the trained models
     snap_in_loop: false        # true: the slip decision reads SRR-Net features of rendered frames (slower)
 
 paper:
-  seed: 0
-  device: cuda
+  seed: 0                                            # as in quick
+  device: cuda                                       # the paper profile is meant for a GPU
   fault: {train: 2954, val: 779, size: 640x480}      # the paper's FaultData split
   snap: {train: 691, val: 297, size: 640x480}        # the paper's SnapData split
   grasp: {train: 786, val: 337, size: 640x480}       # the paper's GraspData (7:3 of 1123)
   slip: {train: 153, val: 65, size: 160x120}         # sequences; ~2,800 windows like the paper's 2,838
-  srrnet: {model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50,
-           perception_variants: [det, seg, srr]}     # ultralytics-like budgets
+  srrnet: {model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50, baselines: [det, seg]}  # ultralytics-like budgets
   grasp_train: {imgsz: 224, epochs: 60, batch: 32}   # torchvision's MobileNetV3 input size
-  slip_train: {epochs: 100, batch: 64}
-  simulate: {cycles: 2000, trials: 300, snap_in_loop: true}
+  slip_train: {epochs: 100, batch: 64}               # windows per step as in quick
+  simulate: {cycles: 2000, trials: 300, snap_in_loop: true}  # the slip decision reads SRR-Net features
