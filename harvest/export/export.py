@@ -3,7 +3,8 @@
     result = export_model("srrnet", "runs/srrnet/exp/weights/best.pt", "torchscript", imgsz=640)
     result.path, result.max_rel_error   # {"boxes": 2e-7, ...}, each <= result.tolerance
 
-TorchScript files are traced (the fused eval model has no data-dependent control flow) and carry
+TorchScript files are traced (the fused eval model has no data-dependent control flow; the slip
+LSTM is scripted so its initial state follows the input's device) and carry
 ``meta.json`` as a TorchScript extra file: ``torch.jit.load(path, _extra_files={"meta.json": ""})``.
 ONNX files (opset 17, legacy TorchScript-based exporter, which needs no onnxscript) carry the same
 JSON in ``metadata_props["meta.json"]``. Both have a free batch dimension.
@@ -110,6 +111,9 @@ def prepare(task: str, weights: str | Path, imgsz: int | None = None):
         module = SRRNetExport(model.fuse(), imgsz)
     else:
         module = LogitsExport(model)
+        # a traced nn.LSTM creates its zero initial state on the tracing device (a CPU constant in
+        # the file); scripted, it follows the input's device
+        module.script = task == "slip"
     return module.eval(), ckpt, imgsz, window
 
 
@@ -132,13 +136,17 @@ def _tmp_path(path: Path) -> Path:
 
 
 def write_torchscript(module: torch.nn.Module, example: torch.Tensor, meta_text: str, path: Path) -> None:
-    """Trace ``module`` on ``example`` and save it with ``meta.json`` as an extra file (atomic)."""
+    """Trace (or, when ``module.script`` is set, script) ``module`` and save it with ``meta.json``
+    as an extra file (atomic)."""
     with warnings.catch_warnings():
         # the deprecation notice of torch.jit and the tracer's notes on shapes frozen at export
         # (the anchor grid is deliberately fixed to the input size) are not the user's concern
         warnings.simplefilter("ignore")
         with torch.no_grad():
-            traced = torch.jit.trace(module, (example,), check_trace=False)
+            if getattr(module, "script", False):
+                traced = torch.jit.script(module)
+            else:
+                traced = torch.jit.trace(module, (example,), check_trace=False)
         tmp = _tmp_path(path)
         try:
             torch.jit.save(traced, str(tmp), _extra_files={META_FILE: meta_text})

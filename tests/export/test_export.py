@@ -174,8 +174,9 @@ def test_srrnet_variants_export_their_own_outputs(tmp_path, checkpoint_factory, 
     assert result.parity_ok, result.max_rel_error
 
 
-def test_torchscript_graph_has_no_cpu_only_constants(exported):
+@pytest.mark.parametrize("task", TASKS)
+def test_torchscript_graph_has_no_cpu_only_constants(exported, task):
     # a tensor created on a fixed device inside the graph would break map_location="cuda"
-    module, _ = load_torchscript(exported[("srrnet", "torchscript")].path)
+    module, _ = load_torchscript(exported[(task, "torchscript")].path)
     code = "\n".join(sub.code for _, sub in module.named_modules() if hasattr(sub, "code"))
     assert 'torch.device("cpu")' not in code
