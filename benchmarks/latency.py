@@ -88,7 +88,10 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
             decoded = SRRNetExport(models["srrnet-n"], size).to(device)
             candidates["srrnet-n + decode"] = lambda m=decoded: m(x)
         if args.torchscript:
-            with torch.inference_mode():
+            import warnings
+
+            with torch.inference_mode(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # torch.jit deprecation notices
                 traced = torch.jit.freeze(torch.jit.trace(models["srrnet-n"], x, strict=False, check_trace=False))
             candidates["srrnet-n torchscript"] = lambda m=traced: m(x)
         with torch.inference_mode():
@@ -204,8 +207,8 @@ def main(argv=None) -> None:
     print(f"\nforward pass, median of {args.rounds} interleaved rounds; ratio = model / {BASELINE} (nc 2) "
           f"at the same size{' (fp16)' if args.half else ''}\n")
     rows, timings = forward_table(args, device, sync)
-    print(markdown_table(["model", "imgsz", "params (unfused)", "median ms", "p10-p90 ms", "FPS", f"ratio vs {BASELINE}"],
-                         rows))
+    columns = ["model", "imgsz", "params (unfused)", "median ms", "p10-p90 ms", "FPS", f"ratio vs {BASELINE}"]
+    print(markdown_table(columns, rows))
     if not args.no_e2e:
         print(f"\nend-to-end predict, SRR-Net n, {args.frame[0]}x{args.frame[1]} frame -> {args.imgsz} input"
               + ("" if args.weights else f" (untrained: top {args.candidates} anchors enter NMS, "
