@@ -160,13 +160,21 @@ def test_snap_layout_states_and_masks(tmp_path):
 
 
 def test_snap_polygons_agree_with_masks_including_ring_background():
-    episode = simulate_episode(np.random.default_rng(4), kind="slip")
+    """Polygon and mask differ only along the outline. A thin crescent of background (the fruit
+    shifted to one side of the opening) is a few pixels wide at 160x120, so its IoU can drop well
+    below 0.9 from outline pixels alone; compact regions must still reach 0.9."""
     size = (160, 120)
-    for image, fruit, background in render_snap_episode(episode, size, np.random.default_rng(0)):
-        assert image.shape == (120, 160, 3)
-        for mask in (fruit, background):
-            if mask.sum() >= 30:
-                assert _iou(rasterize_polygon(mask_to_polygon(mask), *size), mask) >= 0.9
+    for seed in (4, 28):
+        episode = simulate_episode(np.random.default_rng(seed), kind="slip")
+        for image, fruit, background in render_snap_episode(episode, size, np.random.default_rng(0)):
+            assert image.shape == (120, 160, 3)
+            for mask in (fruit, background):
+                if mask.sum() >= 30:
+                    traced = rasterize_polygon(mask_to_polygon(mask), *size)
+                    outline = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+                    assert (traced ^ mask).sum() <= 1.5 * outline.sum()
+                    if mask.sum() >= 6 * outline.sum():
+                        assert _iou(traced, mask) >= 0.9
 
 
 def test_slip_csv_shares_sum_to_one_and_balance_is_paperlike(tmp_path):
@@ -208,6 +216,60 @@ def test_slipping_onset_is_subtle():
         first_steps.append(abs(feats[onset, 0] - feats[onset - 1, 0]))
         full_slides.append(abs(feats[-1, 0] - feats[onset - 1, 0]))
     assert np.median(first_steps) < 0.35 * np.median(full_slides)
+
+
+def _centre_shift(episode, a: int, b: int) -> float:
+    """Distance the fruit centre moved from frame a to frame b, as a fraction of the opening."""
+    fa, fb = episode.frames[a], episode.frames[b]
+    return float(np.hypot(fb.fruit_dx - fa.fruit_dx, fb.fruit_dy - fa.fruit_dy) / episode.frames[0].opening)
+
+
+def test_slip_is_heralded_by_a_creep_labelled_normal():
+    """2-5 frames before the slide the fruit creeps away (still normal): its visible area shrinks
+    over the last normal frames, which it does not do in episodes that never slip."""
+    creep_change, normal_change = [], []
+    for k in range(40):
+        ep = simulate_episode(np.random.default_rng([10, k]), kind="slip")
+        onset = int(np.argmax(ep.states == 1))
+        assert 2 <= onset - ep.precursor <= 5 and (ep.states[:onset] == 0).all()
+        area = episode_features(ep, (80, 60))[:, 0]
+        creep_change.append(area[onset - 1] - area[ep.precursor - 1 if ep.precursor else 0])
+        calm = simulate_episode(np.random.default_rng([11, k]), kind="normal")
+        assert calm.precursor == len(calm.frames)  # an episode that never slips never creeps
+        calm_area = episode_features(calm, (80, 60))[:, 0]
+        normal_change.append(calm_area[8] - calm_area[4])
+    assert np.mean(np.array(creep_change) < 0) >= 0.85  # shrinks in (nearly) every episode
+    assert np.median(creep_change) < -3 * np.median(np.abs(normal_change))
+
+
+def test_creep_is_no_bigger_than_normal_motion_and_speeds_up():
+    """The creep is a subtle cue: over the 4 frames before the slide the centre typically moves
+    about as far as the largest normal wobbles (~99th percentile of normal 4-frame motion), not
+    several times further, and its steps grow towards the slide."""
+    creep, normal = [], []
+    for k in range(150):
+        ep = simulate_episode(np.random.default_rng([12, k]), kind="slip", length=24)
+        onset = int(np.argmax(ep.states == 1))
+        creep.append(_centre_shift(ep, onset - 5, onset - 1))
+        calm = simulate_episode(np.random.default_rng([13, k]), kind="normal", length=24)
+        normal += [_centre_shift(calm, t - 4, t) for t in range(4, 24)]
+    assert np.median(creep) < 1.2 * np.percentile(normal, 99)
+    assert np.median(creep) > np.percentile(normal, 90)  # but it is there
+    from harvest.datasets.synth.episodes import _creep
+
+    distance = [_creep(f, 3, 8, 0.01, 2.5) for f in range(2, 10)]  # creep over frames 3..7
+    steps = np.diff(distance)
+    assert distance[0] == 0 and (np.diff(steps[:5]) > 0).all()  # accelerates towards the onset
+    assert steps[4] == pytest.approx(0.01) and (steps[5:] == 0).all()  # last step = speed, then held
+
+
+def test_slipped_frames_are_not_frozen():
+    """After the fruit has gone the relieved walls still move: features are not a constant vector."""
+    for k in range(20):
+        ep = simulate_episode(np.random.default_rng([14, k]), kind="slipped", length=16)
+        gone = episode_features(ep, (80, 60))[ep.states == 2]
+        assert len(gone) >= 10
+        assert gone[:, 1].std() > 1e-3  # the gripper's share keeps changing
 
 
 def test_generate_rejects_bad_requests(tmp_path):
