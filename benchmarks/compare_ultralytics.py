@@ -141,13 +141,20 @@ def harvest_cli() -> str:
     return str(exe)
 
 
-def run_logged(command: list[str], log: Path, env: dict | None = None) -> float:
-    """Run ``command`` with stdout+stderr to ``log``; returns its wall time in seconds, exits on failure."""
+def run_logged(command: list[str], log: Path, env: dict | None = None, done=None) -> float:
+    """Run ``command`` with stdout+stderr to ``log``; returns its wall time in seconds, exits on failure.
+
+    ``done``: optional callable; when the command fails but ``done()`` is true (its results are all
+    on disk, e.g. every epoch trained and only the closing evaluation broke), warn and go on.
+    """
     print(f"$ {' '.join(command)}  > {log}", flush=True)
     start = time.perf_counter()
     with open(log, "w") as handle:
         code = subprocess.call(command, stdout=handle, stderr=subprocess.STDOUT, env=env, cwd=REPO)
     seconds = time.perf_counter() - start
+    if code != 0 and done is not None and done():
+        print(f"warning: status {code}, but its results are complete; going on (see {log})", file=sys.stderr)
+        return seconds
     if code != 0:
         tail = log.read_text(errors="replace").splitlines()[-15:]
         raise SystemExit(f"error: command failed with status {code} (see {log}):\n" + "\n".join(tail))
@@ -217,8 +224,17 @@ def train_srrnet(work: Path, args) -> None:
                           "--variant", "srr", "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
                           "--batch", str(args.batch), "--seed", str(args.seed), "--device", "cpu",
                           "--out", str(run_dir)] + [f"--set={item}" for item in args.set],
-                         work / "srrnet_train.log", env=thread_env(args.threads))
+                         work / "srrnet_train.log", env=thread_env(args.threads),
+                         done=lambda: epochs_done(run_dir / "results.csv") == args.epochs
+                         and (run_dir / "weights" / "best.pt").exists())
     (work / "srrnet_time.json").write_text(json.dumps({"train_seconds": round(seconds, 1)}))
+
+
+def epochs_done(results_csv: Path) -> int:
+    """Rows (epochs) in a run's ``results.csv``; 0 when there is none."""
+    if not results_csv.exists():
+        return 0
+    return max(0, len([line for line in results_csv.read_text().splitlines() if line.strip()]) - 1)
 
 
 def train_ultralytics(work: Path, args) -> None:
@@ -261,6 +277,8 @@ def score(work: Path, args) -> dict:
                         "train_seconds": ul_report["train_seconds"], "measured": load_payload(ul_json),
                         "ultralytics_own_val": ul_report["ultralytics_own_val"]},
         "ratio_train_time": round(srr_time / ul_report["train_seconds"], 3),
+        "curves": {"srrnet": str(work / "srrnet" / "results.csv"),
+                   "ultralytics": str(work / "ultralytics" / "train" / "results.csv")},
     }
 
 
@@ -340,6 +358,9 @@ def write_report(report: dict, results: Path | None) -> None:
         stem = f"compare_ultralytics_{setup['epochs']}ep"
         (results / f"{stem}.md").write_text(markdown)
         (results / f"{stem}.json").write_text(json.dumps(report, indent=2) + "\n")
+        for name, csv_path in report.get("curves", {}).items():  # per-epoch curves of both runs
+            if Path(csv_path).exists():
+                shutil.copyfile(csv_path, results / f"{stem}_{name}_results.csv")
         print(f"wrote {results / (stem + '.md')} and .json")
 
 
