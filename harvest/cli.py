@@ -18,6 +18,10 @@ from typer.core import TyperGroup
 from harvest import __version__
 from harvest.errors import HarvestError
 
+# OpenMP threads that spin while waiting stall 10-40x when the CPU is shared (a robot PC running
+# other nodes, CI); torch is imported later, inside the commands, so this default takes effect.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 
 class _HarvestGroup(TyperGroup):
     """Root group: turns HarvestError and click usage errors into one ``error:`` line, exit 2."""

@@ -15,8 +15,8 @@ quick:
     val: 40                    # images; the paper has 779
     size: 320x240              # generated image size WxH (px); 4:3 like the paper's 640x480 cameras
   snap:                        # SnapData: micro-camera snap-off sequences, strawberry + background
-    train: 240                 # frames (whole sequences); the paper has 691
-    val: 100                   # frames; the paper has 297
+    train: 200                 # frames (whole sequences); the paper has 691
+    val: 80                    # frames; the paper has 297
     size: 160x120              # px; the micro camera's scene is simple, small frames keep extraction fast
   grasp:                       # GraspData: micro-camera frames in deflating, 3 classes
     train: 300                 # images over 3 classes; the paper has 786
@@ -27,15 +27,15 @@ quick:
     val: 65                    # sequences
   srrnet:                      # SRR-Net on FaultData, then fine-tuned on SnapData (SPEC §5)
     model: n                   # scale n | s | m
-    imgsz: 256                 # px, multiple of 32; the paper uses 640
-    epochs: 12                 # FaultData epochs
+    imgsz: 160                 # px, multiple of 32; the paper uses 640 (CPU time grows with its square)
+    epochs: 15                 # FaultData epochs
     batch: 16                  # images per step
     snap_imgsz: 128            # px for the SnapData fine-tune and the feature extraction
     snap_epochs: 6             # SnapData fine-tune epochs (starts from the FaultData weights)
     baselines: []              # also train these variants for the perception table, e.g. [det, seg] (YOLOv11, YOLOv11-seg rows)
   grasp_train:                 # MobileNetV3-Small
     imgsz: 96                  # px; the paper uses 224
-    epochs: 20                 # epochs over the grasp train split
+    epochs: 15                 # epochs over the grasp train split
     batch: 32                  # images per step
   slip_train:                  # the paper's LSTM
     epochs: 30                 # epochs over the (oversampled) training windows
