@@ -102,8 +102,9 @@ def _slip_plot(csv_path: Path, out: Path, count: int) -> Path:
     for r in rows:
         seqs.setdefault(int(r["sequence"]), []).append(r)
     fig, axes = plt.subplots(1, count, figsize=(2.6 * count, 2.4), sharey=True)
-    # show varied episodes: pick sequences whose final states differ where possible
-    chosen = sorted(seqs, key=lambda s: (len({r["label"] for r in seqs[s]}) == 1, s))[:count]
+    # show varied episodes: those passing through all three states first (their creep before
+    # the slide shows), then those with two states, then the rest
+    chosen = sorted(seqs, key=lambda s: (-len({r["label"] for r in seqs[s]}), s))[:count]
     for ax, s in zip(np.atleast_1d(axes), chosen):
         frames = [int(r["frame"]) for r in seqs[s]]
         labels = [int(r["label"]) for r in seqs[s]]
