@@ -16,10 +16,9 @@ import torch
 import torch.nn.functional as F
 import torchvision
 
-from harvest.srrnet.ops import crop_mask, decode_boxes, make_anchors
+from harvest.srrnet.ops import decode_boxes, make_anchors
 
 MAX_NMS_CANDIDATES = 30000  # boxes entering NMS per image; beyond this NMS time explodes for no gain
-MASK_CHUNK = 32  # detections whose full-resolution masks are assembled at once (bounds peak memory)
 
 
 @dataclass
@@ -141,14 +140,19 @@ def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tens
     xs = ((torch.arange(w0, device=device, dtype=torch.float32) + 0.5) * sx + left) * (2.0 / win) - 1.0
     ys = ((torch.arange(h0, device=device, dtype=torch.float32) + 0.5) * sy + top) * (2.0 / hin) - 1.0
     grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]  # (1, H, W, 2) as (x, y)
-    logits = torch.einsum("nk,khw->nhw", coeffs.float(), protos.float())
+    logits = torch.einsum("nk,khw->nhw", coeffs.float(), protos.float())[:, None]  # (n, 1, h, w)
     out = torch.zeros(n, h0, w0, dtype=torch.bool)
-    for start in range(0, n, MASK_CHUNK):
-        part = logits[start:start + MASK_CHUNK, None]
-        sampled = F.grid_sample(part, grid.expand(part.shape[0], -1, -1, -1), mode="bilinear",
-                                padding_mode="border", align_corners=False)[:, 0]
-        cropped = crop_mask((sampled > 0).to(torch.uint8), boxes[start:start + MASK_CHUNK].to(device).float())
-        out[start:start + MASK_CHUNK] = cropped.bool().cpu()
+    # only the pixels whose centres lie inside each box are sampled (crop_mask's rule:
+    # x1 <= c + 0.5 < x2), so the cost grows with the boxes' area, not n × the image
+    edges = boxes.detach().float().cpu() - 0.5
+    cols = torch.stack([edges[:, 0], edges[:, 2]], 1).ceil().clamp(0, w0).long().tolist()
+    rows = torch.stack([edges[:, 1], edges[:, 3]], 1).ceil().clamp(0, h0).long().tolist()
+    for i, ((c0, c1), (r0, r1)) in enumerate(zip(cols, rows)):
+        if c1 <= c0 or r1 <= r0:
+            continue
+        sampled = F.grid_sample(logits[i:i + 1], grid[:, r0:r1, c0:c1], mode="bilinear",
+                                padding_mode="border", align_corners=False)[0, 0]
+        out[i, r0:r1, c0:c1] = (sampled > 0).cpu()
     return out
 
 

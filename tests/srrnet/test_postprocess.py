@@ -96,3 +96,29 @@ def test_det_outputs_have_no_masks_and_nan_ripeness():
     assert d.masks is None and np.isnan(d.ripeness).all() and len(d) == 1
     # anchor 5: stride-8 cell (5, 0), centre (44, 4); 8 px each side, top clipped to the image
     np.testing.assert_allclose(d.boxes[0], [36, 0, 52, 12])
+
+
+def test_assemble_masks_equals_full_image_sampling_cropped_to_the_box():
+    """Sampling only inside each box gives exactly the full-image masks cropped by crop_mask."""
+    import torch.nn.functional as F
+
+    from harvest.srrnet.ops import crop_mask
+    from harvest.srrnet.postprocess import Letterbox, assemble_masks
+
+    g = torch.Generator().manual_seed(0)
+    coeffs, protos = torch.randn(7, 32, generator=g), torch.randn(32, 16, 16, generator=g)
+    lb = Letterbox(scale=(0.5, 0.5), pad=(0.0, 8.0), orig_size=(96, 128))  # 128x96 image in a 64x64 input
+    xy = torch.rand(7, 2, generator=g) * torch.tensor([110.0, 80.0])
+    boxes = torch.cat([xy - 3.3, xy + torch.rand(7, 2, generator=g) * 40 + 1], 1)
+    boxes[0] = torch.tensor([-5.0, -5.0, 200.0, 200.0])  # beyond the image
+    boxes[1] = torch.tensor([10.2, 10.7, 10.4, 10.9])    # no pixel centre inside
+    got = assemble_masks(coeffs, protos, boxes, (64, 64), lb)
+    xs = ((torch.arange(128) + 0.5) * 0.5) * (2 / 64) - 1
+    ys = ((torch.arange(96) + 0.5) * 0.5 + 8) * (2 / 64) - 1
+    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]
+    logits = torch.einsum("nk,khw->nhw", coeffs, protos)[:, None]
+    full = F.grid_sample(logits, grid.expand(7, -1, -1, -1), mode="bilinear", padding_mode="border",
+                         align_corners=False)[:, 0]
+    expected = crop_mask((full > 0).to(torch.uint8), boxes).bool()
+    assert torch.equal(got, expected)
+    assert not got[1].any()
