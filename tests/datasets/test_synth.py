@@ -263,6 +263,49 @@ def test_creep_is_no_bigger_than_normal_motion_and_speeds_up():
     assert steps[4] == pytest.approx(0.01) and (steps[5:] == 0).all()  # last step = speed, then held
 
 
+def _normal_vs_slipping_windows(seed: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Windows labelled normal (0) or slipping (1) as (N, 34) motion features (frame-to-frame
+    differences and the change over the window) and (N,) labels."""
+    x, y = [], []
+    for k in range(episodes):
+        ep = simulate_episode(np.random.default_rng([seed, k]), kind=("normal", "slip")[k % 2])
+        features = episode_features(ep, (80, 60))
+        for t, label in enumerate(window_labels(ep.states)):
+            if label < 2:
+                w = features[t:t + 5]
+                x.append(np.concatenate([np.diff(w, axis=0).ravel(), w[-1] - w[0]]))
+                y.append(label)
+    return np.array(x), np.array(y)
+
+
+def test_slipping_windows_are_predictable_but_not_trivially():
+    """A linear model on the window's motion tells "slipping in the next 3 frames" from "normal"
+    on unseen episodes (without the creep it scored AUC 0.54, chance), but not perfectly: the
+    creep's and the slide's lengths stay uncertain and wobbles look like a creep's start."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.metrics import roc_auc_score
+
+    x_fit, y_fit = _normal_vs_slipping_windows(20, 120)
+    x_test, y_test = _normal_vs_slipping_windows(21, 120)
+    model = LogisticRegression(max_iter=2000, C=10.0).fit(x_fit, y_fit)
+    auc = roc_auc_score(y_test, model.predict_proba(x_test)[:, 1])
+    assert 0.75 <= auc <= 0.97, auc
+
+
+@pytest.mark.slow
+def test_lstm_reaches_the_issue_target_on_synthetic_slipdata(tmp_path):
+    """Issue 5: the paper's LSTM on paper-sized synthetic SlipData, sequence-level split, reaches
+    macro-F1 >= 0.8 (0.87 / 0.83 measured for seeds 0 / 1) — and not ~1.0 (the cue is subtle)."""
+    import torch
+
+    from harvest.classifiers.train_slip import train_slip
+
+    torch.set_num_threads(1)
+    generate("slip", tmp_path / "slip", seed=0)
+    result = train_slip(tmp_path / "slip", out=tmp_path / "run", seed=0, log=lambda *_: None)
+    assert 0.8 <= result["best_fitness"] <= 0.97, result["metrics"]
+
+
 def test_slipped_frames_are_not_frozen():
     """After the fruit has gone the relieved walls still move: features are not a constant vector."""
     for k in range(20):
