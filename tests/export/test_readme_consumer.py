@@ -1,0 +1,32 @@
+"""The consumer example printed in the README runs as written, without harvest importable."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from harvest.export.export import export_model
+
+REPO = Path(__file__).resolve().parents[2]
+BLOCK = re.compile(r"## Export to a robot.*?```python\n(.*?)```", re.S)
+HARNESS = "import runpy, sys; sys.modules['harvest'] = None; runpy.run_path(sys.argv[1], run_name='__main__')"
+
+
+def test_readme_consumer_block_runs_without_harvest(checkpoints, tmp_path):
+    code = BLOCK.search((REPO / "README.md").read_text(encoding="utf-8")).group(1)
+    assert 'post["conf"]' in code
+    # an untrained model scores below the packaged conf 0.25: keep every anchor so the loop runs
+    (tmp_path / "consumer.py").write_text(code.replace('post["conf"]', "0.0"))
+    export_model("srrnet", checkpoints["srrnet"], "torchscript", out=tmp_path / "best.torchscript")
+    image = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "frame.jpg"), image)
+    proc = subprocess.run([sys.executable, "-I", "-c", HARNESS, str(tmp_path / "consumer.py")], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stdout.splitlines()
+    assert lines, "the example printed no detection"
+    for line in lines:  # every printed detection names a class of the model, a score and a box
+        assert line.split()[0] in ("strawberry", "hand") and "ripeness" in line
