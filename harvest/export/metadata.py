@@ -26,6 +26,7 @@ import json
 from pathlib import Path
 
 from harvest.engine.config import default_config
+from harvest.srrnet.val import no_ripeness_classes
 
 FORMAT = "harvest-export"
 FORMAT_VERSION = 1
@@ -34,7 +35,6 @@ META_FILE = "meta.json"  # TorchScript extra-file name and ONNX metadata_props k
 # uint8 pixel → model input, per task (grasp: ImageNet statistics, as the classifier was trained)
 IMAGENET_MEAN = [0.485, 0.456, 0.406]
 IMAGENET_STD = [0.229, 0.224, 0.225]
-NO_RIPENESS_NAMES = ("hand", "background", "gripper")  # classes whose ripeness column is a placeholder
 
 OUTPUT_MEANINGS = {
     "boxes": "xyxy boxes in input (letterboxed) pixels, one per anchor",
@@ -98,7 +98,7 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         meta["postprocess"] = {
             "conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
             "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
-            "no_ripeness_classes": [i for i, n in enumerate(names) if n.lower() in NO_RIPENESS_NAMES],
+            "no_ripeness_classes": list(no_ripeness_classes(names)),
             "mask_threshold": 0.5, "strides": [8, 16, 32], "reg_max": int(kwargs.get("reg_max", 16)),
             "ripeness_max": float(kwargs.get("ripeness_max", 1.1)),
         }
