@@ -12,23 +12,12 @@ from torch.utils.data import DataLoader
 from harvest.classifiers.eval_grasp import score_loader
 from harvest.classifiers.grasp import MODEL_NAME, init_from_imagenet
 from harvest.datasets.grasp import GRASP_NAMES, GraspDataset, balanced_sampler, load_split
-from harvest.engine.config import apply_overrides, load_config
-from harvest.engine.run import file_fingerprint
+from harvest.engine.run import file_fingerprint, options_to_overrides, resolve_run
 from harvest.errors import HarvestError
 
 # command-line options and the config keys they set
 OPTION_KEYS = {"epochs": "train.epochs", "imgsz": "train.imgsz", "batch": "train.batch",
                "device": "train.device", "seed": "train.seed", "deterministic": "train.deterministic"}
-
-
-def options_to_overrides(options: dict) -> list[str]:
-    """``{"epochs": 3, "batch": None}`` → ``["train.epochs=3"]`` (None = not given on the command line)."""
-    out = []
-    for name, value in options.items():
-        if value is not None:
-            text = str(value).lower() if isinstance(value, bool) else str(value)
-            out.append(f"{OPTION_KEYS[name]}={text}")
-    return out
 
 
 def _validate(cfg: dict) -> None:
@@ -54,23 +43,6 @@ def build_optimizer(model: nn.Module, cfg: dict) -> torch.optim.Optimizer:
     if t["optimizer"] == "rmsprop":
         return torch.optim.RMSprop(groups, lr=t["lr"], alpha=0.9, eps=0.0316, momentum=t["momentum"])
     return torch.optim.AdamW(groups, lr=t["lr"])
-
-
-def _resolve(data, options: dict, overrides, resume):
-    """(config, data root, resume checkpoint or None) for a fresh or a resumed run."""
-    from harvest.engine.checkpoint import load_checkpoint
-
-    explicit = options_to_overrides(options) + list(overrides or ())
-    if resume is None:
-        if data is None:
-            raise HarvestError("--data GRASP_DIR is required (or --resume RUN_DIR to continue a run)")
-        return load_config("grasp", explicit), Path(data), None
-    resume = Path(resume)
-    last = resume / "weights" / "last.pt" if resume.is_dir() else resume
-    ckpt = load_checkpoint(last, expect={"task": "grasp"})
-    cfg = apply_overrides(ckpt["config"], explicit)
-    root = Path(data) if data is not None else Path(ckpt["extra"]["data"])
-    return cfg, root, (ckpt, last)
 
 
 def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: int | None = None,
@@ -102,7 +74,8 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
                            "pass one of --resume or --weights")
     options = {"epochs": epochs, "imgsz": imgsz, "batch": batch, "device": device, "seed": seed,
                "deterministic": deterministic}
-    cfg, root, resumed = _resolve(data, options, overrides, resume)
+    cfg, root, resumed = resolve_run("grasp", data, options_to_overrides(options, OPTION_KEYS) + list(overrides or ()),
+                                     resume, "GRASP_DIR")
     _validate(cfg)
     t = cfg["train"]
     dev = select_device(t["device"])

@@ -153,3 +153,42 @@ def file_fingerprint(root: Path, files: Iterable[Path], labels: Iterable | None 
     files = list(files)
     labels = list(labels) if labels is not None else [""] * len(files)
     return fingerprint((f.relative_to(root).as_posix(), f.stat().st_size, lab) for f, lab in zip(files, labels))
+
+
+def options_to_overrides(options: dict, keys: dict[str, str]) -> list[str]:
+    """Command-line options → ``--set`` items: ``{"epochs": 3, "batch": None}`` → ``["train.epochs=3"]``.
+
+    ``keys`` maps each option to its dotted config key; None means "not given" and is left out.
+    """
+    out = []
+    for name, value in options.items():
+        if value is not None:
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            out.append(f"{keys[name]}={text}")
+    return out
+
+
+def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str):
+    """(config, data path, (checkpoint, last.pt) or None) for a fresh or a resumed run of ``task``.
+
+    Fresh: the packaged ``configs/<task>.yaml`` with the ``explicit`` overrides; ``data`` required.
+    Resumed: the run's own config (``resume`` is the run folder or its ``last.pt``) with the
+    ``explicit`` overrides applied on top (the caller refuses the ones that differ), data from the
+    run unless given. ``data_hint`` names the ``--data`` argument in the error.
+    """
+    from harvest.engine.checkpoint import load_checkpoint
+    from harvest.engine.config import apply_overrides, load_config
+
+    explicit = list(explicit)
+    if resume is None:
+        if data is None:
+            raise HarvestError(f"--data {data_hint} is required (or --resume --out RUN_DIR to continue a run)")
+        return load_config(task, explicit), Path(data), None
+    resume = Path(resume)
+    last = resume / "weights" / "last.pt" if resume.is_dir() else resume
+    if not last.is_file():
+        raise HarvestError("no weights/last.pt here, nothing to resume; pass the run folder as --out", resume)
+    ckpt = load_checkpoint(last, expect={"task": task})
+    cfg = apply_overrides(ckpt["config"], explicit)
+    root = Path(data) if data is not None else Path(ckpt["extra"]["data"])
+    return cfg, root, (ckpt, last)

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader
 
+from harvest.engine.run import options_to_overrides, resolve_run
 from harvest.errors import HarvestError
 
 # command-line options and the config keys they set
@@ -33,11 +34,6 @@ OPTION_KEYS = {"model": "model.scale", "variant": "model.variant", "epochs": "tr
                "imgsz": "train.imgsz", "batch": "train.batch", "device": "train.device", "seed": "train.seed",
                "workers": "train.workers"}
 AUTO_SGD_FROM_STEPS = 10000  # optimizer "auto": below this many steps AdamW converges faster (as YOLO decides)
-
-
-def options_to_overrides(options: dict) -> list[str]:
-    """``{"epochs": 3, "batch": None}`` → ``["train.epochs=3"]`` (None = not given on the command line)."""
-    return [f"{OPTION_KEYS[name]}={value}" for name, value in options.items() if value is not None]
 
 
 def validate_config(cfg: dict) -> None:
@@ -114,26 +110,6 @@ def init_from_weights(model: nn.Module, path: str | Path) -> tuple[list[str], li
     return loaded, skipped
 
 
-def _resolve(data, options: dict, overrides: Iterable[str], resume):
-    """(config, data path, (checkpoint, last.pt) or None) for a fresh or a resumed run."""
-    from harvest.engine.checkpoint import load_checkpoint
-    from harvest.engine.config import apply_overrides, load_config
-
-    explicit = options_to_overrides(options) + list(overrides or ())
-    if resume is None:
-        if data is None:
-            raise HarvestError("--data DATA is required (a dataset YAML or a folder holding one)")
-        return load_config("srrnet", explicit), Path(data), None
-    resume = Path(resume)
-    last = resume / "weights" / "last.pt" if resume.is_dir() else resume
-    if not last.is_file():
-        raise HarvestError("no weights/last.pt here, nothing to resume; pass the run folder as --out", resume)
-    ckpt = load_checkpoint(last, expect={"task": "srrnet"})
-    cfg = apply_overrides(ckpt["config"], explicit)
-    root = Path(data) if data is not None else Path(ckpt["extra"]["data"])
-    return cfg, root, (ckpt, last)
-
-
 def data_fingerprint(train_set, val_set) -> str:
     """Digest of both splits' image and label files (path, size): a resumed run must see the same data."""
     from harvest.engine.run import fingerprint
@@ -193,7 +169,8 @@ def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: 
                            "pass one of --resume or --weights")
     options = {"model": model, "variant": variant, "epochs": epochs, "imgsz": imgsz, "batch": batch,
                "device": device, "seed": seed, "workers": workers}
-    cfg, root, resumed = _resolve(data, options, overrides, resume)
+    cfg, root, resumed = resolve_run("srrnet", data, options_to_overrides(options, OPTION_KEYS) + list(overrides or ()),
+                                     resume, "DATA")
     validate_config(cfg)
     t, vcfg, m = cfg["train"], cfg["val"], cfg["model"]
     dist = ddp.dist_from_env()
