@@ -98,27 +98,28 @@ def run_demo(out: str | Path | None = None, profile: str = "quick", overrides: I
     fault = stages.run(f"train SRR-Net-{s['model']} on FaultData ({s['epochs']} epochs, {s['imgsz']} px)",
                        lambda: train_srrnet(data / "fault", model=s["model"], variant="srr", epochs=s["epochs"],
                                             imgsz=s["imgsz"], batch=s["batch"], device=device, seed=seed,
-                                            out=runs / "srrnet_fault"))
+                                            out=runs / "srrnet_fault", overrides=s["overrides"]))
     for variant in baselines:
         stages.run(f"train the {variant} baseline on FaultData (same budget)",
                    lambda variant=variant: train_srrnet(data / "fault", model=s["model"], variant=variant,
                                                         epochs=s["epochs"], imgsz=s["imgsz"], batch=s["batch"],
-                                                        device=device, seed=seed, out=runs / f"srrnet_fault_{variant}"))
+                                                        device=device, seed=seed, out=runs / f"srrnet_fault_{variant}",
+                                                        overrides=s["overrides"]))
     snap = stages.run(f"fine-tune SRR-Net on SnapData ({s['snap_epochs']} epochs, {s['snap_imgsz']} px)",
                       lambda: train_srrnet(data / "snap", model=s["model"], variant="srr", epochs=s["snap_epochs"],
                                            imgsz=s["snap_imgsz"], batch=s["batch"], device=device, seed=seed,
-                                           out=runs / "srrnet_snap", weights=fault["best"]))
+                                           out=runs / "srrnet_snap", weights=fault["best"], overrides=s["overrides"]))
     extracted = data / "slip_extracted.csv"
     features = stages.run("extract SlipData from the SnapData sequences with the fine-tuned SRR-Net",
                           lambda: extract_slip_features(snap["best"], data / "snap", extracted))
     g = cfg["grasp_train"]
     grasp = stages.run(f"train the grasp classifier ({g['epochs']} epochs, {g['imgsz']} px)",
                        lambda: train_grasp(data / "grasp", epochs=g["epochs"], imgsz=g["imgsz"], batch=g["batch"],
-                                           device=device, seed=seed, out=runs / "grasp"))
+                                           device=device, seed=seed, out=runs / "grasp", overrides=g["overrides"]))
     sl = cfg["slip_train"]
     slip = stages.run(f"train the slip classifier ({sl['epochs']} epochs)",
                       lambda: train_slip(data / "slip" / "slip.csv", out=runs / "slip", epochs=sl["epochs"],
-                                         batch=sl["batch"], device=device, seed=seed, log=log))
+                                         batch=sl["batch"], device=device, seed=seed, overrides=sl["overrides"], log=log))
 
     inputs = ReproduceInputs.from_demo(root)
     sim = cfg["simulate"]

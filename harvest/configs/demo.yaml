@@ -28,18 +28,21 @@ quick:
   srrnet:                      # SRR-Net on FaultData, then fine-tuned on SnapData (SPEC §5)
     model: n                   # scale n | s | m
     imgsz: 160                 # px, multiple of 32; the paper uses 640 (CPU time grows with its square)
-    epochs: 15                 # FaultData epochs
+    epochs: 25                 # FaultData epochs
     batch: 16                  # images per step
     snap_imgsz: 128            # px for the SnapData fine-tune and the feature extraction
-    snap_epochs: 6             # SnapData fine-tune epochs (starts from the FaultData weights)
+    snap_epochs: 10            # SnapData fine-tune epochs (starts from the FaultData weights)
     baselines: []              # also train these variants for the perception table, e.g. [det, seg] (YOLOv11, YOLOv11-seg rows)
+    overrides: [train.warmup_min_steps=30]  # --set items for both trainings: ultralytics' >= 100 warm-up steps would be 10 of 25 epochs here
   grasp_train:                 # MobileNetV3-Small
     imgsz: 96                  # px; the paper uses 224
-    epochs: 15                 # epochs over the grasp train split
+    epochs: 25                 # epochs over the grasp train split
     batch: 32                  # images per step
+    overrides: [train.ema=true, train.ema_tau=100]  # --set items: EMA weights validate steadier on small data
   slip_train:                  # the paper's LSTM
     epochs: 30                 # epochs over the (oversampled) training windows
     batch: 64                  # windows per step
+    overrides: []              # --set items for configs/slip.yaml
   simulate:
     cycles: 300                # simulated cycles for the cycle-time table (confusion-matrix classifiers)
     trials: 40                 # trials per scenario for the success-rate table on the trained models
@@ -52,7 +55,7 @@ paper:
   snap: {train: 691, val: 297, size: 640x480}        # the paper's SnapData split
   grasp: {train: 786, val: 337, size: 640x480}       # the paper's GraspData (7:3 of 1123)
   slip: {train: 153, val: 65, size: 160x120}         # sequences; ~2,800 windows like the paper's 2,838
-  srrnet: {model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50, baselines: [det, seg]}  # ultralytics-like budgets
-  grasp_train: {imgsz: 224, epochs: 60, batch: 32}   # torchvision's MobileNetV3 input size
-  slip_train: {epochs: 100, batch: 64}               # windows per step as in quick
+  srrnet: {model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50, baselines: [det, seg], overrides: []}  # ultralytics-like budgets
+  grasp_train: {imgsz: 224, epochs: 60, batch: 32, overrides: [train.ema=true]}  # torchvision's MobileNetV3 input size
+  slip_train: {epochs: 100, batch: 64, overrides: []}  # windows per step as in quick
   simulate: {cycles: 2000, trials: 300, snap_in_loop: true}  # the slip decision reads SRR-Net features

@@ -74,8 +74,11 @@ def perception_table(measured: dict[str, dict], names: list[str], dataset_key: s
             if theirs is not None:
                 rows.append(_row(label, name, "paper", theirs))
             data["models"][label][name] = {"measured": mine, "paper": theirs}
-    notes = [f"same budget for all three: {budget}; each scored with its best.pt on the whole val split"]
-    notes.append("training wall time: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in seconds.items()))
+    shown = [label for _, label in MODELS if label in measured]
+    notes = [(f"same budget for {', '.join(shown)}: " if len(shown) > 1 else "budget: ") + budget
+             + "; each scored with its best.pt on the whole val split"]
+    if seconds:
+        notes.append("training wall time: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in seconds.items()))
     if dataset_key is None:
         notes.append(f"class names {names} match none of the paper's datasets: no paper rows")
     else:
