@@ -222,6 +222,28 @@ class DFL(nn.Module):
         return self.conv(probs).view(b, 4, a)
 
 
+class Upsample2x(nn.ConvTranspose2d):
+    """2×2 stride-2 transposed convolution (learned 2× upsampling), parameters as ``nn.ConvTranspose2d``.
+
+    The 2×2 output blocks do not overlap, so out[o, 2i+a, 2j+b] = Σ_c x[c, i, j]·w[c, o, a, b] + bias[o]
+    is a 1×1 convolution to 4·c_out channels (ordered o, a, b) followed by ``pixel_shuffle(2)``. Eval
+    mode computes it that way: the same numbers (to float rounding), about half the CPU time,
+    because oneDNN's transposed convolution copies its whole output into NCHW once more (measured
+    at 64×160×160: ~21 ms vs ~11 ms on 2 threads). Training keeps the native op.
+    Shapes: (B, c_in, H, W) → (B, c_out, 2H, 2W).
+    """
+
+    def __init__(self, c_in: int, c_out: int):
+        super().__init__(c_in, c_out, 2, 2, 0, bias=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.training:
+            return super().forward(x)
+        # (c_in, c_out, 2, 2) → (c_out·4, c_in, 1, 1): output channel o·4 + a·2 + b, as pixel_shuffle reads it
+        weight = self.weight.permute(1, 2, 3, 0).reshape(-1, self.in_channels, 1, 1)
+        return nn.functional.pixel_shuffle(nn.functional.conv2d(x, weight, self.bias.repeat_interleave(4)), 2)
+
+
 class Proto(nn.Module):
     """Mask prototypes: 3×3 conv, 2× transposed-conv upsampling, 3×3 conv, 1×1 conv to ``num_masks``.
 
@@ -231,7 +253,7 @@ class Proto(nn.Module):
     def __init__(self, c_in: int, hidden: int = 256, num_masks: int = 32):
         super().__init__()
         self.cv1 = Conv(c_in, hidden, 3)
-        self.upsample = nn.ConvTranspose2d(hidden, hidden, 2, 2, 0, bias=True)
+        self.upsample = Upsample2x(hidden, hidden)
         self.cv2 = Conv(hidden, hidden, 3)
         self.cv3 = Conv(hidden, num_masks, 1)
 

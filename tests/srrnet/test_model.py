@@ -4,8 +4,10 @@ import math
 
 import pytest
 import torch
+from torch import nn
 
 from harvest.engine.registry import build_model, list_models
+from harvest.srrnet.blocks import Upsample2x
 from harvest.srrnet.model import VARIANTS, SRRNet, TupleOutputs, output_names
 
 SRRNET_MODELS = [name for name in list_models() if name.startswith("srrnet_")]
@@ -42,6 +44,23 @@ def test_output_shapes(name, variant):
 def test_parameter_counts_match_yolo11(scale, variant, yolo11):
     count = _params(build_model(f"srrnet_{scale}", num_classes=2, variant=variant))
     assert abs(count - yolo11) / yolo11 <= 0.03
+    assert count == yolo11  # exact today: a change of the det/seg layout shows up here
+
+
+def test_proto_upsampling_in_eval_equals_the_transposed_conv():
+    # eval computes the 2x2 stride-2 transposed conv as 1x1 conv + pixel_shuffle (faster on CPU)
+    up = Upsample2x(6, 5)
+    x = torch.randn(2, 6, 7, 9, requires_grad=True)
+    up.train()
+    expected = up(x)
+    up.eval()
+    got = up(x)
+    assert got.shape == (2, 5, 14, 18)
+    torch.testing.assert_close(got, nn.functional.conv_transpose2d(x, up.weight, up.bias, stride=2))
+    torch.testing.assert_close(got, expected)
+    got.sum().backward()  # still differentiable in eval mode (e.g. gradients w.r.t. the input)
+    assert x.grad is not None and up.weight.grad is not None
+    assert [n for n, _ in up.named_parameters()] == ["weight", "bias"]  # checkpoints load unchanged
 
 
 @pytest.mark.parametrize("scale", ["n", "s"])
