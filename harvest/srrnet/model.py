@@ -94,8 +94,8 @@ class Head(nn.Module):
     Per level: a box branch (two 3×3 convs → 4·reg_max DFL logits), a class branch (two
     depthwise-separable convs → num_classes logits); ``seg``/``srr`` add a mask-coefficient branch
     (two 3×3 convs → num_masks) and prototypes from P3; ``srr`` adds the ripeness branch
-    (two 3×3 convs → 1, then ``sigmoid · ripeness_max`` so the output lies in the label range
-    [0, ripeness_max] with no clamping and non-zero gradients everywhere).
+    (1×1 conv → 3×3 conv → 1×1 conv to one scalar, then ``sigmoid · ripeness_max`` so the output
+    lies in the label range [0, ripeness_max] with no clamping and non-zero gradients everywhere).
     """
 
     def __init__(self, num_classes: int, channels: tuple[int, ...], variant: str, reg_max: int = 16,
@@ -120,10 +120,16 @@ class Head(nn.Module):
                 nn.Sequential(Conv(c, c_mask, 3), Conv(c_mask, c_mask, 3), nn.Conv2d(c_mask, num_masks, 1))
                 for c in channels)
         if variant == "srr":
-            # As wide as the mask-coefficient branch: ripeness is mostly colour, a light stack suffices.
-            c_rip = max(channels[0] // 4, 32)
+            # Ripeness is mostly the fruit's colour, which the neck features already carry, so a
+            # narrow stack suffices: a 1×1 conv squeezes them to c_rip channels, one 3×3 conv reads
+            # the neighbourhood. Measured at n, 640 px, 2 CPU threads (fused, all three levels):
+            # this stack ~2.5 ms per forward; two 3×3 convs at 32 channels (the first design,
+            # +157k parameters) ~8.7 ms; a depthwise-separable stack like the class branch ~9.8 ms
+            # (oneDNN's depthwise convs are slow on CPU). On synthetic FaultData it learned
+            # ripeness as well as the first design (same MAE within seed noise).
+            c_rip = max(channels[0] // 8, 16)
             self.ripe = nn.ModuleList(
-                nn.Sequential(Conv(c, c_rip, 3), Conv(c_rip, c_rip, 3), nn.Conv2d(c_rip, 1, 1))
+                nn.Sequential(Conv(c, c_rip, 1), Conv(c_rip, c_rip, 3), nn.Conv2d(c_rip, 1, 1))
                 for c in channels)
 
     def init_biases(self, strides: tuple[int, ...] = STRIDES, image_size: int = 640) -> None:
@@ -140,8 +146,9 @@ class Head(nn.Module):
 
     @staticmethod
     def _flat(maps: list[torch.Tensor]) -> torch.Tensor:
-        """[(B, C, h_l, w_l)] → (B, Σ h_l·w_l, C), anchors level-major then row-major."""
-        return torch.cat([m.flatten(2) for m in maps], 2).permute(0, 2, 1).contiguous()
+        """[(B, C, h_l, w_l)] → (B, Σ h_l·w_l, C), anchors level-major then row-major (contiguous)."""
+        # one copy: cat writes the transposed views straight into its contiguous output
+        return torch.cat([m.flatten(2).transpose(1, 2) for m in maps], 1)
 
     def forward(self, feats: list[torch.Tensor]) -> dict[str, torch.Tensor]:
         out = {

@@ -32,5 +32,5 @@ def test_cli_writes_json(tmp_path):
                                       "--imgsz", "64", "--out", str(out)])
     assert result.exit_code == 0, result.output
     data = json.loads(out.read_text())
-    assert data["params"] == 3_000_153 and data["gflops"] > 0
+    assert data["params"] == 2_857_321 and data["gflops"] > 0
     assert "C2PSA" in result.output and "Head[srr]" in result.output

@@ -68,6 +68,23 @@ def test_ripeness_branch_adds_at_most_8_percent(scale):
     seg = _params(build_model(f"srrnet_{scale}", num_classes=2, variant="seg"))
     srr = _params(build_model(f"srrnet_{scale}", num_classes=2, variant="srr"))
     assert 0 < srr - seg <= 0.08 * seg
+    if scale == "n":  # 1x1 conv to 16, 3x3 conv, 1x1 conv to 1 per level (was 157,155 with two 3x3 convs at 32)
+        assert srr - seg == 14_323
+
+
+def test_ripeness_is_a_parallel_branch_from_the_neck_features():
+    model = SRRNet(2, "n", "srr")
+    channels = [model.channels[i] for i in (16, 19, 22)]
+    feats = [torch.randn(1, c, s, s) for c, s in zip(channels, (8, 4, 2))]
+    out = model.head(feats)
+    out["ripeness"].sum().backward()
+    # only the ripeness branch (of every level) feeds the ripeness output: no box/class/mask layer in between
+    for name, param in model.head.named_parameters():
+        if name.startswith("ripe."):
+            assert param.grad is not None and float(param.grad.abs().sum()) > 0, name
+        else:
+            assert param.grad is None, name
+    assert [branch[0].conv.in_channels for branch in model.head.ripe] == channels
 
 
 def test_class_bias_starts_at_the_prior():
