@@ -223,8 +223,8 @@ def build_from_checkpoint(ckpt: dict, path: str | Path, use_ema: bool = True) ->
         missing, unexpected = model.load_state_dict(state, strict=False)
     except RuntimeError as exc:  # shape mismatch: another class count or architecture
         first = str(exc).splitlines()[1].strip() if len(str(exc).splitlines()) > 1 else str(exc)
-        raise HarvestError(f"checkpoint weights do not fit model '{ckpt['model']}' ({first}); the file is "
-                           "damaged or was edited", path) from None
+        raise HarvestError(f"checkpoint weights do not fit model '{ckpt['model']}' ({first}); the file was written "
+                           "by another harvest version (retrain or export it with that version) or edited", path) from None
     if missing or unexpected:
         raise HarvestError(f"checkpoint weights do not fit model '{ckpt['model']}' (missing {len(missing)}, "
                            f"unexpected {len(unexpected)} tensors, e.g. {(missing or unexpected)[0]}); "
