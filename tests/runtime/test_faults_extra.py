@@ -21,55 +21,12 @@ from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 from harvest.runtime.clock import ManualClock
 from harvest.runtime.controller import STAGES, ControllerSettings, CycleController
 from harvest.runtime.perception import Perception, Reading
+from scripted_robot import DURATION as MOVES, TICKS as WATCHED, ScriptedRobot
 
-MOVES = {"inflate_approach": 1.25, "re_approach": 0.41, "swallow": 0.73, "retract_reinflate": 0.2,
-         "descend": 0.98, "place": 4.36, "home": 1.88}
-WATCHED = {"deflate": (10, 0.1), "snap_off": (19, 0.033)}  # frames per watched stage, seconds per frame
 ACTIONS = [*MOVES, *WATCHED]
 NORMAL_PATH = ["inflate_approach", "swallow", "deflate", "snap_off", "descend", "place", "home"]
 PICK = (500.0, 230.0, 700.0)
 ALIGNED = (500.0, 230.0, 700.0)  # the gripper where the target is: no compensation
-
-
-class Robot:
-    """Fails the (action, n-th call within the current cycle) pairs of the current cycle's plan."""
-
-    def __init__(self, clock: ManualClock):
-        self.clock = clock
-        self.fail: set = set()
-        self.calls: list = []
-
-    def new_cycle(self, fail) -> None:
-        self.fail, self.calls = set(fail), []
-
-    def _do(self, action: str) -> None:
-        self.calls.append(action)
-        if (action, self.calls.count(action)) in self.fail:
-            raise RuntimeError(f"{action} jammed")
-
-    def _move(self, action: str, *args) -> None:
-        self._do(action)
-        self.clock.advance(MOVES[action])
-
-    def _watched(self, action: str, should_stop) -> None:
-        self._do(action)
-        frames, period = WATCHED[action]
-        for _ in range(frames):
-            self.clock.advance(period)
-            if should_stop():
-                return
-
-    def inflate_approach(self, point): self._move("inflate_approach")
-    def re_approach(self, point): self._move("re_approach")
-    def swallow(self): self._move("swallow")
-    def deflate(self, should_stop): self._watched("deflate", should_stop)
-    def snap_off(self, should_stop): self._watched("snap_off", should_stop)
-    def retract_reinflate(self): self._move("retract_reinflate")
-    def descend(self): self._move("descend")
-    def home(self): self._move("home")
-
-    def place(self):
-        self._move("place")
 
 
 class Script:
@@ -114,7 +71,7 @@ class ControllerUnderFaults(RuleBasedStateMachine):
     def __init__(self):
         super().__init__()
         self.clock = ManualClock(1000.0)
-        self.robot = Robot(self.clock)
+        self.robot = ScriptedRobot(self.clock)
         self.grasp, self.slip = Script(self.clock), Script(self.clock)
         self.target, self.gripper = Script(self.clock), Script(self.clock)
         perception = Perception(target=self.target, gripper=self.gripper, grasp=self.grasp, slip=self.slip)
