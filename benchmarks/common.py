@@ -113,6 +113,12 @@ def machine_lines(threads: int | None = None, device: str = "cpu") -> list[str]:
     return lines
 
 
+def add_omp_wait_option(parser) -> None:
+    """The ``--omp-wait`` option every latency benchmark takes (see :func:`apply_omp_wait`)."""
+    parser.add_argument("--omp-wait", choices=("passive", "active", "default"), default="passive",
+                        help="OpenMP wait policy (passive: robust on a shared, loaded CPU; see common.py)")
+
+
 def apply_omp_wait(policy: str) -> None:
     """Set OpenMP's wait policy for this process; must run before torch is imported.
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (apply_omp_wait, machine_lines, make_random_checkpoint, markdown_table,  # noqa: E402
+from common import (add_omp_wait_option, apply_omp_wait, machine_lines, make_random_checkpoint, markdown_table,  # noqa: E402
                     measure_interleaved, set_threads)
 
 
@@ -56,8 +56,7 @@ def main(argv=None) -> None:
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
     parser.add_argument("--models", default="srrnet,grasp,slip", help="comma-separated subset")
     parser.add_argument("--quick", action="store_true", help="SRR-Net at 320, grasp at 128, 5 rounds")
-    parser.add_argument("--omp-wait", choices=("passive", "active", "default"), default="passive",
-                        help="OpenMP wait policy (passive: robust on a shared, loaded CPU; see common.py)")
+    add_omp_wait_option(parser)
     args = parser.parse_args(argv)
     if args.quick:
         args.imgsz, args.grasp_imgsz, args.rounds, args.warmup = 320, 128, 5, 2

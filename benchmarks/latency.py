@@ -29,7 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (apply_omp_wait, machine_lines, markdown_table, measure_interleaved,  # noqa: E402
+from common import (add_omp_wait_option, apply_omp_wait, machine_lines, markdown_table, measure_interleaved,  # noqa: E402
                     set_threads)
 
 BASELINE = "yolo11n-seg"
@@ -187,8 +187,7 @@ def main(argv=None) -> None:
     parser.add_argument("--max-det", type=int, default=30, help="end-to-end: detections kept per image")
     parser.add_argument("--no-e2e", action="store_true", help="skip the end-to-end measurement")
     parser.add_argument("--quick", action="store_true", help="320 only, 5 rounds (smoke run)")
-    parser.add_argument("--omp-wait", choices=("passive", "active", "default"), default="passive",
-                        help="OpenMP wait policy (passive: robust on a shared, loaded CPU; see common.py)")
+    add_omp_wait_option(parser)
     args = parser.parse_args(argv)
     args.sizes = sorted({int(s) for s in args.sizes.split(",") if s} | {args.imgsz})
     args.models = [m.strip() for m in args.models.split(",") if m.strip()]
