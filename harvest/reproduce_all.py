@@ -108,12 +108,12 @@ def reproduce_all(inputs: ReproduceInputs, out_dir: str | Path | None = None, *,
         ``{table name: [Table, ...]}`` in ``TABLE_NAMES`` order.
     """
     from harvest.runtime.reproduce_compensation import compensation_tables
-    from harvest.runtime.reproduce_cycles import cycle_time_report, success_rate_table
+    from harvest.runtime.reproduce_cycles import cycle_time_report
 
     steps: list[tuple[str, Callable[[], list[Table]]]] = [
         ("compensation", lambda: compensation_tables()),
         ("cycle_time", lambda: [cycle_time_report(cycles, seed, overrides)]),
-        ("success_rate", lambda: _success_rate(inputs, trials, seed, overrides, snap_in_loop, success_rate_table)),
+        ("success_rate", lambda: _success_rate(inputs, trials, seed, overrides, snap_in_loop)),
         ("perception", lambda: _perception(inputs, device)),
         ("grasp", lambda: _grasp(inputs, device, out_dir)),
         ("slip", lambda: _slip(inputs, out_dir)),
@@ -133,9 +133,11 @@ def reproduce_all(inputs: ReproduceInputs, out_dir: str | Path | None = None, *,
     return results
 
 
-def _success_rate(inputs: ReproduceInputs, trials: int, seed: int, overrides: Sequence[str], snap_in_loop: bool,
-                  success_rate_table) -> list[Table]:
+def _success_rate(inputs: ReproduceInputs, trials: int, seed: int, overrides: Sequence[str],
+                  snap_in_loop: bool) -> list[Table]:
+    """The success-rate table with the configured confusions and, when models are given, on them."""
     from harvest.runtime.models import ModelWeights
+    from harvest.runtime.reproduce_cycles import success_rate_table
 
     tables = [success_rate_table(trials, seed, overrides)]
     if inputs.grasp_weights is not None or inputs.slip_weights is not None:
