@@ -11,6 +11,12 @@
    Note: ultralytics' eval forward also decodes boxes (DFL + anchors) and concatenates the
    outputs; SRR-Net's forward returns raw per-level tensors and decodes in post-processing, so a
    "srrnet-n + decode" row (the exported graph) is listed as well.
+   SRR-Net's ``fuse()`` also computes the prototype upsampling in its exact sub-pixel form and
+   runs in the channels_last memory format (the input is converted inside the forward). So that
+   the layout's share of the gain is visible, two more rows: "srrnet-n NCHW" (SRR-Net's rewrites
+   without channels_last) and "yolo11n-seg channels_last" (the baseline converted to
+   channels_last, its input converted inside the timed call), with the like-for-like ratio
+   printed before the last line.
 2. End-to-end predict latency per image (SRR-Net n): letterbox of a ``--frame`` uint8 image, the
    model, and post-processing (decode, confidence filter, class-aware NMS, masks at the original
    resolution, ripeness). Without ``--weights`` the network is untrained, so the confidence
@@ -33,6 +39,7 @@ from common import (add_omp_wait_option, apply_omp_wait, machine_lines, markdown
                     set_threads)
 
 BASELINE = "yolo11n-seg"
+CL_BASELINE = f"{BASELINE} channels_last"
 
 
 def params(model) -> int:
@@ -73,9 +80,16 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
     if "n" in args.models:  # the same network without the ripeness branch: what that branch costs
         built["srrnet-n seg"] = build_srrnet("n", device, args.half, variant="seg")
     yolo2, yolo80 = build_yolo(2, device, args.half), build_yolo(None, device, args.half)
+    if "n" in args.models:  # SRR-Net's inference rewrites without its channels_last layout
+        nchw, count = build_srrnet("n", device, args.half)
+        nchw.channels_last = False
+        built["srrnet-n NCHW"] = (nchw.to(memory_format=torch.contiguous_format), count)
     if yolo2 is not None:
         built[BASELINE] = yolo2
         built[f"{BASELINE} (nc 80)"] = yolo80
+        # the baseline in the layout SRR-Net's fuse() runs in: like-for-like on memory format
+        cl = build_yolo(2, device, args.half)
+        built[CL_BASELINE] = (cl[0].to(memory_format=torch.channels_last), cl[1])
     models = {name: model for name, (model, _) in built.items()}
     counts = {name: count for name, (_, count) in built.items()}
     rows, timings = [], {}
@@ -84,6 +98,8 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
         candidates = {}
         for name, model in models.items():
             candidates[name] = (lambda m=model: m(x))
+        if CL_BASELINE in models:  # converts its input inside the timed call, as SRR-Net's forward does
+            candidates[CL_BASELINE] = lambda m=models[CL_BASELINE]: m(x.contiguous(memory_format=torch.channels_last))
         if "n" in args.models:
             decoded = SRRNetExport(models["srrnet-n"], size).to(device)
             candidates["srrnet-n + decode"] = lambda m=decoded: m(x)
@@ -219,6 +235,9 @@ def main(argv=None) -> None:
         # other processes only ever add time, so the fast tail is the least load-sensitive estimate
         print(f"ratio of 10th percentiles srrnet-n / {BASELINE} (less sensitive to load): "
               f"{ours.p10_ms / base.p10_ms:.2f}")
+        if (CL_BASELINE, args.imgsz) in timings:
+            cl = timings[(CL_BASELINE, args.imgsz)]
+            print(f"ratio srrnet-n / {CL_BASELINE} (both channels_last): {ours.median_ms / cl.median_ms:.2f}")
         print(f"ratio srrnet-n / {BASELINE}: {ours.median_ms / base.median_ms:.2f}")
     else:
         print(f"(no {BASELINE} baseline: ultralytics is not importable here; run this script with a "

@@ -62,8 +62,8 @@ def fuse_conv_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
 
 def fuse_model(model: nn.Module) -> nn.Module:
     """Fuse every Conv-BN pair in ``model`` in place (call after ``model.eval()``); returns it."""
-    for module in model.modules():
-        if isinstance(module, Conv):
+    for module in list(model.modules()):
+        if isinstance(module, (Conv, Proto)):
             module.fuse()
     return model
 
@@ -165,10 +165,10 @@ class Attention(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
-        qkv = self.qkv(x).view(b, self.num_heads, 2 * self.key_dim + self.head_dim, h * w)
+        qkv = self.qkv(x).reshape(b, self.num_heads, 2 * self.key_dim + self.head_dim, h * w)
         q, k, v = qkv.split([self.key_dim, self.key_dim, self.head_dim], dim=2)
         attn = ((q.transpose(-2, -1) @ k) * self.scale).softmax(dim=-1)  # (B, heads, N, N)
-        out = (v @ attn.transpose(-2, -1)).view(b, c, h, w) + self.pe(v.reshape(b, c, h, w))
+        out = (v @ attn.transpose(-2, -1)).reshape(b, c, h, w) + self.pe(v.reshape(b, c, h, w))
         return self.proj(out)
 
 
@@ -247,6 +247,8 @@ class Upsample2x(nn.ConvTranspose2d):
 class Proto(nn.Module):
     """Mask prototypes: 3×3 conv, 2× transposed-conv upsampling, 3×3 conv, 1×1 conv to ``num_masks``.
 
+    :meth:`fuse` (inference) folds the BatchNorms and replaces upsampling + 3×3 conv + 1×1 conv by
+    the exact sub-pixel form :class:`SubPixelTail`, computed at the low resolution.
     Shapes: (B, c_in, H/8, W/8) → (B, num_masks, H/4, W/4).
     """
 
@@ -256,6 +258,114 @@ class Proto(nn.Module):
         self.upsample = Upsample2x(hidden, hidden)
         self.cv2 = Conv(hidden, hidden, 3)
         self.cv3 = Conv(hidden, num_masks, 1)
+        self.tail: SubPixelTail | None = None
+
+    def fuse(self) -> None:
+        """Fold BatchNorms and build the sub-pixel tail (inference only; idempotent)."""
+        for conv in (self.cv1, self.cv2, self.cv3):
+            conv.fuse()
+        if self.tail is None:
+            self.tail = SubPixelTail(self.upsample, self.cv2, self.cv3)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.cv3(self.cv2(self.upsample(self.cv1(x))))
+        x = self.cv1(x)
+        if self.tail is not None and not self.training:
+            return self.tail(x)
+        return self.cv3(self.cv2(self.upsample(x)))
+
+
+# For output phase a (row 2i + a) and tap u of a 3×3 kernel at high resolution: the low-resolution
+# row offset dp and the upsampling phase q that the tap reads (row 2i + a + u − 1 = 2(i + dp) + q).
+_SUBPIXEL_TAPS = {0: ((-1, 1), (0, 0), (0, 1)), 1: ((0, 0), (0, 1), (1, 0))}
+
+
+class SubPixelTail(nn.Module):
+    """``cv3(cv2(upsample(x)))`` of :class:`Proto` computed at the input resolution, exactly.
+
+    The 2×2 stride-2 upsampling is linear and its output blocks do not overlap, so each of the four
+    output phases (a, b) of "upsample, then 3×3 conv" is itself a 3×3 conv of the low-resolution
+    input: K'[(a, b, o), k, dp, dr] = Σ K[o, c, u, v]·W_up[k, c, q, s] over the taps (u, v) that
+    land on (dp, q), (dr, s) (``_SUBPIXEL_TAPS``). The upsampling bias enters through every tap
+    that lies inside the image; the interior sum is folded into the conv bias and the taps that
+    fall off the border (zero padding at high resolution) are subtracted on the edge rows and
+    columns. SiLU and the 1×1 conv act per pixel, so they run per phase (a grouped 1×1 conv), and
+    one rearrangement interleaves the phases into (B, num_masks, 2H, 2W) at the end. The same
+    arithmetic as the three layers (to float rounding), with no 4×-sized intermediate maps: at
+    n, 640 px on 2 CPU threads the prototype branch takes ~20 ms instead of ~30 ms.
+    Requires ``cv2`` and ``cv3`` fused (plain conv + bias + SiLU).
+    """
+
+    def __init__(self, upsample: nn.ConvTranspose2d, cv2: Conv, cv3: Conv):
+        super().__init__()
+        with torch.no_grad():
+            w_up, b_up = upsample.weight.float(), upsample.bias.float()  # (k, c, 2, 2), (c,)
+            k3, b3 = cv2.conv.weight.float(), cv2.conv.bias.float()  # (o, c, 3, 3), (o,)
+            out, c_in = k3.shape[0], w_up.shape[0]
+            weight = torch.zeros(2, 2, out, c_in, 3, 3, device=k3.device)
+            for a in range(2):
+                for b in range(2):
+                    for u, (dp, q) in enumerate(_SUBPIXEL_TAPS[a]):
+                        for v, (dr, s) in enumerate(_SUBPIXEL_TAPS[b]):
+                            weight[a, b, :, :, dp + 1, dr + 1] += k3[:, :, u, v] @ w_up[:, :, q, s].T
+            tap_bias = torch.einsum("ocuv,c->ouv", k3, b_up)  # (o, 3, 3): the upsampling bias per tap
+            dtype = cv2.conv.weight.dtype
+            self.up = nn.Conv2d(c_in, 4 * out, 3, 1, 1).to(k3.device)
+            self.up.weight.copy_(weight.reshape(4 * out, c_in, 3, 3))
+            self.up.bias.copy_((b3 + tap_bias.sum((1, 2))).repeat(4))
+            w1 = cv3.conv.weight  # (m, o, 1, 1)
+            self.out = nn.Conv2d(4 * out, 4 * w1.shape[0], 1, groups=4).to(k3.device)
+            self.out.weight.copy_(w1.repeat(4, 1, 1, 1))
+            self.out.bias.copy_(cv3.conv.bias.repeat(4))
+            self.to(dtype)
+        self.requires_grad_(False)
+        self.hidden, self.num_masks = out, w1.shape[0]
+        # what the taps off each border would have added: row u = 0 (top) / 2 (bottom), column
+        # v = 0 (left) / 2 (right), and the corner taps subtracted twice by a row and a column
+        self.register_buffer("edge_rows", tap_bias.sum(2)[:, ::2].T.contiguous().to(dtype), persistent=False)
+        self.register_buffer("edge_cols", tap_bias.sum(1)[:, ::2].T.contiguous().to(dtype), persistent=False)
+        self.register_buffer("corners", tap_bias[:, ::2, ::2].permute(1, 2, 0).contiguous().to(dtype),
+                             persistent=False)
+        self.act = nn.SiLU()
+
+    def _subtract_edges(self, z: torch.Tensor, h: int, w: int) -> None:
+        """In place: remove the upsampling-bias taps that fall off the border (edge rows/columns)."""
+        o = self.hidden
+
+        def phase(a: int, b: int) -> torch.Tensor:
+            return z[:, (2 * a + b) * o:(2 * a + b + 1) * o]
+
+        for a, row in ((0, 0), (1, h - 1)):  # top edge: phase a = 0, row 0; bottom: a = 1, row H − 1
+            for b in range(2):
+                phase(a, b)[:, :, row, :] -= self.edge_rows[a].view(1, o, 1)
+        for b, col in ((0, 0), (1, w - 1)):
+            for a in range(2):
+                phase(a, b)[:, :, :, col] -= self.edge_cols[b].view(1, o, 1)
+        for a, row in ((0, 0), (1, h - 1)):
+            for b, col in ((0, 0), (1, w - 1)):
+                phase(a, b)[:, :, row, col] += self.corners[a, b].view(1, o)
+
+    def _edge_map(self, h: int, w: int) -> torch.Tensor:
+        """What :meth:`_subtract_edges` subtracts, as a (1, 4·o, H, W) map."""
+        rows = torch.arange(h, device=self.edge_rows.device)
+        cols = torch.arange(w, device=self.edge_rows.device)
+        ey = torch.stack([rows == 0, rows == h - 1]).to(self.edge_rows.dtype)  # (2, H): top, bottom
+        ex = torch.stack([cols == 0, cols == w - 1]).to(self.edge_rows.dtype)  # (2, W): left, right
+        ey, ex = ey[:, None, None, :, None], ex[None, :, None, None, :]
+        edges = (self.edge_rows[:, None, :, None, None] * ey + self.edge_cols[None, :, :, None, None] * ex
+                 - self.corners[:, :, :, None, None] * ey * ex)  # (2, 2, o, H, W)
+        return edges.reshape(1, -1, h, w)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        z = self.up(x)  # (B, 4·o, H, W): channel (2a + b)·o + p is phase (a, b), channel p
+        h, w = z.shape[2], z.shape[3]
+        if torch.onnx.is_in_onnx_export():  # ONNX has no in-place writes into views: add a map
+            z = z - self._edge_map(h, w)
+        else:
+            self._subtract_edges(z, h, w)
+        z = self.act(self.out(self.act(z)))  # (B, 4·m, H, W), phases major
+        m = self.num_masks
+        if z.is_contiguous():
+            z = z.view(z.shape[0], 2, 2, m, h, w).permute(0, 3, 4, 1, 5, 2)
+        else:  # channels_last: memory is (B, H, W, a, b, m)
+            z = z.permute(0, 2, 3, 1).reshape(z.shape[0], h, w, 2, 2, m).permute(0, 5, 1, 3, 2, 4)
+        return z.reshape(z.shape[0], m, 2 * h, 2 * w).contiguous()  # one copy, NCHW-contiguous

@@ -20,6 +20,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from harvest.errors import HarvestError
+from harvest.srrnet.blocks import Conv
 from harvest.srrnet.model import LAYERS, SCALES, VARIANTS, SRRNet
 
 
@@ -85,7 +86,12 @@ def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, im
         raise HarvestError(f"--imgsz must be a positive multiple of 32 (the largest stride), got {imgsz}")
     model = SRRNet(num_classes, scale, variant)
     params = count_parameters(model)
-    fused = copy.deepcopy(model).fuse()
+    # the architecture's FLOPs with BatchNorm folded, as other tools count them (not the inference
+    # rewrites of SRRNet.fuse(), e.g. the sub-pixel prototype tail, which needs fewer)
+    fused = copy.deepcopy(model).eval()
+    for module in fused.modules():
+        if isinstance(module, Conv):
+            module.fuse()
     flops, per_part = count_flops(fused, imgsz)
     gflops_thop = (flops + transposed_conv_overcount(fused, imgsz)) / 1e9 if variant != "det" else flops / 1e9
     rows, layers = [], []

@@ -147,8 +147,10 @@ class Head(nn.Module):
     @staticmethod
     def _flat(maps: list[torch.Tensor]) -> torch.Tensor:
         """[(B, C, h_l, w_l)] → (B, Σ h_l·w_l, C), anchors level-major then row-major (contiguous)."""
-        # one copy: cat writes the transposed views straight into its contiguous output
-        return torch.cat([m.flatten(2).transpose(1, 2) for m in maps], 1)
+        # one copy: cat writes the (B, h·w, C) views straight into its contiguous output; for a
+        # channels_last map, (B, h, w, C) is its memory order, so the view is free
+        return torch.cat([m.permute(0, 2, 3, 1).flatten(1, 2) if m.is_contiguous(memory_format=torch.channels_last)
+                          and not m.is_contiguous() else m.flatten(2).transpose(1, 2) for m in maps], 1)
 
     def forward(self, feats: list[torch.Tensor]) -> dict[str, torch.Tensor]:
         out = {
@@ -222,6 +224,7 @@ class SRRNet(nn.Module):
                          proto_hidden=scale_channels(256, width, max_ch), ripeness_max=ripeness_max)
         self.head.init_biases(self.strides)
         self.output_names = output_names(variant)
+        self.channels_last = False  # set by fuse(): inference in the channels_last memory format
 
     def features(self, x: torch.Tensor) -> list[torch.Tensor]:
         """(B, 3, H, W) → [P3 (B, c3, H/8, W/8), P4 (…, H/16, W/16), P5 (…, H/32, W/32)]."""
@@ -237,12 +240,20 @@ class SRRNet(nn.Module):
         return [outs[i] for i in HEAD_FROM]
 
     def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+        if self.channels_last:
+            images = images.contiguous(memory_format=torch.channels_last)
         return self.head(self.features(images))
 
     def fuse(self) -> "SRRNet":
-        """Fold BatchNorm into convolutions for inference (puts the model in eval mode)."""
+        """Prepare for inference (eval mode, the same outputs to float rounding): fold BatchNorm into
+        the convolutions, compute the prototype upsampling in its sub-pixel form
+        (:class:`~harvest.srrnet.blocks.SubPixelTail`) and run in the channels_last memory format,
+        where oneDNN's convolutions and max-pooling skip their layout conversions (at n, 640 px,
+        2 CPU threads: ~20 % faster). Inputs may be any layout; outputs are contiguous."""
         self.eval()
-        return fuse_model(self)
+        fuse_model(self)
+        self.channels_last = True
+        return self.to(memory_format=torch.channels_last)
 
 
 def output_names(variant: str) -> tuple[str, ...]:

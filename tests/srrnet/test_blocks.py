@@ -49,6 +49,41 @@ def test_proto_doubles_resolution():
     assert y.shape == (1, 32, 16, 20)
 
 
+@pytest.mark.parametrize("size", [(1, 1), (2, 3), (5, 4), (8, 10)])
+def test_fused_proto_subpixel_tail_equals_upsample_then_convs(size):
+    """The sub-pixel tail is the same function as transposed conv → 3×3 conv → 1×1 conv, borders
+    included (a random upsampling bias makes the off-border taps matter), in either memory layout."""
+    proto = Proto(6, hidden=8, num_masks=5)
+    _randomise_bn(proto)
+    with torch.no_grad():
+        proto.upsample.bias.normal_(generator=torch.Generator().manual_seed(1))
+    proto.eval()
+    x = torch.randn(2, 6, *size)
+    with torch.no_grad():
+        expected = proto(x)
+        proto.fuse()
+        assert proto.tail is not None
+        got = proto(x)
+        got_cl = proto.to(memory_format=torch.channels_last)(x.contiguous(memory_format=torch.channels_last))
+    assert got.shape == (2, 5, 2 * size[0], 2 * size[1]) and got.is_contiguous() and got_cl.is_contiguous()
+    torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(got_cl, expected, atol=1e-5, rtol=1e-5)
+
+
+def test_subpixel_edge_map_equals_the_in_place_edge_fix():
+    """The out-of-place map (used under ONNX export) subtracts exactly what the in-place fix does."""
+    proto = Proto(4, hidden=3, num_masks=2)
+    with torch.no_grad():
+        proto.upsample.bias.normal_(generator=torch.Generator().manual_seed(2))
+    proto.eval().fuse()
+    tail = proto.tail
+    for h, w in [(1, 1), (3, 5)]:
+        z = torch.randn(1, 12, h, w)
+        fixed = z.clone()
+        tail._subtract_edges(fixed, h, w)
+        torch.testing.assert_close(z - tail._edge_map(h, w), fixed)
+
+
 def test_fuse_conv_bn_matches_eval_output():
     conv = torch.nn.Conv2d(4, 6, 3, 1, 1, bias=True)
     bn = torch.nn.BatchNorm2d(6)

@@ -118,8 +118,10 @@ def test_fused_model_gives_same_outputs():
         model.fuse()
         got = model(x)
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+    assert model.channels_last and model.head.proto.tail is not None
     for key in expected:
         torch.testing.assert_close(got[key], expected[key], atol=1e-3, rtol=1e-3)
+        assert got[key].is_contiguous()
 
 
 def test_torchscript_trace_of_tuple_outputs():
