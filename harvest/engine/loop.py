@@ -45,6 +45,9 @@ from harvest.errors import HarvestError
 # config keys that may differ on resume without changing the numbers on CPU
 RESUME_FREE_KEYS = ("device", "workers", "train.device", "train.workers")
 KILL_HOOK = "HARVEST_KILL_AFTER_EPOCH"  # fault injection for the resume tests: SIGKILL after epoch N
+# where ``amp=True`` turns on autocast + GradScaler (float16 on CUDA); elsewhere it is ignored. The
+# tests add "cpu" (bfloat16 autocast, torch's CPU GradScaler) to run the AMP control flow without a GPU.
+AMP_DEVICES = ("cuda",)
 
 
 @dataclass
@@ -195,7 +198,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         spec: identity of the run, stored in checkpoints.
         run_dir: the run folder (``weights/``, ``results.csv`` go there).
         ema: optional weight average; evaluation and ``best.pt`` selection use it.
-        amp: mixed precision, honoured on CUDA only.
+        amp: mixed precision (autocast + gradient scaling), honoured on ``AMP_DEVICES`` only.
         grad_clip: max gradient L2 norm (<= 0: no clipping).
         max_bad_steps: non-finite steps in a row before rolling back to the epoch's start.
         resume: a ``last.pt`` dict already checked with :func:`check_resume`; training continues
@@ -209,7 +212,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
     weights = run_dir / "weights"
     weights.mkdir(parents=True, exist_ok=True)
     last_path, best_path = weights / "last.pt", weights / "best.pt"
-    scaler = torch.amp.GradScaler(device.type, enabled=amp and device.type == "cuda")
+    scaler = torch.amp.GradScaler(device.type, enabled=amp and device.type in AMP_DEVICES)
     start_epoch, step, best_fitness, bad_steps_total = 0, 0, -math.inf, 0
     if resume is not None:
         model.load_state_dict(resume["state_dict"])

@@ -138,3 +138,24 @@ def test_ema_ramp_and_average():
     slow = ModelEMA(model, decay=0.9999, tau=2000)
     slow.updates = 1
     assert slow.current_decay() < 0.001  # early updates follow the model closely
+
+
+def test_amp_path_scales_steps_checkpoints_and_resumes_exactly(tmp_path, monkeypatch):
+    """The mixed-precision control flow (autocast, scale → backward → unscale → clip → scaler step
+    and update, scaler state in last.pt, restored on resume), run on the CPU with bfloat16
+    autocast and torch's CPU GradScaler, since no GPU is available to the tests. It learns, and a
+    resumed run ends bit-identical to an uninterrupted one."""
+    import harvest.engine.loop as loop
+
+    monkeypatch.setattr(loop, "AMP_DEVICES", ("cuda", "cpu"))
+    result, full_model, _ = _run(tmp_path / "full", amp=True)
+    assert result["metrics"]["accuracy"] > 0.8
+    ckpt = load_checkpoint(tmp_path / "full" / "weights" / "last.pt")
+    assert ckpt["scaler"]["scale"] > 0 and "_growth_tracker" in ckpt["scaler"]
+    with pytest.raises(_Stop):
+        _run(tmp_path / "cut", stop_after=2, amp=True)
+    cut = load_checkpoint(tmp_path / "cut" / "weights" / "last.pt")
+    assert cut["scaler"]
+    _, resumed, _ = _run(tmp_path / "cut", resume=cut, amp=True)
+    for a, b in zip(full_model.state_dict().values(), resumed.state_dict().values()):
+        assert torch.equal(a, b)

@@ -21,6 +21,7 @@ def test_latency_prints_table_and_end_to_end_stages():
                "--warmup", "1", "--threads", "1", "--frame", "96x64", "--candidates", "10")
     assert "| srrnet-n | 64 |" in out and "| srrnet-n + decode | 64 |" in out
     assert "| srrnet-n seg | 64 | 2,842,998 |" in out  # the seg variant has YOLO11n-seg's parameter count
+    assert "| srrnet-n NCHW | 64 |" in out  # the inference rewrites without the channels_last layout
     assert "| postprocess (NMS, masks) |" in out and "| total |" in out
     last = out.strip().splitlines()[-1]
     try:

@@ -99,6 +99,28 @@ def test_no_targets_is_finite_and_reaches_every_parameter():
     assert all(p.grad is not None for p in model.parameters() if p.requires_grad)
 
 
+@pytest.mark.parametrize("dtype, rel", [(torch.float16, 0.03), (torch.bfloat16, 0.1)])  # bf16: 8-bit mantissa
+def test_loss_under_autocast_is_float32_and_close_to_full_precision(dtype, rel):
+    """Mixed precision (train.amp on CUDA runs float16 autocast): the network runs in low precision,
+    the loss comes out float32 and finite with targets present, near the float32 value, and every
+    parameter gets a finite gradient. Run with CPU autocast, as no GPU is available to the tests."""
+    torch.manual_seed(0)
+    model = SRRNet(2, "n", "srr")
+    targets = _targets()
+    targets["images"] = torch.rand(2, 3, *SIZE)
+    criterion = SRRLoss(2, "srr")
+    full = criterion(model(targets["images"]), targets)
+    with torch.autocast("cpu", dtype=dtype):
+        outputs = model(targets["images"])
+        parts = criterion(outputs, targets)
+    assert outputs["cls_logits"].dtype == dtype
+    assert all(v.dtype == torch.float32 and math.isfinite(float(v.detach())) for v in parts.values())
+    assert float(parts["loss"]) == pytest.approx(float(full["loss"]), rel=rel)
+    parts["loss"].backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert all(g is not None and bool(torch.isfinite(g).all()) for g in grads)
+
+
 @pytest.mark.parametrize("variant, keys", [("det", {"loss", "box", "cls", "dfl"}),
                                            ("seg", {"loss", "box", "cls", "dfl", "mask"})])
 def test_parts_per_variant(variant, keys):
