@@ -18,7 +18,9 @@ hard links to the same files.
         --epochs 25 --batch 16 --seed 0 --threads 1 --results docs/results
 
 Stages (``--stages``, comma separated, default all): data, srrnet, ultralytics, score. The two
-trainings run one after the other, never in parallel (equal CPU for both). Prints both tables
+trainings run one after the other (equal CPU for both); on a machine with a core per training they
+can instead run at the same time as two ``--stages srrnet`` / ``--stages ultralytics`` processes,
+then ``--stages score --concurrent`` says so in the report. Prints both tables
 side by side, the wall times and ``ratio srrnet / ultralytics train time: X.XX``; ``--results``
 also writes ``compare_ultralytics.md`` and ``.json`` there.
 """
@@ -270,6 +272,7 @@ def score(work: Path, args) -> dict:
     return {
         "setup": {"train_images": args.train, "val_images": args.val, "size": args.size, "imgsz": args.imgsz,
                   "epochs": args.epochs, "batch": args.batch, "seed": args.seed, "threads": args.threads,
+                  "concurrent": bool(args.concurrent),
                   "device": "cpu", "srrnet_overrides": list(args.set)},
         "srrnet": {"model": "SRR-Net-n srr (harvest train srrnet)", "train_seconds": srr_time,
                    "measured": load_payload(srr_json)},
@@ -337,7 +340,9 @@ def write_report(report: dict, results: Path | None) -> None:
             "",
             f"{setup['train_images']} train / {setup['val_images']} val images ({setup['size']} px synthetic "
             f"FaultData, seed {setup['seed']}), imgsz {setup['imgsz']}, {setup['epochs']} epochs, batch "
-            f"{setup['batch']}, CPU, {setup['threads']} thread(s) per training, trainings run one after the other.",
+            f"{setup['batch']}, CPU, {setup['threads']} thread(s) per training, "
+            + ("trainings run at the same time, one process each on its own core (separate `--stages srrnet` and "
+               "`--stages ultralytics` runs)." if setup.get("concurrent") else "trainings run one after the other."),
             "Both rows are scored by the toolkit's evaluator (`harvest eval srrnet` / `harvest eval detections`) "
             "on the whole val split, conf 0.001, NMS IoU 0.7, 300 detections per image.",
             "",
@@ -386,6 +391,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--ulvenv", default="/work/ulvenv", help="venv with ultralytics installed")
     parser.add_argument("--stages", default=",".join(STAGES), help=f"comma separated subset of {STAGES}")
     parser.add_argument("--set", action="append", default=[], help="extra key=value for harvest train srrnet")
+    parser.add_argument("--concurrent", action="store_true",
+                        help="score stage: say in the report that the two training stages ran at the same time "
+                             "(started as separate --stages runs, one core each)")
     parser.add_argument("--results", default=None, help="folder for compare_ultralytics_<E>ep.md/.json")
     args = parser.parse_args(argv)
     stages = [s for s in args.stages.split(",") if s]

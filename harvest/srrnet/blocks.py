@@ -226,7 +226,7 @@ class Upsample2x(nn.ConvTranspose2d):
     """2×2 stride-2 transposed convolution (learned 2× upsampling), parameters as ``nn.ConvTranspose2d``.
 
     The 2×2 output blocks do not overlap, so out[o, 2i+a, 2j+b] = Σ_c x[c, i, j]·w[c, o, a, b] + bias[o]
-    is a 1×1 convolution to 4·c_out channels (ordered o, a, b) followed by ``pixel_shuffle(2)``. Eval
+    is a 1×1 convolution to 4·c_out channels (ordered o, a, b) followed by a pixel shuffle. Eval
     mode computes it that way: the same numbers (to float rounding), about half the CPU time,
     because oneDNN's transposed convolution copies its whole output into NCHW once more (measured
     at 64×160×160: ~21 ms vs ~11 ms on 2 threads). Training keeps the native op.
@@ -241,7 +241,10 @@ class Upsample2x(nn.ConvTranspose2d):
             return super().forward(x)
         # (c_in, c_out, 2, 2) → (c_out·4, c_in, 1, 1): output channel o·4 + a·2 + b, as pixel_shuffle reads it
         weight = self.weight.permute(1, 2, 3, 0).reshape(-1, self.in_channels, 1, 1)
-        return nn.functional.pixel_shuffle(nn.functional.conv2d(x, weight, self.bias.repeat_interleave(4)), 2)
+        y = nn.functional.conv2d(x, weight, self.bias.repeat_interleave(4))
+        b, _, h, w = y.shape
+        # pixel_shuffle(y, 2) as one strided copy (about twice as fast as the op on the CPU)
+        return y.reshape(b, -1, 2, 2, h, w).permute(0, 1, 4, 2, 5, 3).reshape(b, -1, 2 * h, 2 * w)
 
 
 class Proto(nn.Module):
