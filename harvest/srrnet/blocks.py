@@ -294,7 +294,8 @@ class SubPixelTail(nn.Module):
     columns. SiLU and the 1×1 conv act per pixel, so they run per phase (a grouped 1×1 conv), and
     one rearrangement interleaves the phases into (B, num_masks, 2H, 2W) at the end. The same
     arithmetic as the three layers (to float rounding), with no 4×-sized intermediate maps: at
-    n, 640 px on 2 CPU threads the prototype branch takes ~20 ms instead of ~30 ms.
+    n, 640 px on 2 CPU threads the prototype branch takes ~20 ms instead of ~30 ms in NCHW, ~12 ms
+    instead of ~13 ms in channels_last.
     Requires ``cv2`` and ``cv3`` fused (plain conv + bias + SiLU).
     """
 

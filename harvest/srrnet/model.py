@@ -249,7 +249,7 @@ class SRRNet(nn.Module):
         the convolutions, compute the prototype upsampling in its sub-pixel form
         (:class:`~harvest.srrnet.blocks.SubPixelTail`) and run in the channels_last memory format,
         where oneDNN's convolutions and max-pooling skip their layout conversions (at n, 640 px,
-        2 CPU threads: ~20 % faster). Inputs may be any layout; outputs are contiguous."""
+        2 CPU threads: ~28 % faster, 143 → 103 ms). Inputs may be any layout; outputs are contiguous."""
         self.eval()
         fuse_model(self)
         self.channels_last = True
