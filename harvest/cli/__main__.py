@@ -1,0 +1,5 @@
+"""``python -m harvest.cli``: the same as the ``harvest`` command."""
+
+from harvest.cli import app
+
+app()

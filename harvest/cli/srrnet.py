@@ -1,0 +1,150 @@
+"""``harvest train|eval|predict|info srrnet``, ``eval detections``, ``reproduce perception`` (harvest.srrnet)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from harvest.cli.common import OutOption, SetOption, emit, eval_app, info_app, predict_app, reproduce_app, train_app
+from harvest.errors import HarvestError
+
+# -- train / eval / predict srrnet, reproduce perception (srrnet/train.py, val.py, predict.py, reproduce.py) --
+
+
+@train_app.command("srrnet")
+def train_srrnet_cmd(
+    data: Optional[Path] = typer.Option(None, "--data", help="Dataset YAML (path, train, val, names) or a folder "
+                                                             "holding one; optional with --resume."),
+    model: Optional[str] = typer.Option(None, "--model", help="Scale n, s or m (default n)."),
+    variant: Optional[str] = typer.Option(None, "--variant", help="srr (boxes+masks+ripeness), seg or det."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/srrnet.yaml, 100)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels, multiple of 32 (640)."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step, all processes (16)."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed of init, augmentation and data order (0)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/srrnet/exp*)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly from weights/last.pt."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Initialise from a local checkpoint (layers "
+                                                                   "that do not fit, e.g. another class head, "
+                                                                   "are re-initialised and listed)."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="DataLoader worker processes (default 0)."),
+    overrides: Optional[List[str]] = SetOption,
+) -> None:
+    """Train SRR-Net (detection + segmentation + ripeness); under torchrun, one process per GPU (DDP)."""
+    from harvest.srrnet.train import train_srrnet
+
+    if resume and out is None:
+        raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
+    result = train_srrnet(data, model=model, variant=variant, epochs=epochs, imgsz=imgsz, batch=batch,
+                          device=device, seed=seed, workers=workers, out=out, resume=out if resume else None,
+                          weights=weights, overrides=overrides or [])
+    if result["table"] is not None:
+        emit(result["table"], None)
+        typer.echo(f"best fitness {result['best_fitness']:.4f}; weights in {result['run_dir']}/weights/")
+
+
+@eval_app.command("srrnet")
+def eval_srrnet_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train srrnet' (best.pt)."),
+    data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
+    split: str = typer.Option("val", "--split", help="Split to score: val, train or test."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
+    conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.001, for mAP)."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.val import evaluate_srrnet
+
+    if out is not None:
+        check_out_path(out)
+    emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device), out)
+
+
+@predict_app.command("srrnet")
+def predict_srrnet_cmd(
+    weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train srrnet'."),
+    source: Path = typer.Option(..., "--source", help="An image, a folder of images, or a video file."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default runs/predict/exp*)."),
+    conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.25)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
+    save_coco: bool = typer.Option(False, "--save-coco", help="Also write predictions.json (COCO results, "
+                                                              "scoreable by 'harvest eval detections')."),
+    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+) -> None:
+    """Annotated images/video plus one JSON per image (boxes, polygons, scores, classes, ripeness, ripe)."""
+    from harvest.srrnet.predict import predict_srrnet
+
+    summary = predict_srrnet(weights, source, out=out, conf=conf, imgsz=imgsz, save_coco=save_coco, device=device)
+    typer.echo(summary.to_text())
+
+
+@reproduce_app.command("perception")
+def reproduce_perception_cmd(
+    data: Path = typer.Option(..., "--data", help="FaultData (or SnapData) dataset YAML or folder."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs for each of det, seg and srr."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (multiple of 32)."),
+    model: str = typer.Option("n", "--model", help="Scale n, s or m for all three."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Seed shared by the three runs."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N."),
+    runs: Optional[Path] = typer.Option(None, "--runs", help="Folder for the three runs (default runs/perception*)."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Train YOLOv11-like det, YOLOv11-seg-like seg and SRR-Net on the same data and budget; paper's table beside."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.reproduce import reproduce_perception
+
+    if out is not None:
+        check_out_path(out)
+    emit(reproduce_perception(data, epochs=epochs, imgsz=imgsz, model=model, batch=batch, seed=seed,
+                              device=device, runs=runs), out)
+
+
+# -- info srrnet (srrnet/info.py) --
+
+
+@info_app.command("srrnet")
+def info_srrnet_cmd(
+    model: str = typer.Option("n", "--model", help="Scale: n, s or m (YOLO11's multipliers)."),
+    variant: str = typer.Option("srr", "--variant", help="srr (boxes+masks+ripeness), seg (boxes+masks) or det."),
+    nc: int = typer.Option(2, "--nc", help="Number of classes (FaultData: 2, strawberry and hand)."),
+    imgsz: int = typer.Option(640, "--imgsz", help="Square input size in pixels for GFLOPs (multiple of 32)."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Parameters, GFLOPs at --imgsz and a per-layer summary of SRR-Net."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.info import srrnet_info
+
+    if out is not None:
+        check_out_path(out)
+    emit(srrnet_info(model, variant, nc, imgsz), out)
+
+
+# -- eval detections (srrnet/metrics.py, coco.py, evaluate_detections.py) --
+
+
+@eval_app.command("detections")
+def eval_detections_cmd(
+    pred: Path = typer.Argument(..., metavar="PRED.json",
+                                help="COCO results JSON: image_id = image file stem, category_id, "
+                                     "bbox [x, y, w, h] px, score, optional segmentation and ripeness."),
+    data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
+    split: str = typer.Option("val", "--split", help="Split whose labels are the ground truth."),
+    category_offset: int = typer.Option(0, "--category-offset",
+                                        help="class id = category_id - offset: 0 for the dataset's ids "
+                                             "(harvest predict --save-coco), 1 for 1-based COCO ids."),
+    out: Optional[Path] = OutOption,
+) -> None:
+    """Score a COCO results file (from any tool) with SRR-Net's metrics: box/mask P, R, mAP50, mAP50-95, ripeness MAE."""
+    from harvest.engine.tables import check_out_path
+    from harvest.srrnet.evaluate_detections import eval_detections_table
+
+    if out is not None:
+        check_out_path(out)
+    emit(eval_detections_table(pred, data, split, category_offset), out)
+
+
