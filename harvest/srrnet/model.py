@@ -88,6 +88,14 @@ def scale_repeats(n: int, depth: float) -> int:
     return max(round(n * depth), 1)
 
 
+def _anchors_last(m: torch.Tensor) -> torch.Tensor:
+    """(B, C, h, w) → a (B, h·w, C) view, without a copy in either memory layout (a channels_last
+    map is (B, h, w, C) in memory already)."""
+    if m.is_contiguous(memory_format=torch.channels_last) and not m.is_contiguous():
+        return m.permute(0, 2, 3, 1).flatten(1, 2)
+    return m.flatten(2).transpose(1, 2)
+
+
 class Head(nn.Module):
     """Anchor-free decoupled head on (P3, P4, P5).
 
@@ -147,10 +155,8 @@ class Head(nn.Module):
     @staticmethod
     def _flat(maps: list[torch.Tensor]) -> torch.Tensor:
         """[(B, C, h_l, w_l)] → (B, Σ h_l·w_l, C), anchors level-major then row-major (contiguous)."""
-        # one copy: cat writes the (B, h·w, C) views straight into its contiguous output; for a
-        # channels_last map, (B, h, w, C) is its memory order, so the view is free
-        return torch.cat([m.permute(0, 2, 3, 1).flatten(1, 2) if m.is_contiguous(memory_format=torch.channels_last)
-                          and not m.is_contiguous() else m.flatten(2).transpose(1, 2) for m in maps], 1)
+        # one copy: cat writes the (B, h·w, C) views straight into its contiguous output
+        return torch.cat([_anchors_last(m) for m in maps], 1)
 
     def forward(self, feats: list[torch.Tensor]) -> dict[str, torch.Tensor]:
         out = {
