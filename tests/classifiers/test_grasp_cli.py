@@ -1,10 +1,7 @@
 """train grasp → eval grasp through the CLI; exact resume after SIGKILL; refusals end in one error line."""
 
 import json
-import os
 import signal
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -14,6 +11,7 @@ from typer.testing import CliRunner
 from harvest.cli import app
 from harvest.engine.checkpoint import load_checkpoint
 from harvest.engine.run import read_results
+from harvest_cli import run_harvest
 from test_grasp_data import make_grasp_dir
 
 TINY = ["--epochs", "3", "--imgsz", "64", "--batch", "6", "--seed", "3", "--set", "train.ema=true",
@@ -21,10 +19,8 @@ TINY = ["--epochs", "3", "--imgsz", "64", "--batch", "6", "--seed", "3", "--set"
 
 
 def harvest(*args, env_extra=None):
-    env = dict(os.environ, CI="true", OMP_NUM_THREADS="1")
-    env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", "harvest.cli", *map(str, args)], capture_output=True, text=True,
-                          env=env, timeout=300)
+    """The CLI in a subprocess; the exit status is the test's to check."""
+    return run_harvest(*args, env=env_extra, check=False, timeout=300)
 
 
 def in_process(*args):

@@ -1,9 +1,6 @@
 """Slip classifier end to end: architecture, predictor, metrics vs sklearn, train → eval CLI, exact resume."""
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +11,8 @@ from harvest.classifiers.eval_slip import first_alarm
 from harvest.classifiers.slip import SlipLSTM, SlipPredictor, count_parameters
 from harvest.datasets.slip import COLUMNS
 from harvest.engine.registry import build_model, list_models
+from harvest_cli import run_harvest
 
-HARVEST = [sys.executable, "-m", "harvest.cli"]
 
 
 def write_episodes(path: Path, sequences: int = 12, seed: int = 0) -> Path:
@@ -47,15 +44,6 @@ def write_episodes(path: Path, sequences: int = 12, seed: int = 0) -> Path:
                          f"{w:.4f},{h:.4f},{x:.4f},{y:.4f},{label}")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
-
-
-def run_cli(*args, env=None, check=True):
-    full_env = {**os.environ, "CI": "true", **(env or {})}
-    proc = subprocess.run([*HARVEST, *map(str, args)], capture_output=True, text=True, env=full_env, timeout=300)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"harvest {' '.join(map(str, args))} failed ({proc.returncode}):\n"
-                             f"{proc.stdout}\n{proc.stderr}")
-    return proc
 
 
 # ---------------------------------------------------------------- architecture
@@ -137,7 +125,7 @@ def test_metrics_equal_sklearn():
 def test_train_then_eval_cli(tmp_path):
     csv_path = write_episodes(tmp_path / "slip.csv")
     run = tmp_path / "run"
-    proc = run_cli("train", "slip", "--data", csv_path, "--epochs", 2, "--batch", 32, "--out", run, "--seed", 1)
+    proc = run_harvest("train", "slip", "--data", csv_path, "--epochs", 2, "--batch", 32, "--out", run, "--seed", 1)
     assert "train oversampled" in proc.stdout and "best validation macro-F1" in proc.stdout
     for name in ("args.yaml", "results.csv", "weights/last.pt", "weights/best.pt", "results.png", "confusion.png"):
         assert (run / name).is_file(), name
@@ -147,7 +135,7 @@ def test_train_then_eval_cli(tmp_path):
     assert set(ckpt["extra"]["val_sequences"]).isdisjoint(ckpt["extra"]["train_sequences"])
 
     out = tmp_path / "eval.json"
-    proc = run_cli("eval", "slip", "--weights", run / "weights" / "best.pt", "--data", csv_path, "--out", out)
+    proc = run_harvest("eval", "slip", "--weights", run / "weights" / "best.pt", "--data", csv_path, "--out", out)
     assert "paper F1" in proc.stdout and "confusion matrix" in proc.stdout
     payload = json.loads(out.read_text())
     table = payload["slip classifier: per-class P/R/F1 (measured | paper)"]
@@ -158,7 +146,7 @@ def test_train_then_eval_cli(tmp_path):
 
     # the same checkpoint on another CSV scores every window of it
     other = write_episodes(tmp_path / "other.csv", sequences=4, seed=9)
-    proc = run_cli("eval", "slip", "--weights", run / "weights" / "best.pt", "--data", other, "--max-plots", 0)
+    proc = run_harvest("eval", "slip", "--weights", run / "weights" / "best.pt", "--data", other, "--max-plots", 0)
     assert "every window of every sequence" in proc.stdout
 
 
@@ -203,11 +191,11 @@ def test_cli_errors_are_one_line(tmp_path):
 def test_sigkill_resume_is_bit_identical(tmp_path):
     csv_path = write_episodes(tmp_path / "slip.csv", sequences=8)
     common = ["train", "slip", "--data", csv_path, "--epochs", 3, "--batch", 16, "--seed", 3]
-    run_cli(*common, "--out", tmp_path / "full")
-    killed = run_cli(*common, "--out", tmp_path / "cut", env={"HARVEST_KILL_AFTER_EPOCH": "2"}, check=False)
+    run_harvest(*common, "--out", tmp_path / "full")
+    killed = run_harvest(*common, "--out", tmp_path / "cut", env={"HARVEST_KILL_AFTER_EPOCH": "2"}, check=False)
     assert killed.returncode == -9
     assert torch.load(tmp_path / "cut" / "weights" / "last.pt", weights_only=True)["epoch"] == 2
-    run_cli("train", "slip", "--data", csv_path, "--out", tmp_path / "cut", "--resume")
+    run_harvest("train", "slip", "--data", csv_path, "--out", tmp_path / "cut", "--resume")
     full = torch.load(tmp_path / "full" / "weights" / "last.pt", weights_only=True)
     cut = torch.load(tmp_path / "cut" / "weights" / "last.pt", weights_only=True)
     assert cut["epoch"] == full["epoch"] == 3
@@ -220,7 +208,7 @@ def test_sigkill_resume_is_bit_identical(tmp_path):
 
     assert numbers(read_results(tmp_path / "cut")) == numbers(read_results(tmp_path / "full"))
     # resuming a finished run, or with other settings, is refused with the reason
-    again = run_cli("train", "slip", "--data", csv_path, "--out", tmp_path / "cut", "--resume", check=False)
+    again = run_harvest("train", "slip", "--data", csv_path, "--out", tmp_path / "cut", "--resume", check=False)
     assert again.returncode == 2 and "already finished" in again.stderr
 
 
