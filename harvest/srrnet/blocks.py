@@ -60,10 +60,13 @@ def fuse_conv_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
     return fused
 
 
-def fuse_model(model: nn.Module) -> nn.Module:
-    """Fuse every Conv-BN pair in ``model`` in place (call after ``model.eval()``); returns it."""
+def fuse_model(model: nn.Module, subpixel: bool = True) -> nn.Module:
+    """Fuse every Conv-BN pair in ``model`` in place (call after ``model.eval()``); returns it.
+    ``subpixel``: also give each :class:`Proto` its sub-pixel tail (False: the architecture as
+    defined, BatchNorm folded only, e.g. to count its FLOPs)."""
+    kinds = (Conv, Proto) if subpixel else (Conv,)
     for module in list(model.modules()):
-        if isinstance(module, (Conv, Proto)):
+        if isinstance(module, kinds):
             module.fuse()
     return model
 

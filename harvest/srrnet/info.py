@@ -20,7 +20,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from harvest.errors import HarvestError
-from harvest.srrnet.blocks import Conv
+from harvest.srrnet.blocks import fuse_model
 from harvest.srrnet.model import LAYERS, SCALES, VARIANTS, SRRNet
 
 
@@ -88,10 +88,7 @@ def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, im
     params = count_parameters(model)
     # the architecture's FLOPs with BatchNorm folded, as other tools count them (not the inference
     # rewrites of SRRNet.fuse(), e.g. the sub-pixel prototype tail, which needs fewer)
-    fused = copy.deepcopy(model).eval()
-    for module in fused.modules():
-        if isinstance(module, Conv):
-            module.fuse()
+    fused = fuse_model(copy.deepcopy(model).eval(), subpixel=False)
     flops, per_part = count_flops(fused, imgsz)
     gflops_thop = (flops + transposed_conv_overcount(fused, imgsz)) / 1e9 if variant != "det" else flops / 1e9
     rows, layers = [], []
