@@ -19,6 +19,10 @@ from typing import Callable
 
 # benchmarks/ is not a package: make `import common` work whichever folder the script runs from
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+# ... and `import harvest` from this checkout, whichever interpreter runs the script
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))
+
+from harvest.engine.provenance import cpu_model, load_average as _load_average, write_result  # noqa: E402,F401
 
 
 @dataclass
@@ -81,23 +85,9 @@ def measure_interleaved(candidates: dict[str, Callable[[], object]], rounds: int
             for name, v in times.items()}
 
 
-def cpu_model() -> str:
-    """The CPU's model name (Linux /proc/cpuinfo; platform.processor() elsewhere)."""
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def load_average() -> str:
-    try:
-        return "/".join(f"{v:.2f}" for v in os.getloadavg())
-    except OSError:
-        return "n/a"
+    values = _load_average()
+    return "/".join(f"{v:.2f}" for v in values) if values else "n/a"
 
 
 def machine_lines(threads: int | None = None, device: str = "cpu") -> list[str]:
