@@ -113,17 +113,23 @@ class C3k2(nn.Module):
     Args:
         c_in, c_out: channels. n: inner blocks. c3k: inner blocks are :class:`C3k` (else
             :class:`Bottleneck`). e: split width as a fraction of ``c_out``. shortcut: residuals.
+        attn: inner blocks are a :class:`Bottleneck` followed by a :class:`PSABlock` (self-attention,
+            64 channels per head; YOLO26's last neck block); overrides ``c3k``.
     """
 
-    def __init__(self, c_in: int, c_out: int, n: int = 1, c3k: bool = False, e: float = 0.5, shortcut: bool = True):
+    def __init__(self, c_in: int, c_out: int, n: int = 1, c3k: bool = False, e: float = 0.5, shortcut: bool = True,
+                 attn: bool = False):
         super().__init__()
         self.hidden = int(c_out * e)
         self.cv1 = Conv(c_in, 2 * self.hidden, 1)
         self.cv2 = Conv((2 + n) * self.hidden, c_out, 1)
-        self.m = nn.ModuleList(
-            C3k(self.hidden, self.hidden, 2, shortcut) if c3k else Bottleneck(self.hidden, self.hidden, shortcut)
-            for _ in range(n)
-        )
+        self.m = nn.ModuleList(self._inner(c3k, shortcut, attn) for _ in range(n))
+
+    def _inner(self, c3k: bool, shortcut: bool, attn: bool) -> nn.Module:
+        h = self.hidden
+        if attn:
+            return nn.Sequential(Bottleneck(h, h, shortcut), PSABlock(h, 0.5, max(h // 64, 1)))
+        return C3k(h, h, 2, shortcut) if c3k else Bottleneck(h, h, shortcut)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         parts = list(self.cv1(x).chunk(2, 1))
@@ -133,20 +139,33 @@ class C3k2(nn.Module):
 
 
 class SPPF(nn.Module):
-    """Spatial pyramid pooling, fast: three chained k×k max-pools (receptive fields k, 2k−1, 3k−2)."""
+    """Spatial pyramid pooling, fast: ``n`` chained k×k max-pools (receptive fields k, 2k−1, 3k−2 for
+    n = 3), all stages concatenated and merged by a 1×1 conv.
 
-    def __init__(self, c_in: int, c_out: int, k: int = 5):
+    Args:
+        c_in, c_out: channels. k: pooling kernel. n: chained pools.
+        shortcut: add the input to the output when ``c_in == c_out`` (YOLO26).
+        act_first: SiLU after the first 1×1 conv (YOLO11); YOLO26 keeps it linear, so the pools see
+            the unclipped projection.
+    Shapes: (B, c_in, H, W) → (B, c_out, H, W).
+    """
+
+    def __init__(self, c_in: int, c_out: int, k: int = 5, n: int = 3, shortcut: bool = False,
+                 act_first: bool = True):
         super().__init__()
         hidden = c_in // 2
-        self.cv1 = Conv(c_in, hidden, 1)
-        self.cv2 = Conv(hidden * 4, c_out, 1)
+        self.n = n
+        self.add = shortcut and c_in == c_out
+        self.cv1 = Conv(c_in, hidden, 1, act=act_first)
+        self.cv2 = Conv(hidden * (n + 1), c_out, 1)
         self.pool = nn.MaxPool2d(k, 1, k // 2)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = [self.cv1(x)]
-        for _ in range(3):
+        for _ in range(self.n):
             y.append(self.pool(y[-1]))
-        return self.cv2(torch.cat(y, 1))
+        out = self.cv2(torch.cat(y, 1))
+        return out + x if self.add else out
 
 
 class Attention(nn.Module):
@@ -278,6 +297,51 @@ class Proto(nn.Module):
         if self.tail is not None and not self.training:
             return self.tail(x)
         return self.cv3(self.cv2(self.upsample(x)))
+
+
+class Proto26(nn.Module):
+    """YOLO26's multi-scale mask prototypes, with a semantic-segmentation branch for training.
+
+    P4 and P5 are each projected to P3's channels (1×1 conv), upsampled to stride 8 (nearest, by the
+    fixed factors 2 and 4) and added to P3; a 3×3 conv to ``hidden`` channels feeds a
+    :class:`Proto` (3×3 conv, 2× upsampling, 3×3 conv, 1×1 conv → ``num_masks`` at stride 4). The
+    semantic branch (3×3 conv, 3×3 conv, 1×1 conv → ``num_classes`` logits) reads the same merged
+    stride-8 map; it only serves an auxiliary training loss and :meth:`drop_semantic` removes it.
+
+    Args:
+        channels: (c3, c4, c5) of the head's input levels. hidden: prototype width.
+        num_masks: prototypes. num_classes: semantic logits.
+    Shapes: [(B, c3, H/8, W/8), (B, c4, H/16, W/16), (B, c5, H/32, W/32)] →
+        protos (B, num_masks, H/4, W/4); semantic logits (B, num_classes, H/8, W/8).
+    """
+
+    def __init__(self, channels: tuple[int, ...], hidden: int = 256, num_masks: int = 32, num_classes: int = 2):
+        super().__init__()
+        self.refine = nn.ModuleList(Conv(c, channels[0], 1) for c in channels[1:])
+        self.merge_conv = Conv(channels[0], hidden, 3)
+        self.proto = Proto(hidden, hidden, num_masks)
+        self.semantic: nn.Module | None = nn.Sequential(
+            Conv(channels[0], hidden, 3), Conv(hidden, hidden, 3), nn.Conv2d(hidden, num_classes, 1))
+
+    def merge(self, feats: list[torch.Tensor]) -> torch.Tensor:
+        """P3 + upsampled projections of the coarser levels: (B, c3, H/8, W/8)."""
+        merged = feats[0]
+        for level, (refine, f) in enumerate(zip(self.refine, feats[1:]), start=1):
+            # a constant factor (not the target size) keeps the graph shape-generic for export
+            merged = merged + nn.functional.interpolate(refine(f), scale_factor=float(2 ** level), mode="nearest")
+        return merged
+
+    def forward(self, feats: list[torch.Tensor]) -> torch.Tensor:
+        return self.proto(self.merge_conv(self.merge(feats)))
+
+    def forward_with_semantic(self, feats: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(protos, semantic logits); requires the semantic branch (not dropped)."""
+        merged = self.merge(feats)
+        return self.proto(self.merge_conv(merged)), self.semantic(merged)
+
+    def drop_semantic(self) -> None:
+        """Remove the training-only semantic branch (inference form)."""
+        self.semantic = None
 
 
 # For output phase a (row 2i + a) and tap u of a 3×3 kernel at high resolution: the low-resolution

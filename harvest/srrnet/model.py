@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from harvest.engine.registry import register_model
+from harvest.errors import HarvestError
 from harvest.srrnet.blocks import C2PSA, C3k2, DFL, SPPF, Conv, DWConv, Proto, fuse_model
 
 VARIANTS = ("srr", "seg", "det")
@@ -88,6 +89,38 @@ def scale_repeats(n: int, depth: float) -> int:
     return max(round(n * depth), 1)
 
 
+def build_layers(table: list, scale: str) -> tuple[nn.ModuleList, list[list[int]], list[int]]:
+    """Instantiate a layer table (``LAYERS`` or ``LAYERS26``) at ``scale``.
+
+    Returns:
+        the modules, each layer's absolute input indices, and each layer's output channels.
+    """
+    depth, width, max_ch = SCALES[scale]
+    layers, sources, channels = nn.ModuleList(), [], []
+    for i, (src, n, block, c, opts) in enumerate(table):
+        src_idx = [i - 1 if s == -1 else s for s in ([src] if isinstance(src, int) else src)]
+        c_in = channels[src_idx[0]] if src_idx[0] >= 0 else 3
+        opts = dict(opts)
+        if block is Concat:
+            module, c_out = Concat(), sum(channels[s] for s in src_idx)
+        elif block is Upsample:
+            module, c_out = Upsample(), c_in
+        else:
+            c_out = scale_channels(c, width, max_ch)
+            if block is C3k2:
+                if scale in C3K_EVERYWHERE_FROM:
+                    opts["c3k"] = True
+                module = C3k2(c_in, c_out, scale_repeats(n, depth), **opts)
+            elif block is C2PSA:
+                module = C2PSA(c_in, c_out, scale_repeats(n, depth), **opts)
+            else:
+                module = block(c_in, c_out, **opts)
+        layers.append(module)
+        sources.append(src_idx)
+        channels.append(c_out)
+    return layers, sources, channels
+
+
 def _anchors_last(m: torch.Tensor) -> torch.Tensor:
     """(B, C, h, w) → a (B, h·w, C) view, without a copy in either memory layout (a channels_last
     map is (B, h, w, C) in memory already)."""
@@ -140,17 +173,22 @@ class Head(nn.Module):
                 nn.Sequential(Conv(c, c_rip, 1), Conv(c_rip, c_rip, 3), nn.Conv2d(c_rip, 1, 1))
                 for c in channels)
 
+    box_bias = 1.0  # DFL logits start equal: a uniform distribution over the distance bins
+
     def init_biases(self, strides: tuple[int, ...] = STRIDES, image_size: int = 640) -> None:
         """Dense-detector bias init: class logits start at the prior of ~5 objects per 640² image
-        spread over the level's anchors (so the BCE does not explode on the first step); box bins
-        start equal (uniform distribution over distances); ripeness starts mid-range."""
-        for box, cls, s in zip(self.box, self.cls, strides):
-            nn.init.constant_(box[-1].bias, 1.0)
+        spread over the level's anchors (so the BCE does not explode on the first step); box outputs
+        start at ``box_bias``; ripeness starts mid-range."""
+        self._init_branch_biases(self.box, self.cls, getattr(self, "ripe", None), strides, image_size)
+
+    def _init_branch_biases(self, box: nn.ModuleList, cls: nn.ModuleList, ripe: nn.ModuleList | None,
+                            strides: tuple[int, ...], image_size: int) -> None:
+        for box_branch, cls_branch, s in zip(box, cls, strides):
+            nn.init.constant_(box_branch[-1].bias, self.box_bias)
             prior = 5.0 / self.num_classes / (image_size / s) ** 2
-            nn.init.constant_(cls[-1].bias, math.log(prior / (1.0 - prior)))
-        if self.variant == "srr":
-            for ripe in self.ripe:
-                nn.init.zeros_(ripe[-1].bias)
+            nn.init.constant_(cls_branch[-1].bias, math.log(prior / (1.0 - prior)))
+        for ripe_branch in ripe if ripe is not None else ():
+            nn.init.zeros_(ripe_branch[-1].bias)
 
     @staticmethod
     def _flat(maps: list[torch.Tensor]) -> torch.Tensor:
@@ -158,22 +196,32 @@ class Head(nn.Module):
         # one copy: cat writes the (B, h·w, C) views straight into its contiguous output
         return torch.cat([_anchors_last(m) for m in maps], 1)
 
-    def forward(self, feats: list[torch.Tensor]) -> dict[str, torch.Tensor]:
+    def _dense(self, feats: list[torch.Tensor], box: nn.ModuleList, cls: nn.ModuleList,
+               mask: nn.ModuleList | None, ripe: nn.ModuleList | None) -> dict[str, torch.Tensor]:
+        """The per-anchor outputs of one set of branches (``box_logits``, ``cls_logits``
+        [, ``mask_coeffs``][, ``ripeness``]), each (B, A, C)."""
         out = {
-            "box_logits": self._flat([branch(f) for branch, f in zip(self.box, feats)]),
-            "cls_logits": self._flat([branch(f) for branch, f in zip(self.cls, feats)]),
+            "box_logits": self._flat([branch(f) for branch, f in zip(box, feats)]),
+            "cls_logits": self._flat([branch(f) for branch, f in zip(cls, feats)]),
         }
-        if self.variant in ("seg", "srr"):
-            out["mask_coeffs"] = self._flat([branch(f) for branch, f in zip(self.mask, feats)])
-            out["protos"] = self.proto(feats[0])
-        if self.variant == "srr":
-            raw = self._flat([branch(f) for branch, f in zip(self.ripe, feats)])
+        if mask is not None:
+            out["mask_coeffs"] = self._flat([branch(f) for branch, f in zip(mask, feats)])
+        if ripe is not None:
+            raw = self._flat([branch(f) for branch, f in zip(ripe, feats)])
             out["ripeness"] = raw.sigmoid() * self.ripeness_max
         return out
+
+    def forward(self, feats: list[torch.Tensor]) -> dict[str, torch.Tensor]:
+        out = self._dense(feats, self.box, self.cls, getattr(self, "mask", None), getattr(self, "ripe", None))
+        if self.variant in ("seg", "srr"):
+            out["protos"] = self.proto(feats[0])
+        return {name: out[name] for name in output_names(self.variant)}
 
 
 class SRRNet(nn.Module):
     """YOLO11-style network for detection, segmentation and ripeness.
+
+    The YOLO26 family (:class:`SRRNet26`) subclasses it with its own layer table and head.
 
     Args:
         num_classes: number of classes (2 on FaultData: strawberry, hand).
@@ -189,6 +237,10 @@ class SRRNet(nn.Module):
     - ``ripeness`` (B, A, 1) in [0, ripeness_max]  [srr].
     """
 
+    layer_table = LAYERS
+    head_class = Head
+    end2end = False  # outputs need NMS (one-to-many head)
+
     def __init__(self, num_classes: int = 2, scale: str = "n", variant: str = "srr", reg_max: int = 16,
                  num_masks: int = 32, ripeness_max: float = 1.1):
         super().__init__()
@@ -196,38 +248,15 @@ class SRRNet(nn.Module):
             raise ValueError(f"unknown scale '{scale}'; valid: {', '.join(SCALES)}")
         if variant not in VARIANTS:
             raise ValueError(f"unknown variant '{variant}'; valid: {', '.join(VARIANTS)}")
-        depth, width, max_ch = SCALES[scale]
+        _depth, width, max_ch = SCALES[scale]
         self.num_classes, self.scale, self.variant = num_classes, scale, variant
         self.strides = STRIDES
         self.reg_max = reg_max
-        self.layers = nn.ModuleList()
-        self.sources: list[list[int]] = []  # absolute input indices per layer
-        channels: list[int] = []
-        for i, (src, n, block, c, opts) in enumerate(LAYERS):
-            src_idx = [i - 1 if s == -1 else s for s in ([src] if isinstance(src, int) else src)]
-            c_in = channels[src_idx[0]] if src_idx[0] >= 0 else 3
-            opts = dict(opts)
-            if block is Concat:
-                module, c_out = Concat(), sum(channels[s] for s in src_idx)
-            elif block is Upsample:
-                module, c_out = Upsample(), c_in
-            else:
-                c_out = scale_channels(c, width, max_ch)
-                if block is C3k2:
-                    if scale in C3K_EVERYWHERE_FROM:
-                        opts["c3k"] = True
-                    module = C3k2(c_in, c_out, scale_repeats(n, depth), **opts)
-                elif block is C2PSA:
-                    module = C2PSA(c_in, c_out, scale_repeats(n, depth), **opts)
-                else:
-                    module = block(c_in, c_out, **opts)
-            self.layers.append(module)
-            self.sources.append(src_idx)
-            channels.append(c_out)
-        self.channels = channels
+        self.layers, self.sources, self.channels = build_layers(self.layer_table, scale)
+        channels = self.channels
         head_ch = tuple(channels[i] for i in HEAD_FROM)
-        self.head = Head(num_classes, head_ch, variant, reg_max, num_masks,
-                         proto_hidden=scale_channels(256, width, max_ch), ripeness_max=ripeness_max)
+        self.head = self.head_class(num_classes, head_ch, variant, reg_max, num_masks,
+                                    proto_hidden=scale_channels(256, width, max_ch), ripeness_max=ripeness_max)
         self.head.init_biases(self.strides)
         self.output_names = output_names(variant)
         self.channels_last = False  # set by fuse(): inference in the channels_last memory format
@@ -260,6 +289,19 @@ class SRRNet(nn.Module):
         fuse_model(self)
         self.channels_last = True
         return self.to(memory_format=torch.channels_last)
+
+
+# --arch / model.arch → the registry's name prefix: srrnet_n (YOLO11, the paper's) or srrnet26_n (YOLO26)
+ARCHS = {"yolo11": "srrnet", "yolo26": "srrnet26"}
+
+
+def registry_name(arch: str, scale: str) -> str:
+    """The registered constructor of ``arch`` (yolo11 | yolo26) at ``scale`` (n | s | m)."""
+    if arch not in ARCHS:
+        raise HarvestError(f"unknown SRR-Net architecture '{arch}'; valid: {', '.join(ARCHS)}", "--arch")
+    if scale not in SCALES:
+        raise HarvestError(f"unknown model scale '{scale}'; valid: {', '.join(SCALES)}", "--model")
+    return f"{ARCHS[arch]}_{scale}"
 
 
 def output_names(variant: str) -> tuple[str, ...]:

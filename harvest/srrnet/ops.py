@@ -50,7 +50,10 @@ def bbox2dist(points: torch.Tensor, boxes: torch.Tensor, max_dist: float) -> tor
 
 
 def dfl_expectation(logits: torch.Tensor, reg_max: int = 16) -> torch.Tensor:
-    """(…, 4·reg_max) DFL logits → (…, 4) expected distances (softmax-weighted bin index, grid units)."""
+    """(…, 4·reg_max) DFL logits → (…, 4) expected distances (softmax-weighted bin index, grid units).
+    reg_max 1 (YOLO26): the four outputs are the distances themselves, returned unchanged."""
+    if reg_max == 1:
+        return logits
     probs = logits.reshape(*logits.shape[:-1], 4, reg_max).softmax(-1)
     bins = torch.arange(reg_max, device=logits.device, dtype=probs.dtype)
     return probs @ bins
