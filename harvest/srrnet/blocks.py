@@ -169,29 +169,43 @@ class SPPF(nn.Module):
 
 
 class Attention(nn.Module):
-    """Multi-head self-attention over all H·W positions with a depthwise positional conv on the values.
+    """Multi-head self-attention over all H·W positions, plus a depthwise 3×3 conv of the values
+    as a positional term: (B, C, H, W) → (B, C, H, W).
 
-    Queries and keys use ``head_dim · attn_ratio`` channels per head (cheaper than full width);
-    values keep ``head_dim``. Shapes: (B, C, H, W) → (B, C, H, W).
+    Follows the position-sensitive attention block (PSA) that the YOLO11 documentation describes
+    for its C2PSA stage, itself scaled dot-product attention (Vaswani et al. 2017, "Attention Is
+    All You Need"): softmax(Q·Kᵀ / √d_k)·V per head, with one 1×1 conv producing Q, K and V and
+    one 1×1 conv projecting the result. Queries and keys are ``attn_ratio`` times narrower than
+    the values (d_k = attn_ratio · C / heads) to save compute on the N×N score matrix.
+
+    Args:
+        dim: channels C (divisible by ``num_heads``). num_heads: attention heads.
+        attn_ratio: query/key width per head as a fraction of the value width per head.
     """
 
     def __init__(self, dim: int, num_heads: int = 8, attn_ratio: float = 0.5):
         super().__init__()
+        value_width = dim // num_heads  # channels per head of V (and of the output)
+        query_width = int(value_width * attn_ratio)  # channels per head of Q and of K
+        # per head the qkv conv emits [Q | K | V] stacked on the channel axis
+        self.widths = (query_width, query_width, value_width)
         self.num_heads = num_heads
-        self.head_dim = dim // num_heads
-        self.key_dim = int(self.head_dim * attn_ratio)
-        self.scale = self.key_dim ** -0.5
-        self.qkv = Conv(dim, dim + 2 * self.key_dim * num_heads, 1, act=False)
+        self.temperature = math.sqrt(query_width)  # √d_k of scaled dot-product attention
+        # creation order qkv → proj → pe is kept: it fixes the initial weights a seed gives
+        self.qkv = Conv(dim, num_heads * sum(self.widths), 1, act=False)
         self.proj = Conv(dim, dim, 1, act=False)
         self.pe = Conv(dim, dim, 3, g=dim, act=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
-        qkv = self.qkv(x).reshape(b, self.num_heads, 2 * self.key_dim + self.head_dim, h * w)
-        q, k, v = qkv.split([self.key_dim, self.key_dim, self.head_dim], dim=2)
-        attn = ((q.transpose(-2, -1) @ k) * self.scale).softmax(dim=-1)  # (B, heads, N, N)
-        out = (v @ attn.transpose(-2, -1)).reshape(b, c, h, w) + self.pe(v.reshape(b, c, h, w))
-        return self.proj(out)
+        per_head = self.qkv(x).reshape(b, self.num_heads, sum(self.widths), h * w)
+        queries, keys, values = per_head.split(self.widths, dim=2)  # (B, heads, d, N) each
+        # token-major layout: (B, heads, N, d); scores (B, heads, N, N), each row sums to 1 over keys
+        queries, keys, values = (t.transpose(-2, -1) for t in (queries, keys, values))
+        weights = torch.softmax(queries @ keys.transpose(-2, -1) / self.temperature, dim=-1)
+        mixed = (weights @ values).transpose(-2, -1).reshape(b, c, h, w)
+        positional = self.pe(values.transpose(-2, -1).reshape(b, c, h, w))
+        return self.proj(mixed + positional)
 
 
 class PSABlock(nn.Module):
@@ -225,9 +239,12 @@ class C2PSA(nn.Module):
 
 
 class DFL(nn.Module):
-    """Distribution focal loss decoding: softmax over ``reg_max`` bins → expected bin index.
+    """Decodes Distribution Focal Loss box logits into distances: softmax over ``reg_max`` bins per
+    box side, then the expected bin index Σ k·p_k (Li et al. 2020, "Generalized Focal Loss",
+    arXiv:2006.04388: the box side as a general distribution, read out by its integral).
 
-    A fixed 1×1 conv with weights 0..reg_max−1 (not trained), so the expectation exports as a conv.
+    The expectation is a fixed, untrained 1×1 conv whose weights are the bin indices 0..reg_max−1,
+    so exported graphs carry it as an ordinary conv with a module tensor (see export/wrappers.py).
     Shapes: (B, 4·reg_max, A) → (B, 4, A), distances in stride units.
     """
 
@@ -240,8 +257,10 @@ class DFL(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, _, a = x.shape
-        probs = x.view(b, 4, self.reg_max, a).transpose(2, 1).softmax(1)  # (B, reg_max, 4, A)
-        return self.conv(probs).view(b, 4, a)
+        # one distribution per (image, side): the bins become the conv's channel axis and the
+        # anchors its height, so no transpose is needed: (B·4, reg_max, A, 1)
+        per_side = x.reshape(b * 4, self.reg_max, a, 1).softmax(dim=1)
+        return self.conv(per_side).reshape(b, 4, a)
 
 
 class Upsample2x(nn.ConvTranspose2d):

@@ -66,27 +66,45 @@ def decode_boxes(box_logits: torch.Tensor, points: torch.Tensor, stride: torch.T
 
 
 def box_ciou(box1: torch.Tensor, box2: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
-    """Element-wise Complete IoU of (…, 4) xyxy boxes (Zheng et al. 2020) → (…,).
+    """Element-wise Complete IoU of (…, 4) xyxy boxes → (…,): 1 for identical boxes, lower (down to
+    negative values) as overlap, centre distance and aspect ratio diverge.
 
-    CIoU = IoU − ρ²/c² − α·v, with ρ the centre distance, c the diagonal of the enclosing box,
-    v = 4/π²·(atan(w2/h2) − atan(w1/h1))² and α = v / (1 − IoU + v) (α carries no gradient).
+    Written from Zheng et al. 2020, "Distance-IoU Loss: Faster and Better Learning for Bounding
+    Box Regression" (AAAI 2020, arXiv:1911.08287), the CIoU definition:
+
+        CIoU = IoU − ρ²(b, b_gt) / c² − α·v
+        v    = 4/π² · (arctan(w_gt / h_gt) − arctan(w / h))²      (aspect-ratio consistency)
+        α    = v / ((1 − IoU) + v)                                (trade-off weight)
+
+    ρ is the distance between the two box centres and c the diagonal of the smallest box that
+    encloses both. α is a weight, not a term to optimise: it is computed without gradient.
+    ``eps`` keeps heights, the union, c² and α's denominator away from zero; any units work as
+    long as both boxes share them.
     """
-    b1x1, b1y1, b1x2, b1y2 = box1.unbind(-1)
-    b2x1, b2y1, b2x2, b2y2 = box2.unbind(-1)
-    w1, h1 = b1x2 - b1x1, (b1y2 - b1y1).clamp(min=eps)
-    w2, h2 = b2x2 - b2x1, (b2y2 - b2y1).clamp(min=eps)
-    inter = (torch.minimum(b1x2, b2x2) - torch.maximum(b1x1, b2x1)).clamp(min=0) * \
-            (torch.minimum(b1y2, b2y2) - torch.maximum(b1y1, b2y1)).clamp(min=0)
-    union = w1 * h1 + w2 * h2 - inter + eps
-    iou = inter / union
-    cw = torch.maximum(b1x2, b2x2) - torch.minimum(b1x1, b2x1)
-    ch = torch.maximum(b1y2, b2y2) - torch.minimum(b1y1, b2y1)
-    c2 = cw ** 2 + ch ** 2 + eps
-    rho2 = ((b2x1 + b2x2 - b1x1 - b1x2) ** 2 + (b2y1 + b2y2 - b1y1 - b1y2) ** 2) / 4
-    v = (4 / math.pi ** 2) * (torch.atan(w2 / h2) - torch.atan(w1 / h1)) ** 2
+    left1, top1, right1, bottom1 = box1.unbind(-1)
+    left2, top2, right2, bottom2 = box2.unbind(-1)
+    width1, height1 = right1 - left1, (bottom1 - top1).clamp(min=eps)
+    width2, height2 = right2 - left2, (bottom2 - top2).clamp(min=eps)
+
+    overlap_w = (torch.minimum(right1, right2) - torch.maximum(left1, left2)).clamp(min=0)
+    overlap_h = (torch.minimum(bottom1, bottom2) - torch.maximum(top1, top2)).clamp(min=0)
+    overlap = overlap_w * overlap_h
+    iou = overlap / (width1 * height1 + width2 * height2 - overlap + eps)
+
+    # distance term: squared centre distance over the squared diagonal of the enclosing box
+    hull_w = torch.maximum(right1, right2) - torch.minimum(left1, left2)
+    hull_h = torch.maximum(bottom1, bottom2) - torch.minimum(top1, top2)
+    diagonal_sq = hull_w ** 2 + hull_h ** 2 + eps
+    centre_dx = (left2 + right2) - (left1 + right1)  # twice the centre offset, halved below
+    centre_dy = (top2 + bottom2) - (top1 + bottom1)
+    centre_dist_sq = (centre_dx ** 2 + centre_dy ** 2) / 4
+
+    # aspect-ratio term
+    angle_gap = torch.atan(width2 / height2) - torch.atan(width1 / height1)
+    aspect = (4 / math.pi ** 2) * angle_gap ** 2
     with torch.no_grad():
-        alpha = v / (v - iou + (1 + eps))
-    return iou - (rho2 / c2 + v * alpha)
+        trade_off = aspect / ((1 - iou) + aspect + eps)
+    return iou - centre_dist_sq / diagonal_sq - trade_off * aspect
 
 
 def box_iou_pairwise(boxes1: torch.Tensor, boxes2: torch.Tensor, eps: float = 1e-9) -> torch.Tensor:
@@ -100,26 +118,32 @@ def box_iou_pairwise(boxes1: torch.Tensor, boxes2: torch.Tensor, eps: float = 1e
 
 
 def dfl_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Distribution focal loss (Li et al. 2020) per box side, averaged over the 4 sides.
+    """Distribution Focal Loss per box, averaged over its 4 sides.
 
-    A continuous target t between bins i = floor(t) and i + 1 is learnt as cross-entropy to both,
-    weighted (i + 1 − t) and (t − i), so the softmax expectation converges to t.
+    Written from Li et al. 2020, "Generalized Focal Loss: Learning Qualified and Distributed
+    Bounding Boxes for Dense Object Detection" (NeurIPS 2020, arXiv:2006.04388), the DFL definition:
+
+        DFL(S_i, S_{i+1}) = −((y_{i+1} − y)·log S_i + (y − y_i)·log S_{i+1}),  y_i ≤ y < y_{i+1}
+
+    i.e. the cross-entropy between the predicted bin distribution S = softmax(logits) and a
+    target distribution that puts all its mass on the two bins around the continuous target y.
+    Here that target is written as linear interpolation between bins, q_k = max(0, 1 − |k − y|),
+    which is (y_{i+1} − y) at bin i, (y − y_i) at bin i + 1 and 0 elsewhere; its expectation
+    Σ k·q_k is y, so minimising the loss pulls the softmax expectation (:func:`dfl_expectation`)
+    towards y. Targets are clamped just below the last bin so that bin i + 1 always exists.
 
     Args:
-        logits: (N, 4, reg_max) bin logits. target: (N, 4) distances in [0, reg_max − 1) grid units.
+        logits: (N, 4, reg_max) bin logits. target: (N, 4) distances in grid units, expected in
+            [0, reg_max − 1).
     Returns:
-        (N,) loss per box.
+        (N,) loss per box (nats).
     """
-    reg_max = logits.shape[-1]
-    target = target.clamp(0, reg_max - 1 - 0.01)
-    left = target.long()
-    right = left + 1
-    w_left = right.float() - target
-    w_right = 1.0 - w_left
-    flat = logits.reshape(-1, reg_max)
-    ce_left = F.cross_entropy(flat, left.reshape(-1), reduction="none").view(left.shape)
-    ce_right = F.cross_entropy(flat, right.reshape(-1), reduction="none").view(left.shape)
-    return (ce_left * w_left + ce_right * w_right).mean(-1)
+    num_bins = logits.shape[-1]
+    target = target.clamp(0, num_bins - 1 - 0.01)
+    bin_index = torch.arange(num_bins, device=logits.device, dtype=target.dtype)  # (reg_max,)
+    target_dist = (1 - (bin_index - target[..., None]).abs()).clamp(min=0)  # (N, 4, reg_max)
+    log_probs = logits.log_softmax(-1)
+    return -(target_dist * log_probs).sum(-1).mean(-1)
 
 
 def crop_mask(masks: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
