@@ -13,6 +13,16 @@ from harvest.errors import HarvestError
 # -- train / eval / predict srrnet, reproduce perception (srrnet/train.py, val.py, predict.py, reproduce.py) --
 
 
+def _echo_root(data: Optional[Path]) -> None:
+    """Print the dataset root actually read (and a warning when 'path:' leaves the YAML's folder)."""
+    from harvest.datasets.yolo import load_data_yaml
+
+    if data is None:
+        return
+    for line in load_data_yaml(data).root_lines():
+        typer.echo(line, err=line.startswith("warning:"))
+
+
 @train_app.command("srrnet")
 def train_srrnet_cmd(
     data: Optional[Path] = typer.Option(None, "--data", help="Dataset YAML (path, train, val, names) or a folder "
@@ -37,6 +47,7 @@ def train_srrnet_cmd(
 
     if resume and out is None:
         raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
+    _echo_root(data)
     result = train_srrnet(data, model=model, variant=variant, epochs=epochs, imgsz=imgsz, batch=batch,
                           device=device, seed=seed, workers=workers, out=out, resume=out if resume else None,
                           weights=weights, overrides=overrides or [])
@@ -61,6 +72,7 @@ def eval_srrnet_cmd(
 
     if out is not None:
         check_out_path(out)
+    _echo_root(data)
     emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device), out)
 
 

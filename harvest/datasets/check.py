@@ -128,6 +128,7 @@ def _check_yolo(data: Path, kind: str) -> CheckReport:
 
     spec = load_data_yaml(data)
     report = CheckReport(str(spec.yaml_path), kind)
+    report.notes += spec.root_lines()  # which files were read: a copied set must not check the original
     counts = Counter()
     seen: dict[Path, str] = {}
     for split in spec.splits:

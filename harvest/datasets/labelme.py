@@ -4,11 +4,8 @@ Input: a folder (searched recursively) of Labelme JSON files: ``shapes`` (each w
 ``points``, ``shape_type``, ``description``, ``flags``), ``imagePath`` (relative to the JSON),
 ``imageHeight``, ``imageWidth`` and optionally the image embedded as base64 ``imageData``.
 
-Output (a new, empty folder)::
-
-    DST/data.yaml                      path: .  train: images/train  val: images/val  names
-    DST/images/{train,val}/<name>.<ext>   copies of the images (sources are never moved or changed)
-    DST/labels/{train,val}/<name>.txt     '<cls> <ripeness> x1 y1 …' normalised to [0, 1]
+Output (a new, empty folder): the FaultData layout written by ``harvest.datasets.writer``
+(``data.yaml`` without ``path:``, ``images/{train,val}/``, ``labels/{train,val}/``).
 
 Ripeness (SPEC §6) is read from, in order: a numeric ``description``, a label suffix
 (``strawberry_0.85``), a ``ripeness`` key in ``flags`` or ``attributes``. A strawberry without any
@@ -34,6 +31,8 @@ import numpy as np
 
 from harvest.datasets.images import inspect_bytes
 from harvest.datasets.problems import Problem
+from harvest.datasets.writer import (IMAGE_EXTS, Item, Shape, check_val_fraction, require_new_folder,
+                                     unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.errors import HarvestError
 
@@ -43,19 +42,6 @@ _SUFFIX = re.compile(r"^(.*?)[_ ]([-+]?\d*\.?\d+)$")
 # a malformed shape drops its whole file: converting the rest would label that object as background
 _FILE_LEFT_OUT = "file left out (fix the shape in Labelme)"
 _EXT = {"jpeg": ".jpg", "png": ".png", "bmp": ".bmp", "webp": ".webp", "gif": ".gif"}
-
-
-@dataclass
-class Shape:
-    """One converted instance: class id, ripeness (None = unknown) and (K, 2) normalised vertices."""
-
-    cls: int
-    ripeness: float | None
-    points: np.ndarray
-
-    def row(self) -> str:
-        values = [str(self.cls)] + ([f"{self.ripeness:g}"] if self.ripeness is not None else [])
-        return " ".join(values + [f"{v:.6f}" for v in self.points.reshape(-1)])
 
 
 def _number(value) -> float | None:
@@ -203,15 +189,7 @@ class LabelmeReport:
         return "\n".join(lines)
 
 
-@dataclass
-class _Item:
-    name: str
-    image_bytes: bytes
-    ext: str
-    shapes: list[Shape]
-
-
-def _load_one(path: Path, src: Path, names: list[str]) -> tuple[_Item | None, list[Problem]]:
+def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, list[Problem]]:
     where = str(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -250,10 +228,10 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[_Item | None, li
     shapes, shape_problems = parse_shapes(doc, where, info.width, info.height, names)
     if any(p.skips_image for p in shape_problems):  # no shapes list, or a malformed shape
         return None, shape_problems
-    ext = ext if ext in (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff") else \
+    ext = ext if ext in IMAGE_EXTS else \
         _EXT.get(info.format, ".png")
     name = "_".join(path.relative_to(src).with_suffix("").parts)
-    return _Item(name, data, ext, shapes), shape_problems
+    return Item(name, data, ext, shapes), shape_problems
 
 
 def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2, seed: int = 0,
@@ -266,52 +244,25 @@ def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2,
     src, dst = Path(src), Path(dst)
     if not src.is_dir():
         raise HarvestError("Labelme folder not found; pass the folder holding the .json files", src)
-    if not 0.0 <= val_fraction < 1.0:
-        raise HarvestError(f"--val-fraction must be in [0, 1), got {val_fraction}")
-    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
-        raise HarvestError("output folder exists and is not empty; choose a new folder (nothing is overwritten)",
-                           dst)
+    check_val_fraction(val_fraction)
+    require_new_folder(dst)
     files = sorted(p for p in src.rglob("*.json") if p.is_file() and dst.resolve() not in p.resolve().parents)
     if not files:
         raise HarvestError("no .json files found (searched recursively); is this a Labelme folder?", src)
     names = list(names)
     report = LabelmeReport(str(src), str(dst))
-    items: list[_Item] = []
-    taken: set[str] = set()
+    items: list[Item] = []
     for path in files:
         item, problems = _load_one(path, src, names)
         report.problems += problems
         if item is not None:
-            base, n = item.name, 1
-            while item.name.lower() in taken:  # sub/a.json and sub_a.json would collide
-                n += 1
-                item.name = f"{base}_{n}"
-            taken.add(item.name.lower())
             items.append(item)
+    for item, name in zip(items, unique_names([item.name for item in items])):
+        item.name = name
     if not items:
         raise HarvestError(f"none of the {len(files)} JSON files could be converted; see the problems above "
                            f"({'; '.join(str(p) for p in report.problems[:3])})", src)
-    order = np.random.default_rng(seed).permutation(len(items))
-    n_val = int(round(len(items) * val_fraction))
-    if val_fraction > 0 and len(items) >= 2:
-        n_val = min(max(n_val, 1), len(items) - 1)
-    val = set(order[:n_val].tolist())
-    counts = Counter()
-    for split in ("train", "val"):
-        (dst / "images" / split).mkdir(parents=True, exist_ok=True)
-        (dst / "labels" / split).mkdir(parents=True, exist_ok=True)
-    for i, item in enumerate(items):
-        split = "val" if i in val else "train"
-        report.images[split] = report.images.get(split, 0) + 1
-        (dst / "images" / split / f"{item.name}{item.ext}").write_bytes(item.image_bytes)
-        text = "".join(s.row() + "\n" for s in item.shapes)
-        (dst / "labels" / split / f"{item.name}.txt").write_text(text, encoding="utf-8")
-        counts.update(s.cls for s in item.shapes)
-    report.images = {k: report.images.get(k, 0) for k in ("train", "val")}
-    report.instances = {n: counts.get(i, 0) for i, n in enumerate(names)}
-    yaml_path = dst / "data.yaml"
-    listed = "".join(f"  {i}: {n}\n" for i, n in enumerate(names))
-    yaml_path.write_text(f"# converted from Labelme JSON in {src} (seed {seed}, val fraction {val_fraction})\n"
-                         f"path: .\ntrain: images/train\nval: images/val\nnames:\n{listed}", encoding="utf-8")
-    report.yaml_path = str(yaml_path)
+    written = write_dataset(dst, items, names, f"converted from Labelme JSON in {src} (seed {seed}, val fraction "
+                                               f"{val_fraction})", val_fraction, seed)
+    report.images, report.instances, report.yaml_path = written.images, written.instances, str(written.yaml_path)
     return report

@@ -2,8 +2,13 @@
 
 Layout (as ultralytics writes it)::
 
-    data.yaml               path: .   train: images/train   val: images/val   names: [strawberry, hand]
+    data.yaml               train: images/train   val: images/val   names: [strawberry, hand]
     images/train/x.jpg  ↔  labels/train/x.txt
+
+The dataset root is ``path:`` resolved against the YAML's own folder, and the YAML's folder when
+``path:`` is missing (as ultralytics reads it); the toolkit never writes an absolute ``path:``, so
+a copied dataset reads its own files. Readers print the root (``DatasetSpec.root_lines``) and warn
+in one line when ``path:`` points outside the YAML's folder.
 
 A label row is one instance: ``<cls> [<ripeness>] <x1> <y1> <x2> <y2> …`` with vertices normalised
 to [0, 1]. An odd number of values after ``cls`` means the first one is the ripeness (the paper's
@@ -50,9 +55,29 @@ class DatasetSpec:
     splits: dict[str, list[Path]]
     names: list[str]
 
+    @property
+    def root_outside(self) -> bool:
+        """True when ``path:`` sends the reader outside the YAML's folder (an absolute path written
+        elsewhere, or ``..``): a copied dataset then silently reads the original's files."""
+        return not _inside(self.root, self.yaml_path.parent.absolute())
+
+    def root_lines(self) -> list[str]:
+        """What ``data check``, ``train`` and ``eval`` print: the root read, and one warning line
+        when it lies outside the YAML's folder."""
+        lines = [f"dataset root: {self.root}"]
+        if self.root_outside:
+            lines.append(f"warning: 'path: {self.root}' in {self.yaml_path} points outside the YAML's folder; "
+                         "the files beside the YAML are NOT read (delete the 'path:' line to read them)")
+        return lines
+
     def has_ripeness(self) -> np.ndarray:
         """(C,) bool: which classes carry a real ripeness value."""
         return np.array([n.lower() not in NO_RIPENESS_CLASSES for n in self.names], bool)
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    path, folder = Path(os.path.normpath(path)), Path(os.path.normpath(folder))
+    return path == folder or folder in path.parents
 
 
 def find_data_yaml(data: str | Path) -> Path:

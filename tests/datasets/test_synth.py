@@ -46,8 +46,6 @@ def test_same_seed_writes_byte_identical_files(tmp_path, kind):
     generate(kind, tmp_path / "b", 3, 2, SMALL[kind], seed=7)
     generate(kind, tmp_path / "c", 3, 2, SMALL[kind], seed=8)
     fa, fb, fc = (_files(tmp_path / d) for d in "abc")
-    for files in (fa, fb, fc):
-        files.pop("data.yaml", None)  # holds the absolute folder path, which differs on purpose
     assert fa == fb
     assert fa.keys() == fc.keys() and fa != fc
     assert a["files"] >= len(fa)

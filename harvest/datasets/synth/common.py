@@ -13,15 +13,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from harvest.datasets.polygons import MIN_PIECE_AREA, mask_to_polygon  # noqa: F401 (re-exported)
 from harvest.errors import HarvestError
 
 KINDS = ("fault", "grasp", "snap", "slip")
 SPLITS = ("train", "val")
 JPEG_QUALITY = 92  # like a camera driver's default; fixed so files are byte-identical per seed
 
-# Smallest visible piece (pixels) of an instance that is traced into its polygon; crumbs below
-# this (a few pixels between two leaves) are left out of the label, which costs < 1 % of IoU.
-MIN_PIECE_AREA = 6.0
 
 
 def image_rng(seed: int, kind: str, split: str, index: int) -> np.random.Generator:
@@ -55,73 +53,8 @@ def parse_size(size, default: tuple[int, int]) -> tuple[int, int]:
 
 
 # ---------------------------------------------------------------------------------------------
-# labels: visible mask → one polygon
+# labels: visible mask → one polygon (tracing lives in harvest.datasets.polygons, shared with the importers)
 # ---------------------------------------------------------------------------------------------
-
-def _bridge(merged: np.ndarray, piece: np.ndarray) -> np.ndarray:
-    """Join ``piece`` (K, 2) into ``merged`` (M, 2) through a zero-width two-way bridge.
-
-    The bridge runs between the closest pair of vertices, so filling the result with the even-odd
-    rule (what cv2.fillPoly does) gives the union of both pieces, or a hole when ``piece`` is a
-    hole's contour inside ``merged``.
-    """
-    d = ((merged[:, None, :].astype(np.int64) - piece[None, :, :]) ** 2).sum(-1)
-    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-    loop = np.concatenate([piece[j:], piece[: j + 1]])
-    return np.concatenate([merged[: i + 1], loop, merged[i:]])
-
-
-def mask_to_polygon(mask: np.ndarray, epsilon: float = 0.5) -> np.ndarray | None:
-    """Trace a visible-instance mask into ONE polygon.
-
-    Pieces and holes are all kept (pieces below MIN_PIECE_AREA pixels dropped) and joined by
-    thin bridges, so a fruit split in two by a stem stays one instance and a ring (SnapData's
-    background around the fruit) keeps its hole under even-odd filling.
-
-    Args:
-        mask: (H, W) bool or uint8, nonzero = instance.
-        epsilon: largest Douglas-Peucker tolerance in pixels; small pieces get a finer one
-            (0.02·sqrt(pixels)) so tiny instances keep their shape.
-
-    Returns:
-        (K, 2) int32 vertices (x, y) in pixel indices, or None when nothing is left.
-    """
-    mask_u8 = np.ascontiguousarray(mask, dtype=np.uint8)
-    contours, hierarchy = cv2.findContours(mask_u8, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        return None
-    hierarchy = hierarchy[0]
-    outers: list[tuple[float, np.ndarray]] = []
-    holes: list[tuple[float, np.ndarray]] = []
-    kept_outer: set[int] = set()
-    for idx, contour in enumerate(contours):
-        parent = int(hierarchy[idx][3])
-        if parent >= 0 and parent not in kept_outer:
-            continue  # RETR_CCOMP lists an outer contour before its holes
-        # polygon area through pixel centres + half the boundary ≈ the piece's pixel count
-        pixels = cv2.contourArea(contour) + cv2.arcLength(contour, True) / 2 + 1
-        if pixels < MIN_PIECE_AREA:
-            continue
-        eps = min(epsilon, 0.02 * float(np.sqrt(pixels)))
-        poly = cv2.approxPolyDP(contour, eps, True).reshape(-1, 2) if eps > 0.05 else contour.reshape(-1, 2)
-        if len(poly) < 3 and parent >= 0:
-            continue
-        if parent < 0:
-            kept_outer.add(idx)
-            outers.append((pixels, poly))
-        else:
-            holes.append((pixels, poly))
-    if not outers:
-        return None
-    outers.sort(key=lambda k: -k[0])
-    merged = outers[0][1]
-    # then the other pieces by size, then the holes (each lies inside a kept piece)
-    for _, poly in outers[1:] + sorted(holes, key=lambda k: -k[0]):
-        merged = _bridge(merged, poly)
-    if len(merged) < 3:  # a lone 1-2 px wide sliver: repeat a vertex so it is a valid polygon
-        merged = np.concatenate([merged, merged[:1], merged[:1]])[:3]
-    return merged.astype(np.int32)
-
 
 def rasterize_polygon(polygon: np.ndarray, width: int, height: int) -> np.ndarray:
     """(K, 2) pixel-index vertices → (H, W) bool mask, the way labels are read back (cv2.fillPoly)."""

@@ -51,12 +51,10 @@ def _close(bar) -> None:
 
 
 def _data_yaml(out_dir: Path, names: tuple[str, ...]) -> Path:
-    """Ultralytics-style dataset YAML; ``path`` is the absolute dataset folder."""
-    lines = [f"path: {out_dir.resolve().as_posix()}", "train: images/train", "val: images/val", "names:"]
-    lines += [f"  {i}: {name}" for i, name in enumerate(names)]
-    path = out_dir / "data.yaml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    """Ultralytics-style dataset YAML without ``path:`` (root = its folder: the set can be moved)."""
+    from harvest.datasets.writer import write_data_yaml
+
+    return write_data_yaml(out_dir, list(names), "synthetic data written by 'harvest data synth'")
 
 
 def write_fault(out_dir: Path, counts: dict[str, int], size: tuple[int, int], seed: int) -> dict:

@@ -1,0 +1,131 @@
+"""Write a new FaultData-layout dataset: the one writing path of every importer and generator.
+
+``harvest data labelme``, ``data coco``, ``data masks`` and ``data synth`` all end here::
+
+    DST/data.yaml                         train: images/train  val: images/val  names (no 'path')
+    DST/images/{train,val}/<name>.<ext>   copies of the images (sources are never moved or changed)
+    DST/labels/{train,val}/<name>.txt     '<cls> [<ripeness>] x1 y1 …' normalised to [0, 1]
+
+The YAML carries no ``path:`` key, so the dataset root is the YAML's own folder (how both this
+toolkit and ultralytics read a missing ``path``): a copied or moved dataset reads its own files,
+never the original's. Importers check every input before calling :func:`write_dataset`, so bad
+input leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harvest.errors import HarvestError
+
+SPLITS = ("train", "val")
+IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff")
+
+
+@dataclass
+class Shape:
+    """One instance to write: class id, ripeness (None = unknown) and (K, 2) normalised vertices."""
+
+    cls: int
+    ripeness: float | None
+    points: np.ndarray
+
+    def row(self) -> str:
+        values = [str(self.cls)] + ([f"{self.ripeness:g}"] if self.ripeness is not None else [])
+        return " ".join(values + [f"{v:.6f}" for v in self.points.reshape(-1)])
+
+
+@dataclass
+class Item:
+    """One image to write: its output stem, encoded bytes, extension, instances, forced split."""
+
+    name: str
+    image_bytes: bytes
+    ext: str
+    shapes: list[Shape]
+    split: str | None = None  # None: chosen by the seeded val fraction
+
+
+def require_new_folder(dst: Path) -> None:
+    """Refuse an output folder that exists and is not empty (nothing is ever overwritten)."""
+    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
+        raise HarvestError("output folder exists and is not empty; choose a new folder (nothing is overwritten)",
+                           dst)
+
+
+def check_val_fraction(val_fraction: float) -> None:
+    if not 0.0 <= val_fraction < 1.0:
+        raise HarvestError(f"--val-fraction must be in [0, 1), got {val_fraction}")
+
+
+def unique_names(names: list[str]) -> list[str]:
+    """Case-insensitively unique output stems: ``a``, ``a`` → ``a``, ``a_2`` (sub/a and sub_a collide)."""
+    taken: set[str] = set()
+    out = []
+    for base in names:
+        name, n = base, 1
+        while name.lower() in taken:
+            n += 1
+            name = f"{base}_{n}"
+        taken.add(name.lower())
+        out.append(name)
+    return out
+
+
+def assign_splits(items: list[Item], val_fraction: float, seed: int) -> list[str]:
+    """The split of each item: its own ``split`` if set, else a seeded permutation puts
+    ``round(n · val_fraction)`` of the others (at least 1 when the fraction is > 0 and n ≥ 2) in val."""
+    free = [i for i, item in enumerate(items) if item.split is None]
+    order = np.random.default_rng(seed).permutation(len(free))
+    n_val = int(round(len(free) * val_fraction))
+    if val_fraction > 0 and len(free) >= 2:
+        n_val = min(max(n_val, 1), len(free) - 1)
+    val = {free[k] for k in order[:n_val].tolist()}
+    return [item.split or ("val" if i in val else "train") for i, item in enumerate(items)]
+
+
+def data_yaml_text(names: list[str], comment: str) -> str:
+    """A dataset YAML without ``path:`` (root = the YAML's folder), ``comment`` as its first line."""
+    listed = "".join(f"  {i}: {n}\n" for i, n in enumerate(names))
+    return (f"# {comment}\n# no 'path:': the dataset root is this file's folder, so the folder can be moved or copied\n"
+            f"train: images/train\nval: images/val\nnames:\n{listed}")
+
+
+def write_data_yaml(dst: Path, names: list[str], comment: str) -> Path:
+    path = dst / "data.yaml"
+    path.write_text(data_yaml_text(list(names), comment), encoding="utf-8")
+    return path
+
+
+@dataclass
+class Written:
+    """What :func:`write_dataset` wrote: images per split, instances per class name, the YAML."""
+
+    images: dict[str, int]
+    instances: dict[str, int]
+    backgrounds: int
+    yaml_path: Path
+
+
+def write_dataset(dst: Path, items: list[Item], names: list[str], comment: str,
+                  val_fraction: float = 0.2, seed: int = 0) -> Written:
+    """Write ``items`` (already validated, unique names) as a new dataset in ``dst``."""
+    splits = assign_splits(items, val_fraction, seed)
+    for split in SPLITS:
+        (dst / "images" / split).mkdir(parents=True, exist_ok=True)
+        (dst / "labels" / split).mkdir(parents=True, exist_ok=True)
+    images, counts, backgrounds = Counter(), Counter(), 0
+    for item, split in zip(items, splits):
+        images[split] += 1
+        (dst / "images" / split / f"{item.name}{item.ext}").write_bytes(item.image_bytes)
+        text = "".join(s.row() + "\n" for s in item.shapes)
+        (dst / "labels" / split / f"{item.name}.txt").write_text(text, encoding="utf-8")
+        counts.update(s.cls for s in item.shapes)
+        backgrounds += not item.shapes
+    yaml_path = write_data_yaml(dst, names, comment)
+    return Written({k: images.get(k, 0) for k in SPLITS}, {n: counts.get(i, 0) for i, n in enumerate(names)},
+                   backgrounds, yaml_path)
