@@ -15,7 +15,9 @@ loss:
   ripeness: 5.0       # L1 gain: MAE on [0, 1.1] is ~10x smaller than a CIoU loss, so lift it near the box term
   topk: 10            # task-aligned assigner: candidates per GT
   alpha: 0.5          # assigner: exponent of the class score in the alignment metric
-  beta: 6.0           # assigner: exponent of the IoU in the alignment metric
+  beta: 6.0           # assigner: exponent of the overlap in the alignment metric
+  overlap: ciou       # ciou | iou: the assigner's overlap; CIoU clamped at 0 is what ultralytics ranks anchors by
+  min_box_side: null  # px; GT sides below it are widened for the assigner's candidate choice (0: off). null: by family, 16 for yolo26 (ultralytics 8.4), 0 for the paper's yolo11
 
 postprocess:
   conf: 0.25          # minimum class score kept after decoding (ultralytics predict default)

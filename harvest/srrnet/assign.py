@@ -1,10 +1,21 @@
 """Task-aligned assignment of anchors to ground-truth instances (TOOD, Feng et al. 2021).
 
-For every GT, candidates are the anchors whose centres lie inside its box; each candidate gets the
-alignment metric t = s^α · u^β (s: predicted score of the GT's class, u: IoU of the predicted box
-with the GT). The top-k candidates per GT become positives; an anchor claimed by several GTs keeps
-the one it overlaps most. Class targets are t normalised per GT so that the best anchor of each GT
-gets that GT's best IoU (soft labels that rank anchors by quality).
+For every GT, candidates are the anchors whose centres lie inside its box (optionally widened to a
+minimum side first, see ``min_box_side``); each candidate gets the alignment metric t = s^α · u^β
+(s: predicted score of the GT's class, u: the overlap of the predicted box with the GT — CIoU
+clamped at 0 by default, as ultralytics 8.x computes it, or plain IoU). The top-k candidates per
+GT become positives. An anchor claimed by several GTs goes to the GT it overlaps most among *all*
+GTs whose boxes contain it (also one whose own top-k did not pick it), as ultralytics 8.4 resolves
+it. An optional second stage keeps only the ``topk2`` best positives per GT (YOLO26's one-to-one
+branch: top-k 7, then 1). Class targets are t normalised per GT so that the best anchor of each GT
+gets that GT's best overlap (soft labels that rank anchors by quality).
+
+One deliberate difference from ultralytics: a candidate whose metric is 0 (overlap clamped to 0,
+or a zero score) is never positive. Ultralytics takes the top k of every GT's row regardless, so
+when fewer than k candidates have a positive metric it also marks some zero-metric candidates
+positive — which ones depends on how ``torch.topk`` breaks ties among thousands of zeros. Those
+anchors get a zero class target and zero box weight there, so the difference only touches terms
+weighted by the positive mask alone (mask, ripeness) early in training.
 
 All functions are pure tensor functions; padded GT slots are marked by ``gt_valid``.
 """
@@ -15,7 +26,9 @@ from dataclasses import dataclass
 
 import torch
 
-from harvest.srrnet.ops import box_iou_pairwise
+from harvest.srrnet.ops import box_ciou, box_iou_pairwise
+
+OVERLAPS = ("ciou", "iou")
 
 
 @dataclass
@@ -37,8 +50,21 @@ class Assignment:
     scores: torch.Tensor
 
 
-def anchors_in_boxes(points: torch.Tensor, gt_boxes: torch.Tensor, eps: float = 1e-9) -> torch.Tensor:
-    """(A, 2) anchor centres and (B, M, 4) xyxy boxes (same units) → (B, M, A) bool, centre strictly inside."""
+def widen_small_boxes(boxes: torch.Tensor, min_side: float) -> torch.Tensor:
+    """(…, 4) xyxy boxes → the same boxes with every side shorter than ``min_side`` (same units)
+    widened to ``min_side`` about the box centre; longer sides are unchanged."""
+    centre = (boxes[..., :2] + boxes[..., 2:]) / 2
+    half = (boxes[..., 2:] - boxes[..., :2]).clamp(min=min_side) / 2
+    return torch.cat((centre - half, centre + half), -1)
+
+
+def anchors_in_boxes(points: torch.Tensor, gt_boxes: torch.Tensor, eps: float = 1e-9,
+                     min_side: float = 0.0) -> torch.Tensor:
+    """(A, 2) anchor centres and (B, M, 4) xyxy boxes (same units) → (B, M, A) bool, centre strictly
+    inside the box — the box first widened to ``min_side`` per side when that is > 0 (so a GT
+    smaller than the anchor spacing still has candidates)."""
+    if min_side > 0:
+        gt_boxes = widen_small_boxes(gt_boxes, min_side)
     lt = points[None, None] - gt_boxes[:, :, None, :2]
     rb = gt_boxes[:, :, None, 2:] - points[None, None]
     return torch.cat((lt, rb), -1).amin(-1) > eps
@@ -56,22 +82,48 @@ def topk_mask(metric: torch.Tensor, k: int, valid: torch.Tensor) -> torch.Tensor
 
 
 def resolve_multiple(mask_pos: torch.Tensor, overlaps: torch.Tensor) -> torch.Tensor:
-    """Keep, for each anchor claimed by several GTs, only the GT with the highest IoU.
+    """Give each anchor claimed by several GTs to the GT with the highest overlap among all GTs.
 
-    Args: mask_pos (B, M, A) bool, overlaps (B, M, A) IoU. Returns the cleaned (B, M, A) bool.
+    ``overlaps`` is 0 wherever the anchor is not a candidate of the GT, so the winner is the
+    best-overlapping GT whose box contains the anchor — possibly one whose top-k did not pick it
+    (ultralytics 8.4's rule: the anchor's best-matching object wins, not only among the claimants).
+
+    Args: mask_pos (B, M, A) bool, overlaps (B, M, A) ≥ 0. Returns the cleaned (B, M, A) bool.
     """
     multiple = mask_pos.sum(1, keepdim=True) > 1  # (B, 1, A)
     if not bool(multiple.any()):
         return mask_pos
-    best = overlaps.masked_fill(~mask_pos, -1.0).argmax(1, keepdim=True)  # (B, 1, A)
+    best = overlaps.argmax(1, keepdim=True)  # (B, 1, A)
     only_best = torch.zeros_like(mask_pos).scatter_(1, best, True)
-    return torch.where(multiple, only_best & mask_pos, mask_pos)
+    return torch.where(multiple, only_best, mask_pos)
+
+
+def pair_overlaps(gt_boxes: torch.Tensor, pred_boxes: torch.Tensor, candidates: torch.Tensor,
+                  kind: str = "ciou") -> torch.Tensor:
+    """Overlap of each GT with each anchor's predicted box, computed on candidate pairs only.
+
+    Args:
+        gt_boxes: (B, M, 4) xyxy. pred_boxes: (B, A, 4) xyxy, same units. candidates: (B, M, A) bool.
+        kind: ``ciou`` (Complete IoU clamped at 0, as ultralytics' assigner) or ``iou``.
+    Returns:
+        (B, M, A) overlaps in [0, 1], 0 outside the candidates.
+    """
+    if kind not in OVERLAPS:
+        raise ValueError(f"overlap must be one of {OVERLAPS}, got '{kind}'")
+    b_idx, m_idx, a_idx = candidates.nonzero(as_tuple=True)
+    gt, pred = gt_boxes[b_idx, m_idx], pred_boxes[b_idx, a_idx]
+    values = box_ciou(gt, pred) if kind == "ciou" else box_iou_pairwise(gt, pred)
+    overlaps = torch.zeros(candidates.shape, dtype=pred_boxes.dtype, device=pred_boxes.device)
+    overlaps[b_idx, m_idx, a_idx] = values.clamp(min=0).to(pred_boxes.dtype)
+    return overlaps
 
 
 @torch.no_grad()
 def task_aligned_assign(pred_scores: torch.Tensor, pred_boxes: torch.Tensor, points: torch.Tensor,
                         gt_labels: torch.Tensor, gt_boxes: torch.Tensor, gt_valid: torch.Tensor,
-                        topk: int = 10, alpha: float = 0.5, beta: float = 6.0, eps: float = 1e-9) -> Assignment:
+                        topk: int = 10, alpha: float = 0.5, beta: float = 6.0, eps: float = 1e-9,
+                        topk2: int | None = None, min_box_side: float = 0.0, overlap: str = "ciou"
+                        ) -> Assignment:
     """Assign anchors to GTs.
 
     Args:
@@ -81,6 +133,12 @@ def task_aligned_assign(pred_scores: torch.Tensor, pred_boxes: torch.Tensor, poi
         gt_labels: (B, M) long class ids. gt_boxes: (B, M, 4) xyxy pixels. gt_valid: (B, M) bool
             (False for padding slots). M may be 0.
         topk, alpha, beta: candidates per GT and the metric's exponents.
+        topk2: after conflicts are resolved, keep only this many best positives per GT (None: no
+            second stage). YOLO26's one-to-one branch uses topk 7, topk2 1.
+        min_box_side: px; GT sides shorter than this are widened to it about the centre when
+            choosing candidates (0: off). The metric still uses the real GT box.
+        overlap: ``ciou`` (default, clamped at 0) or ``iou``: the u in the metric, the conflict
+            resolution and the target normalisation.
     Returns:
         An :class:`Assignment`.
     """
@@ -94,26 +152,27 @@ def task_aligned_assign(pred_scores: torch.Tensor, pred_boxes: torch.Tensor, poi
                           torch.zeros(b, a, 4, dtype=pred_boxes.dtype, device=device),
                           torch.zeros_like(pred_scores))
     gt_labels = gt_labels.long().clamp(0, c - 1)
-    candidates = anchors_in_boxes(points, gt_boxes) & gt_valid[:, :, None]  # (B, M, A)
-    overlaps = box_iou_pairwise(gt_boxes[:, :, None, :], pred_boxes[:, None, :, :]).clamp(min=0)
-    overlaps = overlaps * candidates
+    candidates = anchors_in_boxes(points, gt_boxes, min_side=min_box_side) & gt_valid[:, :, None]  # (B, M, A)
+    overlaps = pair_overlaps(gt_boxes, pred_boxes, candidates, overlap)
     # score of each GT's class at every anchor: gather along C → (B, M, A)
     class_scores = pred_scores.permute(0, 2, 1).gather(1, gt_labels[:, :, None].expand(b, m, a))
     metric = class_scores.pow(alpha) * overlaps.pow(beta) * candidates
 
     mask_pos = topk_mask(metric, topk, candidates)
     mask_pos = resolve_multiple(mask_pos, overlaps)
+    if topk2 is not None and topk2 < topk:
+        mask_pos = topk_mask(metric * mask_pos, topk2, mask_pos)
 
     fg_mask = mask_pos.any(1)  # (B, A)
     gt_index = mask_pos.float().argmax(1)  # (B, A); 0 where background
     labels = gt_labels.gather(1, gt_index)
     boxes = gt_boxes.gather(1, gt_index[..., None].expand(b, a, 4))
 
-    # normalise the metric per GT: best anchor of a GT → that GT's best IoU among its positives
+    # normalise the metric per GT: best anchor of a GT → that GT's best overlap among its positives
     metric = metric * mask_pos
     best_metric = metric.amax(-1, keepdim=True)  # (B, M, 1)
-    best_iou = (overlaps * mask_pos).amax(-1, keepdim=True)
-    norm = (metric * best_iou / (best_metric + eps)).amax(1)  # (B, A)
+    best_overlap = (overlaps * mask_pos).amax(-1, keepdim=True)
+    norm = (metric * best_overlap / (best_metric + eps)).amax(1)  # (B, A)
     scores = torch.zeros_like(pred_scores)
     scores.scatter_(-1, labels[..., None], norm[..., None])
     scores = scores * fg_mask[..., None]

@@ -29,6 +29,20 @@ from harvest.srrnet.ops import bbox2dist, box_ciou, crop_mask, dfl_expectation, 
 DEFAULT_GAINS = {"box": 7.5, "cls": 0.5, "dfl": 1.5, "mask": 7.5, "ripeness": 5.0}
 
 
+# px: GT sides below this are widened for the assigner's candidate choice when loss.min_box_side is
+# null — ultralytics 8.4 floors sides at its second stride (16 px). Per family: the YOLO26 profile
+# follows 8.4; the paper's YOLO11 profile keeps the assigner of the ultralytics it was trained with.
+FAMILY_MIN_BOX_SIDE = {"yolo11": 0.0, "yolo26": 16.0}
+
+
+def min_box_side(cfg: dict) -> float:
+    """The assigner's small-box floor in px: ``loss.min_box_side``, or the family's default when null."""
+    value = cfg["loss"].get("min_box_side")
+    if value is None:
+        return FAMILY_MIN_BOX_SIDE.get(str(cfg.get("model", {}).get("arch", "yolo11")), 0.0)
+    return float(value)
+
+
 @dataclass
 class PaddedTargets:
     """Targets padded to (B, M_max): ``index`` maps each slot to its row in the flat targets."""
@@ -71,6 +85,8 @@ class SRRLoss:
         gains: overrides of ``DEFAULT_GAINS`` (box, cls, dfl, mask, ripeness).
         reg_max, strides: as the model. topk, alpha, beta: assigner settings.
         no_ripeness_classes: class ids whose ripeness is never learnt (e.g. ``hand``), on top of NaN labels.
+        min_box_side, overlap: the assigner's small-box floor (px, 0: off) and overlap (``ciou`` | ``iou``),
+            see :func:`~harvest.srrnet.assign.task_aligned_assign`.
 
     Call: ``loss(outputs, targets, image_size=None)`` with the model's output dict, the targets dict and
     the network input size (H, W) in pixels (default: ``targets["images"].shape[-2:]``)
@@ -80,10 +96,11 @@ class SRRLoss:
 
     def __init__(self, num_classes: int, variant: str = "srr", gains: dict | None = None, reg_max: int = 16,
                  strides: tuple[int, ...] = (8, 16, 32), topk: int = 10, alpha: float = 0.5, beta: float = 6.0,
-                 no_ripeness_classes: tuple[int, ...] = ()):
+                 no_ripeness_classes: tuple[int, ...] = (), min_box_side: float = 0.0, overlap: str = "ciou"):
         self.num_classes, self.variant, self.reg_max, self.strides = num_classes, variant, reg_max, strides
         self.gains = {**DEFAULT_GAINS, **(gains or {})}
         self.topk, self.alpha, self.beta = topk, alpha, beta
+        self.min_box_side, self.overlap = float(min_box_side), overlap
         self.no_ripeness_classes = tuple(no_ripeness_classes)
 
     @classmethod
@@ -93,7 +110,8 @@ class SRRLoss:
         gains = {k: float(loss_cfg[k]) for k in DEFAULT_GAINS if k in loss_cfg}
         return cls(num_classes, variant, gains, reg_max=int(model_cfg.get("reg_max", 16)),
                    topk=int(loss_cfg.get("topk", 10)), alpha=float(loss_cfg.get("alpha", 0.5)),
-                   beta=float(loss_cfg.get("beta", 6.0)), no_ripeness_classes=no_ripeness_classes)
+                   beta=float(loss_cfg.get("beta", 6.0)), no_ripeness_classes=no_ripeness_classes,
+                   min_box_side=min_box_side(cfg), overlap=str(loss_cfg.get("overlap", "ciou")))
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None
                  ) -> dict[str, torch.Tensor]:
@@ -110,7 +128,8 @@ class SRRLoss:
         gt = pad_targets(targets, b)
         assignment = task_aligned_assign(cls_logits.detach().sigmoid(), (pred_boxes.detach() * stride),
                                          points * stride, gt.labels, gt.boxes, gt.valid,
-                                         self.topk, self.alpha, self.beta)
+                                         self.topk, self.alpha, self.beta, min_box_side=self.min_box_side,
+                                         overlap=self.overlap)
         score_sum = assignment.scores.sum().clamp(min=1.0)
 
         parts = {"cls": F.binary_cross_entropy_with_logits(cls_logits, assignment.scores.to(cls_logits.dtype),

@@ -58,6 +58,13 @@ def validate_config(cfg: dict) -> None:
         raise HarvestError(f"train.lr must be positive, got {t['lr']}", "--set")
     if t["close_mosaic"] < 0:
         raise HarvestError(f"train.close_mosaic must be >= 0, got {t['close_mosaic']}", "--set")
+    side = cfg["loss"].get("min_box_side")
+    if side is not None and (isinstance(side, bool) or not isinstance(side, (int, float)) or side < 0):
+        raise HarvestError(f"loss.min_box_side must be null or a number of pixels >= 0, got {side!r}", "--set")
+    from harvest.srrnet.assign import OVERLAPS
+
+    if cfg["loss"]["overlap"] not in OVERLAPS:
+        raise HarvestError(f"unknown loss.overlap '{cfg['loss']['overlap']}'; use {' or '.join(OVERLAPS)}", "--set")
     if cfg["val"]["every"] < 1:
         raise HarvestError(f"val.every must be at least 1, got {cfg['val']['every']}", "--set")
 
