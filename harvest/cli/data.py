@@ -1,9 +1,9 @@
-"""``harvest data synth|check|labelme`` (harvest.datasets)."""
+"""``harvest data synth|check|labelme|coco|export-coco|masks|show|stats`` (harvest.datasets)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -54,3 +54,43 @@ def data_labelme(
     typer.echo(convert_labelme(src, out, val_fraction, seed).to_text())
 
 
+
+@data_app.command("coco")
+def data_coco(
+    annotations: Path = typer.Argument(..., metavar="ANNOTATIONS.json",
+                                       help="COCO instance-segmentation JSON (the train split with --val-annotations)."),
+    images: Path = typer.Option(..., "--images", help="Folder the JSON's file_name entries are relative to."),
+    out: Path = typer.Option(..., "--out", help="New, empty folder for the FaultData layout."),
+    classes: Optional[str] = typer.Option(None, "--classes", help="CATEGORY=CLASS,... (CLASS a name or an id into "
+                                                                  "--names); default: one class per category."),
+    names: Optional[str] = typer.Option(None, "--names", help="Output class names in id order, e.g. strawberry,hand."),
+    ripeness_map: Optional[str] = typer.Option(None, "--ripeness-map", help="CATEGORY=RIPENESS,..., e.g. "
+                                               "\"b_green=0.0,b_half_ripened=0.5,b_fully_ripened=1.0\"."),
+    ripeness_attr: str = typer.Option("ripeness", "--ripeness-attr", help="Per-annotation attribute holding the "
+                                      "ripeness (in 'attributes' or the annotation); used first when present."),
+    val_annotations: Optional[Path] = typer.Option(None, "--val-annotations", help="COCO JSON of the val split "
+                                                   "(the split then comes from the files, not --val-fraction)."),
+    val_images: Optional[Path] = typer.Option(None, "--val-images", help="Image folder of --val-annotations "
+                                              "(default --images)."),
+    val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in val (seeded)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
+) -> None:
+    """Convert COCO polygons / RLE (+ ripeness) to FaultData; iscrowd regions are dropped and counted. Copies images."""
+    from harvest.datasets.coco import convert_coco
+
+    name_list = [n.strip() for n in names.split(",") if n.strip()] if names else None
+    typer.echo(convert_coco(annotations, images, out, classes, name_list, ripeness_map, ripeness_attr,
+                            val_annotations, val_images, val_fraction, seed).to_text())
+
+
+@data_app.command("export-coco")
+def data_export_coco(
+    data: Path = typer.Argument(..., help="Dataset YAML or folder (FaultData / SnapData layout)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Folder for <split>.json (default <root>/annotations)."),
+    split: Optional[List[str]] = typer.Option(None, "--split", help="Split(s) to export (default: all)."),
+) -> None:
+    """Write the COCO instance-segmentation JSON of each split (polygons in pixels, ripeness as an attribute)."""
+    from harvest.datasets.coco import export_coco
+
+    for path in export_coco(data, out, split or None):
+        typer.echo(f"wrote {path}")

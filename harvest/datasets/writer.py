@@ -129,3 +129,81 @@ def write_dataset(dst: Path, items: list[Item], names: list[str], comment: str,
     yaml_path = write_data_yaml(dst, names, comment)
     return Written({k: images.get(k, 0) for k in SPLITS}, {n: counts.get(i, 0) for i, n in enumerate(names)},
                    backgrounds, yaml_path)
+
+
+def read_source_image(path: Path) -> tuple[bytes, int, int, str]:
+    """Read and fully decode-check one source image to copy: ``(bytes, width, height, extension)``.
+
+    Raises:
+        HarvestError: missing, not a regular file, empty, truncated, oversized or undecodable (the
+            importers' inputs are checked before anything is written).
+    """
+    from harvest.datasets.images import inspect_bytes, not_a_regular_file
+
+    if not path.is_file():
+        raise HarvestError("image not found; check --images and the file name", path)
+    refused = not_a_regular_file(path)
+    if refused:
+        raise HarvestError(refused, path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise HarvestError(f"cannot read image ({exc.strerror or exc})", path) from None
+    info, problems = inspect_bytes(data, str(path), decode=True)
+    if info is None:
+        raise HarvestError(problems[0].message, path)
+    ext = path.suffix.lower()
+    return data, info.width, info.height, ext if ext in IMAGE_EXTS else ".png"
+
+
+def parse_pairs(text: str | None, option: str) -> list[tuple[str, str]]:
+    """``"a=b,c=d"`` → ``[("a", "b"), ("c", "d")]`` for options like --classes and --ripeness-map.
+
+    Raises:
+        HarvestError: an item without ``=`` or with an empty side.
+    """
+    if not text:
+        return []
+    pairs = []
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise HarvestError(f"{option}: '{item.strip()}' is not KEY=VALUE; write e.g. {option} "
+                               "\"b_green=strawberry,hand=hand\"")
+        pairs.append((key.strip(), value.strip()))
+    return pairs
+
+
+def resolve_classes(pairs: list[tuple[str, str]], names: list[str] | None, option: str) -> tuple[dict, list[str]]:
+    """Map source keys to class ids from ``KEY=CLASS`` pairs (CLASS a name or an id into ``names``).
+
+    Args:
+        pairs: from :func:`parse_pairs`.
+        names: the output class names (--names), or None: the names in order of first appearance,
+            or strawberry, hand when the pairs give ids.
+
+    Returns:
+        ({key: class id}, names).
+    """
+    names = list(names) if names else []
+    if not names and any(v.isdigit() for _, v in pairs):
+        names = ["strawberry", "hand"]
+    fixed = bool(names)
+    mapping = {}
+    for key, value in pairs:
+        if value.isdigit():
+            if int(value) >= len(names):
+                raise HarvestError(f"{option}: class id {value} for '{key}' is beyond the names "
+                                   f"({', '.join(f'{i}: {n}' for i, n in enumerate(names))}); pass --names")
+            mapping[key] = int(value)
+            continue
+        lowered = [n.lower() for n in names]
+        if value.lower() not in lowered:
+            if fixed:
+                raise HarvestError(f"{option}: class '{value}' is not in --names ({', '.join(names)})")
+            names.append(value)
+            lowered.append(value.lower())
+        mapping[key] = lowered.index(value.lower())
+    return mapping, names
