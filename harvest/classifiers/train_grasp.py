@@ -60,6 +60,7 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
     Returns:
         ``{"run_dir", "best", "last", "best_fitness", "metrics", "counts", "problems"}``.
     """
+    from harvest.engine.batchnorm import recalibrate_batchnorm
     from harvest.engine.device import select_device
     from harvest.engine.ema import ModelEMA
     from harvest.engine.loop import RunSpec, check_resume, fit, warn
@@ -134,7 +135,12 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
         images, labels = batch
         return {"loss": criterion(net(images.to(device)), labels.to(device))}
 
+    # precise BN: the un-augmented training frames, in a fixed order (draws no random numbers)
+    calib_loader = DataLoader(GraspDataset(train_split, t["imgsz"], augment_cfg=None, cache=cache),
+                              batch_size=t["batch"], shuffle=False, num_workers=t["workers"])
+
     def evaluate(net, device):
+        recalibrate_batchnorm(net, calib_loader, device, int(t["precise_bn"]))
         m = score_loader(net, val_loader, device)
         return {"fitness": m["accuracy"], "accuracy": m["accuracy"], "macro_F1": m["macro"]["F1"]}
 

@@ -28,6 +28,7 @@ train:
   ema: false                 # keep an exponential moving average of the weights (evaluated and saved)
   ema_decay: 0.9999          # asymptotic EMA decay per step
   ema_tau: 2000.0            # steps for the EMA decay ramp (short runs want ~ steps/5)
+  precise_bn: 512            # images; before each evaluation the BatchNorm statistics are recomputed on up to this many un-augmented training frames (0 = off): running averages lag the weights early on and left validation at one class for 10 epochs on 90 frames
   balanced_sampling: false   # draw classes equally often (with replacement) instead of shuffling
 
 augment:                     # colour-honest: no hue/saturation jitter, ripe vs unripe is a colour decision
