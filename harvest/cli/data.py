@@ -94,3 +94,22 @@ def data_export_coco(
 
     for path in export_coco(data, out, split or None):
         typer.echo(f"wrote {path}")
+
+
+@data_app.command("masks")
+def data_masks(
+    img_dir: Path = typer.Argument(..., help="Folder of images (searched recursively)."),
+    label_dir: Path = typer.Argument(..., help="Folder of instance-ID PNGs, LABEL_DIR/<image name>.png "
+                                               "(pixel value = instance id, 0 = background)."),
+    out: Path = typer.Option(..., "--out", help="New, empty folder for the FaultData layout."),
+    class_map: Optional[str] = typer.Option(None, "--class-map", help="ID ranges to classes, e.g. "
+                                            "\"1-99=strawberry,100-199=hand\" (default: every id is strawberry)."),
+    names: Optional[str] = typer.Option(None, "--names", help="Output class names in id order, e.g. strawberry,hand."),
+    val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in val (seeded)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
+) -> None:
+    """Convert instance-ID PNGs (StrawDI style) to FaultData: one polygon per instance's visible part. Copies images."""
+    from harvest.datasets.masks import convert_masks
+
+    name_list = [n.strip() for n in names.split(",") if n.strip()] if names else None
+    typer.echo(convert_masks(img_dir, label_dir, out, class_map, name_list, val_fraction, seed).to_text())
