@@ -26,6 +26,7 @@ import numpy as np
 from harvest.datasets.problems import Problem
 from harvest.datasets.yolo import (LOADER_VERSION, DatasetSpec, ImageEntry, LabelRows, label_path_for,
                                    list_images, orphan_labels, scan_entry)
+from harvest.engine.durable import durable_file
 
 CACHE_SUFFIX = ".harvest-cache.npz"
 
@@ -161,18 +162,12 @@ def _read(path: Path, stamp: str) -> dict[str, np.ndarray] | None:
 
 
 def _write(path: Path, arrays: dict[str, np.ndarray]) -> bool:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    """Write the cache durably; False (cache skipped, data still loads) when the folder is not writable."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as f:
+        with durable_file(path, "wb") as f:
             np.savez(f, **arrays)
-        os.replace(tmp, path)
         return True
     except OSError:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
         return False
 
 

@@ -31,7 +31,6 @@ with unsafe loading.
 from __future__ import annotations
 
 import math
-import os
 import pickle
 from collections import OrderedDict
 from pathlib import Path
@@ -39,6 +38,7 @@ from typing import Any
 
 import torch
 
+from harvest.engine.durable import durable_file
 from harvest.errors import HarvestError
 
 FORMAT = "harvest-checkpoint"
@@ -67,8 +67,9 @@ def _check_plain(obj: Any, where: str = "checkpoint") -> None:
 def save_checkpoint(obj: dict, path: str | Path) -> Path:
     """Write ``obj`` to ``path`` atomically: a kill at any moment leaves the old file or the new one.
 
-    Writes a temporary file in the same folder, flushes and fsyncs it, then ``os.replace``-s it over
-    ``path`` (atomic on POSIX and Windows within one filesystem). Refuses (TypeError) objects that
+    Goes through :func:`harvest.engine.durable.durable_file` (temporary file in the same folder,
+    fsync, ``os.replace``, fsync of the folder; the temporary file is removed on any failure).
+    Refuses (TypeError) objects that
     ``weights_only`` loading could not read back, and NaN/inf weights in ``state_dict``/``ema``.
     """
     _check_plain(obj)
@@ -76,25 +77,8 @@ def save_checkpoint(obj: dict, path: str | Path) -> Path:
         if isinstance(obj.get(key), dict) and not all_finite(obj[key]):
             raise ValueError(f"refusing to save non-finite weights to {path}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            torch.save(obj, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    try:  # persist the rename itself; not possible on every platform
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:
-        pass
+    with durable_file(path, "wb") as fh:
+        torch.save(obj, fh)
     return path
 
 

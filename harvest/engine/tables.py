@@ -12,11 +12,11 @@ import csv
 import io
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+from harvest.engine.durable import durable_write_text as atomic_write_text  # re-exported: callers import it from here
 from harvest.errors import HarvestError
 
 OUT_FORMATS = (".json", ".csv", ".md")
@@ -102,18 +102,6 @@ def check_out_path(path: str | Path) -> Path:
     if path.suffix.lower() not in OUT_FORMATS:
         raise HarvestError(f"unknown output format '{path.suffix}'; use one of {', '.join(OUT_FORMATS)}", path)
     return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def write_tables(tables: Table | Sequence[Table], path: str | Path) -> Path:

@@ -16,7 +16,6 @@ max|exported − eager| / max|eager| must be within 1e-4 (TorchScript) or 1e-3 (
 
 from __future__ import annotations
 
-import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -25,9 +24,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from harvest.engine.durable import durable_path
 from harvest.errors import HarvestError
 from harvest.export.metadata import META_FILE, build_metadata, dumps
-from harvest.export.wrappers import LogitsExport, SRRNetExport, example_input
+from harvest.export.wrappers import LogitsExport, example_input, srrnet_export_module
 
 TASKS = ("srrnet", "grasp", "slip")
 FORMATS = ("torchscript", "onnx")
@@ -108,7 +108,8 @@ def prepare(task: str, weights: str | Path, imgsz: int | None = None):
     model = build_from_checkpoint(ckpt, weights)
     window = int((ckpt.get("extra") or {}).get("window", 5))
     if task == "srrnet":
-        module = SRRNetExport(model.fuse(), imgsz)
+        post = (ckpt.get("config") or {}).get("postprocess") or {}
+        module = srrnet_export_module(model, imgsz, int(post.get("max_det", 300)))
     else:
         module = LogitsExport(model)
         # a traced nn.LSTM creates its zero initial state on the tracing device (a CPU constant in
@@ -131,10 +132,6 @@ def relative_error(exported: np.ndarray, eager: np.ndarray) -> float:
     return diff / scale if scale > 0 else diff
 
 
-def _tmp_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp{os.getpid()}")
-
-
 def write_torchscript(module: torch.nn.Module, example: torch.Tensor, meta_text: str, path: Path) -> None:
     """Trace (or, when ``module.script`` is set, script) ``module`` and save it with ``meta.json``
     as an extra file (atomic)."""
@@ -147,13 +144,8 @@ def write_torchscript(module: torch.nn.Module, example: torch.Tensor, meta_text:
                 traced = torch.jit.script(module)
             else:
                 traced = torch.jit.trace(module, (example,), check_trace=False)
-        tmp = _tmp_path(path)
-        try:
+        with durable_path(path) as tmp:
             torch.jit.save(traced, str(tmp), _extra_files={META_FILE: meta_text})
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
 
 
 def write_onnx(module: torch.nn.Module, example: torch.Tensor, meta: dict, path: Path) -> None:
@@ -161,8 +153,7 @@ def write_onnx(module: torch.nn.Module, example: torch.Tensor, meta: dict, path:
     onnx, _ = _require_onnx()
     input_name = meta["input"]["name"]
     names = list(module.output_names)
-    tmp = _tmp_path(path)
-    try:
+    with durable_path(path) as tmp:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # legacy-exporter deprecation and tracer notes, as above
             with torch.no_grad():
@@ -175,10 +166,6 @@ def write_onnx(module: torch.nn.Module, example: torch.Tensor, meta: dict, path:
         proto.producer_name = "harvest"
         onnx.checker.check_model(proto)
         onnx.save(proto, str(tmp))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict]:
@@ -271,7 +258,8 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
         outputs = module(example)
     outputs = outputs if isinstance(outputs, tuple) else (outputs,)
     meta = build_metadata(task, ckpt, weights, list(example.shape),
-                          {n: list(t.shape) for n, t in zip(module.output_names, outputs)})
+                          {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
+                          end2end=getattr(module, "end2end", False))
     try:
         if fmt == "torchscript":
             write_torchscript(module, example, dumps(meta), path)

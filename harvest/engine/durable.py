@@ -1,0 +1,114 @@
+"""The one durable, atomic file write of the toolkit: a crash at any moment leaves the old file or
+the new one at ``path``, never a torn mix.
+
+Every writer goes the same way:
+
+1. write a temporary file in the *same folder* as ``path`` (``os.replace`` is atomic only within
+   one filesystem), named ``.<name>.<pid>.<random>.tmp`` so that two writers never share one;
+2. flush and ``fsync`` it (the data is on disk before the name points at it);
+3. ``os.replace`` it over ``path`` (atomic on POSIX and Windows);
+4. ``fsync`` the folder, so that the rename itself survives a power loss (skipped where the
+   platform cannot open a folder, e.g. Windows).
+
+If anything fails before the rename — an exception in the writer, a full disk, ``KeyboardInterrupt``
+— the temporary file is removed and the error propagates; ``path`` is untouched. Only a process
+killed outright (SIGKILL, power loss) can leave a temporary file behind, and then ``path`` still
+holds the old complete file.
+
+Three ways in, for three kinds of writer:
+
+- :func:`durable_write_bytes` / :func:`durable_write_text`: the content is in memory;
+- :func:`durable_file`: the writer streams to a file object (``torch.save(obj, fh)``, ``np.savez``);
+- :func:`durable_path`: the writer insists on a file name (``torch.onnx.export``, ``onnx.save``,
+  ``torch.jit.save``); it writes to the yielded temporary path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+from pathlib import Path
+from typing import IO, Iterator
+
+__all__ = ["durable_file", "durable_path", "durable_write_bytes", "durable_write_text"]
+
+
+def _temp_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+
+
+def _remove_quietly(tmp: Path) -> None:
+    try:
+        tmp.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _fsync_folder(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # e.g. Windows cannot open a folder; the rename is still atomic there
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # some filesystems refuse fsync on a folder
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def durable_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` for a writer that needs a file name; when the block
+    ends without an exception, the file there is fsynced and renamed over ``path``.
+
+    The writer must leave a file at the yielded path (it may create, truncate or rewrite it).
+    Any exception (including ``KeyboardInterrupt``) removes the temporary file and propagates.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temp_name(path)
+    try:
+        yield tmp
+        with open(tmp, "r+b") as fh:  # writable handle: Windows refuses fsync on a read-only one
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
+    _fsync_folder(path.parent)
+
+
+@contextlib.contextmanager
+def durable_file(path: str | Path, mode: str = "wb", encoding: str | None = None,
+                 newline: str | None = None) -> Iterator[IO]:
+    """Yield an open temporary file beside ``path`` (``mode`` "wb" or "w"); when the block ends
+    without an exception it is flushed, fsynced, closed and renamed over ``path``.
+
+    Text mode defaults to UTF-8 and ``newline=""`` (no newline translation: the bytes written
+    are the same on every platform). Any exception removes the temporary file and propagates.
+    """
+    if mode not in ("wb", "w"):
+        raise ValueError(f"durable_file writes whole files: mode 'wb' or 'w', got {mode!r}")
+    if mode == "w":
+        encoding = encoding or "utf-8"
+        newline = "" if newline is None else newline
+    with durable_path(path) as tmp:
+        with open(tmp, mode, encoding=encoding, newline=newline) as fh:
+            yield fh
+            fh.flush()
+
+
+def durable_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` durably and atomically (see the module docstring); returns ``path``."""
+    with durable_file(path, "wb") as fh:
+        fh.write(data)
+    return Path(path)
+
+
+def durable_write_text(path: str | Path, text: str, encoding: str = "utf-8") -> Path:
+    """Write ``text`` to ``path`` durably and atomically, without newline translation; returns ``path``."""
+    with durable_file(path, "w", encoding=encoding) as fh:
+        fh.write(text)
+    return Path(path)
