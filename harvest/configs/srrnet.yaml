@@ -1,9 +1,10 @@
 # SRR-Net defaults (SPEC §2). Every key: unit and reason. Override with --set a.b=value.
 
 model:
-  scale: n            # n | s | m: YOLO11 depth/width/max-channel multipliers (model.py SCALES)
+  arch: yolo11        # yolo11 | yolo26: the paper's YOLO11 SRR-Net (srrnet_n, NMS) or the end-to-end YOLO26 one (srrnet26_n: no NMS, no DFL; srrnet/model26.py)
+  scale: n            # n | s | m: depth/width/max-channel multipliers, the same for both families (model.py SCALES)
   variant: srr        # srr | seg | det: srr adds the ripeness branch, det drops masks and ripeness
-  reg_max: 16         # DFL bins per box side (distances 0..15 in stride units), as YOLO11
+  reg_max: 16         # DFL bins per box side (distances 0..15 in stride units), as YOLO11; yolo26 ignores it (direct distances, reg_max 1)
   num_masks: 32       # mask prototypes / coefficients per instance, as YOLO11-seg
   ripeness_max: 1.1   # upper end of the ripeness range (score in [0, 1.1], SPEC §2); head output = sigmoid * this
 

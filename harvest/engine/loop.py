@@ -67,6 +67,23 @@ def warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr, flush=True)
 
 
+def kill_hook_epoch() -> int:
+    """The epoch after which the resume tests' fault injection SIGKILLs the run (``KILL_HOOK``).
+
+    0 (off) when unset; off with a warning when it is not a whole number >= 0, because a test hook
+    must never be able to stop a user's run.
+    """
+    raw = os.environ.get(KILL_HOOK, "").strip()
+    try:
+        epoch = int(raw) if raw else 0
+    except ValueError:
+        epoch = -1
+    if epoch < 0:
+        warn(f"{KILL_HOOK}={raw!r} is not a whole number of epochs; ignored")
+        return 0
+    return epoch
+
+
 def check_resume(ckpt: dict, path: str | Path, spec: RunSpec) -> None:
     """Refuse to resume a finished run, or one whose data, model or config differ (keys named).
 
@@ -228,7 +245,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         bad_steps_total = int(resume.get("bad_steps_total", 0))
         restore_rng_state(resume["rng"], generator)
         truncate_results(run_dir, start_epoch)
-    kill_after = int(os.environ.get(KILL_HOOK, "0") or 0)
+    kill_after = kill_hook_epoch()
     metrics: dict = {}
     for epoch in range(start_epoch, epochs):
         t0 = time.perf_counter()
