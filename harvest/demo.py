@@ -96,17 +96,17 @@ def run_demo(out: str | Path | None = None, profile: str = "quick", overrides: I
                    lambda c=c, kind=kind: generate(kind, data / kind, c["train"], c["val"], c.get("size"), seed))
 
     fault = stages.run(f"train SRR-Net-{s['model']} on FaultData ({s['epochs']} epochs, {s['imgsz']} px)",
-                       lambda: train_srrnet(data / "fault", model=s["model"], variant="srr", epochs=s["epochs"],
+                       lambda: train_srrnet(data / "fault", arch=s["arch"], model=s["model"], variant="srr", epochs=s["epochs"],
                                             imgsz=s["imgsz"], batch=s["batch"], device=device, seed=seed,
                                             out=runs / "srrnet_fault", overrides=s["overrides"]))
     for variant in baselines:
         stages.run(f"train the {variant} baseline on FaultData (same budget)",
-                   lambda variant=variant: train_srrnet(data / "fault", model=s["model"], variant=variant,
+                   lambda variant=variant: train_srrnet(data / "fault", arch=s["arch"], model=s["model"], variant=variant,
                                                         epochs=s["epochs"], imgsz=s["imgsz"], batch=s["batch"],
                                                         device=device, seed=seed, out=runs / f"srrnet_fault_{variant}",
                                                         overrides=s["overrides"]))
     snap = stages.run(f"fine-tune SRR-Net on SnapData ({s['snap_epochs']} epochs, {s['snap_imgsz']} px)",
-                      lambda: train_srrnet(data / "snap", model=s["model"], variant="srr", epochs=s["snap_epochs"],
+                      lambda: train_srrnet(data / "snap", arch=s["arch"], model=s["model"], variant="srr", epochs=s["snap_epochs"],
                                            imgsz=s["snap_imgsz"], batch=s["batch"], device=device, seed=seed,
                                            out=runs / "srrnet_snap", weights=fault["best"], overrides=s["overrides"]))
     extracted = data / "slip_extracted.csv"

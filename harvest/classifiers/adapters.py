@@ -63,7 +63,8 @@ class LoadedModel:
             layout (boxes xyxy input px, scores, mask_coeffs, protos[, ripeness]).
         kind: ``eager`` | ``torchscript``. task: ``grasp`` | ``slip`` | ``srrnet``.
         names: class names (index = class id). imgsz: square input side (None for slip).
-        info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``.
+        info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``/``end2end``
+            (True: the module returns top-k detections, :class:`harvest.export.wrappers.SRRNetE2EExport`).
         path: the file it came from.
     """
 
@@ -91,13 +92,14 @@ def _load_eager(path: Path, task: str) -> LoadedModel:
         info = {"mean": checkpoint_entry(ckpt, path, "extra.mean"), "std": checkpoint_entry(ckpt, path, "extra.std"),
                 "window": int(extra.get("window", 5))}
         return LoadedModel(model, "eager", task, names, None, info, str(path))
-    from harvest.export.wrappers import SRRNetExport
+    from harvest.export.wrappers import srrnet_export_module
 
     imgsz = int(extra.get("imgsz") or config["train"]["imgsz"])
     post = config.get("postprocess") or {}
     info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-            "max_det": int(post.get("max_det", 300))}
-    return LoadedModel(SRRNetExport(model.fuse(), imgsz).eval(), "eager", task, names, imgsz, info, str(path))
+            "max_det": int(post.get("max_det", 300)), "end2end": bool(getattr(model, "end2end", False))}
+    module = srrnet_export_module(model, imgsz, info["max_det"]).eval()
+    return LoadedModel(module, "eager", task, names, imgsz, info, str(path))
 
 
 def _load_torchscript(path: Path, task: str) -> LoadedModel:
@@ -134,7 +136,7 @@ def _torchscript_model(module, meta: dict, path: Path, task: str) -> LoadedModel
     if task == "srrnet":
         post = meta.get("postprocess") or {}
         info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-                "max_det": int(post.get("max_det", 300))}
+                "max_det": int(post.get("max_det", 300)), "end2end": bool(post.get("end2end", False))}
     return LoadedModel(module, "torchscript", task, names, imgsz, info, str(path))
 
 
@@ -237,9 +239,12 @@ class SnapFeatures:
 
     Args:
         model: the export layout: (1, 3, S, S) float in [0, 1], letterboxed → (boxes (1, A, 4) xyxy
-            input px, scores (1, A, C), mask_coeffs (1, A, K), protos (1, K, S/4, S/4), ...).
+            input px, scores (1, A, C), mask_coeffs (1, A, K), protos (1, K, S/4, S/4), ...), or with
+            ``end2end`` the end-to-end layout (boxes (1, k, 4), scores (1, k), classes (1, k),
+            mask_coeffs (1, k, K), protos, ...: top-k detections, no NMS).
         imgsz: S. names: class names; must include ``strawberry`` and ``background``.
         conf, iou, max_det: detection threshold, NMS IoU, detections kept.
+        end2end: the model is an end-to-end (YOLO26-family) export: keep score > conf, no NMS.
 
     ``__call__(image)``: (H, W, 3) uint8 RGB → (7,) float64 features: strawberry, gripper and
     background pixel shares (sum 1; strawberry = union of its masks, background = union of the
@@ -250,7 +255,7 @@ class SnapFeatures:
     """
 
     def __init__(self, model, imgsz: int, names: Sequence[str], conf: float = 0.25, iou: float = 0.7,
-                 max_det: int = 100):
+                 max_det: int = 100, end2end: bool = False):
         lowered = [str(n).lower() for n in names]
         if "strawberry" not in lowered or "background" not in lowered:
             raise HarvestError(f"this SRR-Net's classes are {list(names)}; slip features need a model "
@@ -260,6 +265,7 @@ class SnapFeatures:
         self.imgsz = int(imgsz)
         self.strawberry, self.background = lowered.index("strawberry"), lowered.index("background")
         self.conf, self.iou, self.max_det = float(conf), float(iou), int(max_det)
+        self.end2end = bool(end2end)
         self.canvas = np.full((self.imgsz, self.imgsz, 3), PAD_VALUE, np.uint8)
         self._chw = torch.from_numpy(self.canvas).permute(2, 0, 1)
         self.input = torch.empty(1, 3, self.imgsz, self.imgsz)
@@ -298,8 +304,13 @@ class SnapFeatures:
 
     def masks(self, outputs) -> tuple[np.ndarray, np.ndarray]:
         """(fruit, background) (h', w') bool masks on the letterboxed content from the model outputs."""
-        boxes, scores, coeffs, protos = outputs[0][0], outputs[1][0], outputs[2][0], outputs[3][0]
-        anchor, cls, _ = nms(boxes.float(), scores.float(), self.conf, self.iou, self.max_det)
+        if self.end2end:  # top-k detections by descending score already: threshold only
+            boxes, scores, classes, coeffs, protos = (out[0] for out in outputs[:5])
+            anchor = (scores > self.conf).nonzero()[:, 0][:self.max_det]
+            cls = classes[anchor]
+        else:
+            boxes, scores, coeffs, protos = outputs[0][0], outputs[1][0], outputs[2][0], outputs[3][0]
+            anchor, cls, _ = nms(boxes.float(), scores.float(), self.conf, self.iou, self.max_det)
         self.detections = int(anchor.numel())
         h, w = self._content.orig_size
         if self.detections == 0:
@@ -337,13 +348,13 @@ def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Op
                                f"with 'harvest export srrnet --imgsz {imgsz}'", path)
         if int(imgsz) < 32 or int(imgsz) % 32:
             raise HarvestError(f"--imgsz {imgsz} must be a positive multiple of 32 for SRR-Net")
-        from harvest.export.wrappers import SRRNetExport
+        from harvest.export.wrappers import srrnet_export_module
 
-        module, size = SRRNetExport(module.model, int(imgsz)).eval(), int(imgsz)
+        module, size = srrnet_export_module(module.model, int(imgsz), loaded.info["max_det"]).eval(), int(imgsz)
     if conf is not None and not 0.0 <= float(conf) <= 1.0:
         raise HarvestError(f"--conf {conf} must be a score in [0, 1], e.g. 0.25")
     return SnapFeatures(module, size, loaded.names, conf=loaded.info["conf"] if conf is None else conf,
-                        iou=loaded.info["iou"])
+                        iou=loaded.info["iou"], end2end=loaded.info.get("end2end", False))
 
 
 class SlipPath:

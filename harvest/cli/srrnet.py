@@ -27,6 +27,8 @@ def _echo_root(data: Optional[Path]) -> None:
 def train_srrnet_cmd(
     data: Optional[Path] = typer.Option(None, "--data", help="Dataset YAML (path, train, val, names) or a folder "
                                                              "holding one; optional with --resume."),
+    arch: Optional[str] = typer.Option(None, "--arch", help="yolo11 (the paper's SRR-Net, default) or yolo26 "
+                                                            "(end-to-end, NMS-free); config key model.arch."),
     model: Optional[str] = typer.Option(None, "--model", help="Scale n, s or m (default n)."),
     variant: Optional[str] = typer.Option(None, "--variant", help="srr (boxes+masks+ripeness), seg or det."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/srrnet.yaml, 100)."),
@@ -48,7 +50,7 @@ def train_srrnet_cmd(
     if resume and out is None:
         raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
     _echo_root(data)
-    result = train_srrnet(data, model=model, variant=variant, epochs=epochs, imgsz=imgsz, batch=batch,
+    result = train_srrnet(data, arch=arch, model=model, variant=variant, epochs=epochs, imgsz=imgsz, batch=batch,
                           device=device, seed=seed, workers=workers, out=out, resume=out if resume else None,
                           weights=weights, overrides=overrides or [])
     if result["table"] is not None:
@@ -121,19 +123,20 @@ def reproduce_perception_cmd(
 
 @info_app.command("srrnet")
 def info_srrnet_cmd(
+    arch: str = typer.Option("yolo11", "--arch", help="yolo11 (the paper's SRR-Net) or yolo26 (end-to-end)."),
     model: str = typer.Option("n", "--model", help="Scale: n, s or m (YOLO11's multipliers)."),
     variant: str = typer.Option("srr", "--variant", help="srr (boxes+masks+ripeness), seg (boxes+masks) or det."),
     nc: int = typer.Option(2, "--nc", help="Number of classes (FaultData: 2, strawberry and hand)."),
     imgsz: int = typer.Option(640, "--imgsz", help="Square input size in pixels for GFLOPs (multiple of 32)."),
     out: Optional[Path] = OutOption,
 ) -> None:
-    """Parameters, GFLOPs at --imgsz and a per-layer summary of SRR-Net."""
+    """Parameters (and, for yolo26, after fuse()), GFLOPs at --imgsz and a per-layer summary of SRR-Net."""
     from harvest.engine.tables import check_out_path
     from harvest.srrnet.info import srrnet_info
 
     if out is not None:
         check_out_path(out)
-    emit(srrnet_info(model, variant, nc, imgsz), out)
+    emit(srrnet_info(model, variant, nc, imgsz, arch=arch), out)
 
 
 # -- eval detections (srrnet/metrics.py, coco.py, evaluate_detections.py) --

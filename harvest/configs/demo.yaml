@@ -26,6 +26,7 @@ quick:
     train: 153                 # sequences (split again by sequence 7:3 when training); the paper's size
     val: 65                    # sequences
   srrnet:                      # SRR-Net on FaultData, then fine-tuned on SnapData (SPEC §5)
+    arch: yolo11               # yolo11 (the paper's SRR-Net) | yolo26 (end-to-end, NMS-free: srrnet26_*)
     model: n                   # scale n | s | m
     imgsz: 160                 # px, multiple of 32; the paper uses 640 (CPU time grows with its square)
     epochs: 25                 # FaultData epochs
@@ -55,7 +56,7 @@ paper:
   snap: {train: 691, val: 297, size: 640x480}        # the paper's SnapData split
   grasp: {train: 786, val: 337, size: 640x480}       # the paper's GraspData (7:3 of 1123)
   slip: {train: 153, val: 65, size: 160x120}         # sequences; ~2,800 windows like the paper's 2,838
-  srrnet: {model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50, baselines: [det, seg], overrides: []}  # ultralytics-like budgets
+  srrnet: {arch: yolo11, model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50, baselines: [det, seg], overrides: []}  # ultralytics-like budgets
   grasp_train: {imgsz: 224, epochs: 60, batch: 32, overrides: [train.ema=true]}  # torchvision's MobileNetV3 input size
   slip_train: {epochs: 100, batch: 64, overrides: []}  # windows per step as in quick
   simulate: {cycles: 2000, trials: 300, snap_in_loop: true}  # the slip decision reads SRR-Net features

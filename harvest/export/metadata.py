@@ -11,7 +11,9 @@ Common keys::
 Task keys:
 
 - srrnet ``postprocess``: conf, iou, max_det, ripe_threshold, no_ripeness_classes (ids whose
-  ripeness is meaningless, e.g. ``hand``), mask_threshold 0.5, strides, reg_max.
+  ripeness is meaningless, e.g. ``hand``), mask_threshold 0.5, strides, reg_max, end2end (true:
+  the outputs are the top max_det detections of an NMS-free YOLO26-family model; keep those with
+  score > conf, no NMS; false: per-anchor outputs that need NMS).
 - grasp ``rule``: the abort rule (same error class on 2 consecutive frames).
 - slip ``features`` (column order), ``mean``/``std`` (standardise each frame: (x − mean) / std),
   ``window``, ``horizon``, ``label_rule`` and ``rule`` (the consecutive-prediction rules).
@@ -44,6 +46,15 @@ OUTPUT_MEANINGS = {
     "ripeness": "ripeness score per anchor in [0, ripeness_max]; ripe when >= postprocess.ripe_threshold",
     "logits": "class logits; softmax gives probabilities",
 }
+# the end-to-end (YOLO26-family) layout: k = min(max_det, anchors) detections, selected in the graph
+OUTPUT_MEANINGS_E2E = dict(
+    OUTPUT_MEANINGS,
+    boxes="xyxy boxes in input (letterboxed) pixels of the top-k detections, by descending score (no NMS needed)",
+    scores="class probability of each detection; keep those > postprocess.conf",
+    classes="class id of each detection (int64)",
+    mask_coeffs="mask coefficients of each detection; mask logits = coeffs @ protos",
+    ripeness="ripeness of each detection in [0, ripeness_max]; ripe when >= postprocess.ripe_threshold",
+)
 
 
 def _section(ckpt: dict, task: str, name: str) -> dict:
@@ -65,7 +76,7 @@ def _plain(value):
 
 
 def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[int],
-                   output_shapes: dict[str, list[int]]) -> dict:
+                   output_shapes: dict[str, list[int]], end2end: bool = False) -> dict:
     """The ``meta.json`` payload for an export of ``ckpt``.
 
     Args:
@@ -74,6 +85,7 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         source: the checkpoint path (only its file name is recorded).
         input_shape: the example input's shape, e.g. [1, 3, 640, 640] (dim 0 is the batch).
         output_shapes: output name → shape on that input, in output order.
+        end2end: the SRR-Net outputs are final detections (``OUTPUT_MEANINGS_E2E``).
     """
     import torch
 
@@ -85,7 +97,8 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         "model_kwargs": _plain(ckpt.get("model_kwargs") or {}), "names": names,
         "harvest_version": str(__version__), "torch_version": str(torch.__version__),
         "source": Path(source).name, "epoch": int(ckpt.get("epoch", 0) or 0),
-        "outputs": [{"name": n, "shape": list(s), "meaning": OUTPUT_MEANINGS[n]} for n, s in output_shapes.items()],
+        "outputs": [{"name": n, "shape": list(s), "meaning": (OUTPUT_MEANINGS_E2E if end2end else OUTPUT_MEANINGS)[n]}
+                    for n, s in output_shapes.items()],
     }
     if task == "srrnet":
         post = _section(ckpt, "srrnet", "postprocess")
@@ -99,7 +112,8 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
             "conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
             "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
             "no_ripeness_classes": list(no_ripeness_classes(names)),
-            "mask_threshold": 0.5, "strides": [8, 16, 32], "reg_max": int(kwargs.get("reg_max", 16)),
+            "mask_threshold": 0.5, "strides": [8, 16, 32],
+            "reg_max": 1 if end2end else int(kwargs.get("reg_max", 16)), "end2end": bool(end2end),
             "ripeness_max": float(kwargs.get("ripeness_max", 1.1)),
         }
     elif task == "grasp":

@@ -17,6 +17,19 @@ mask assembly at the original resolution needs the original image size, which th
 sees. What is left for the consumer is a threshold, one NMS call and one matrix product
 (``docs/export_consumer.py``).
 
+The end-to-end YOLO26 family (``srrnet26_*``) is exported as **final detections**, because its
+one-to-one head needs no NMS: the top-k selection (:func:`harvest.srrnet.postprocess.topk_select`,
+k = min(max_det, A)) runs inside the graph and the outputs have a fixed size:
+
+      → boxes       (B, k, 4)   xyxy in input pixels, by descending score
+        scores      (B, k)      class probability of each detection
+        classes     (B, k)      class id (int64)
+        mask_coeffs (B, k, 32)  mask coefficients of each detection           [seg, srr]
+        protos      (B, 32, S/4, S/4) mask prototypes (logit space)             [seg, srr]
+        ripeness    (B, k)      ripeness in [0, ripeness_max]                 [srr]
+
+The consumer keeps the rows with ``scores > conf`` and assembles masks (``docs/export_consumer_e2e.py``).
+
 The grasp and slip classifiers are exported exactly as their eager ``forward``: logits. Their
 preprocessing (ImageNet normalisation; slip feature standardisation) is described in the metadata.
 """
@@ -27,6 +40,7 @@ import torch
 from torch import nn
 
 from harvest.srrnet.ops import dist2bbox, make_anchors
+from harvest.srrnet.postprocess import topk_select
 
 
 class SRRNetExport(nn.Module):
@@ -66,6 +80,59 @@ class SRRNetExport(nn.Module):
         if "ripeness" in raw:
             out.append(raw["ripeness"])
         return tuple(out)
+
+
+class SRRNetE2EExport(nn.Module):
+    """An end-to-end SRR-Net (YOLO26 family) with box decoding and top-k selection inside, for a
+    fixed square input size; outputs in the module docstring's end-to-end layout.
+
+    Args:
+        model: a fused :class:`harvest.srrnet.model26.SRRNet26` (one-to-one branches only).
+        imgsz: input side S in pixels (multiple of 32). max_det: detections per image (k ≤ A).
+    """
+
+    end2end = True
+
+    def __init__(self, model: nn.Module, imgsz: int, max_det: int = 300):
+        super().__init__()
+        if not getattr(model, "fused", False):
+            raise ValueError("SRRNetE2EExport takes a fused end-to-end model (call model.fuse() first)")
+        self.model, self.max_det = model, int(max_det)
+        points, stride = make_anchors((imgsz, imgsz), tuple(model.strides))
+        self.register_buffer("anchor_points", points, persistent=False)
+        self.register_buffer("anchor_strides", stride, persistent=False)
+        names = ["boxes", "scores", "classes"]
+        if model.variant in ("seg", "srr"):
+            names += ["mask_coeffs", "protos"]
+        if model.variant == "srr":
+            names += ["ripeness"]
+        self.output_names = tuple(names)
+
+    @staticmethod
+    def _rows(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """(B, A, C) → (B, k, C) at (B, k) anchor indices."""
+        return x.gather(1, index[..., None].expand(-1, -1, x.shape[-1]))
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        raw = self.model(images)
+        # reg_max 1: the head's four outputs are the l, t, r, b distances in stride units
+        boxes = dist2bbox(raw["box_logits"], self.anchor_points) * self.anchor_strides  # (B, A, 4)
+        score, cls, anchor = topk_select(raw["cls_logits"].sigmoid(), self.max_det)
+        out = [self._rows(boxes, anchor), score, cls]
+        if "mask_coeffs" in raw:
+            out += [self._rows(raw["mask_coeffs"], anchor), raw["protos"]]
+        if "ripeness" in raw:
+            out.append(self._rows(raw["ripeness"], anchor)[..., 0])
+        return tuple(out)
+
+
+def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300) -> nn.Module:
+    """The export wrapper of an eval-mode SRR-Net of either family, fused here: per-anchor outputs
+    (:class:`SRRNetExport`) for YOLO11, final detections (:class:`SRRNetE2EExport`) for YOLO26."""
+    model = model.fuse()
+    if getattr(model, "end2end", False):
+        return SRRNetE2EExport(model, imgsz, max_det)
+    return SRRNetExport(model, imgsz)
 
 
 class LogitsExport(nn.Module):

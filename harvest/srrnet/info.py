@@ -21,7 +21,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from harvest.errors import HarvestError
 from harvest.srrnet.blocks import fuse_model
-from harvest.srrnet.model import LAYERS, SCALES, VARIANTS, SRRNet
+from harvest.srrnet.model import SCALES, VARIANTS, registry_name
 
 
 def count_parameters(module: torch.nn.Module) -> int:
@@ -70,11 +70,27 @@ def transposed_conv_overcount(model: torch.nn.Module, imgsz: int) -> int:
     return int(sum(extra))
 
 
-def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, imgsz: int = 640):
+def inference_form(model: torch.nn.Module) -> torch.nn.Module:
+    """A copy of ``model`` as it runs at inference, as other tools count it: eval mode, BatchNorm
+    folded, and for the end-to-end YOLO26 family the one-to-many and semantic branches dropped (as
+    ultralytics' ``fuse()``); not the sub-pixel prototype rewrite of ``SRRNet.fuse()``, which adds
+    derived tensors and needs fewer FLOPs."""
+    fused = copy.deepcopy(model).eval()
+    if getattr(fused, "end2end", False):
+        fused.head.drop_one_to_many()
+    return fuse_model(fused, subpixel=False)
+
+
+def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, imgsz: int = 640,
+                arch: str = "yolo11"):
     """A :class:`~harvest.engine.tables.Table` with one row per layer (index, from, repeats, block,
-    output channels, parameters, GFLOPs) and ``data`` = {"model", "variant", "nc", "imgsz", "params",
-    "gflops", "layers"}."""
+    output channels, parameters, GFLOPs) and ``data`` = {"model", "arch", "variant", "nc", "imgsz",
+    "params", "params_fused", "gflops", "gflops_thop", "layers"}: ``params`` as built (training
+    form), ``params_fused`` and the GFLOPs of :func:`inference_form`."""
+    from harvest.engine.registry import build_model
     from harvest.engine.tables import Table
+
+    name = registry_name(arch, scale)
 
     if scale not in SCALES:
         raise HarvestError(f"unknown model scale '{scale}'; valid: {', '.join(SCALES)}")
@@ -84,15 +100,14 @@ def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, im
         raise HarvestError(f"--nc must be at least 1, got {num_classes}")
     if imgsz < 32 or imgsz % 32:
         raise HarvestError(f"--imgsz must be a positive multiple of 32 (the largest stride), got {imgsz}")
-    model = SRRNet(num_classes, scale, variant)
+    model = build_model(name, num_classes=num_classes, variant=variant)
     params = count_parameters(model)
-    # the architecture's FLOPs with BatchNorm folded, as other tools count them (not the inference
-    # rewrites of SRRNet.fuse(), e.g. the sub-pixel prototype tail, which needs fewer)
-    fused = fuse_model(copy.deepcopy(model).eval(), subpixel=False)
+    fused = inference_form(model)
+    params_fused = count_parameters(fused)
     flops, per_part = count_flops(fused, imgsz)
     gflops_thop = (flops + transposed_conv_overcount(fused, imgsz)) / 1e9 if variant != "det" else flops / 1e9
     rows, layers = [], []
-    for i, (module, (src, n, block, _c, _opts)) in enumerate(zip(model.layers, LAYERS)):
+    for i, (module, (src, n, block, _c, _opts)) in enumerate(zip(model.layers, model.layer_table)):
         p = count_parameters(module)
         g = per_part.get(f"layers.{i}", 0) / 1e9
         repeats = getattr(module, "m", None)
@@ -100,16 +115,24 @@ def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, im
         rows.append(row)
     head = model.head
     head_params = count_parameters(head)
-    rows.append(["head", str(list((16, 19, 22))), 1, f"Head[{variant}]", "-", head_params,
+    rows.append(["head", str(list((16, 19, 22))), 1, f"{type(head).__name__}[{variant}]", "-", head_params,
                  per_part.get("head", 0) / 1e9])
     columns = ["layer", "from", "n", "block", "out_ch", "params", "GFLOPs"]
     layers = [dict(zip(columns, r)) for r in rows]
     gflops = flops / 1e9
-    title = f"srrnet_{scale} {variant} (nc={num_classes}, {imgsz}x{imgsz})"
-    notes = [f"{params:,} parameters, {gflops:.1f} GFLOPs (fused, 2 FLOPs per multiply-add); "
-             f"{gflops_thop:.1f} counted as ultralytics/thop does (transposed conv per output pixel)",
-             "YOLO11 reference with 80 classes at 640: n-seg 2,876,848 / 10.5 GFLOPs, "
-             "s-seg 10,113,248 / 35.8, m-seg 22,420,896 / 123.9"]
+    title = f"{name} {variant} (nc={num_classes}, {imgsz}x{imgsz})"
+    notes = [f"{params:,} parameters ({params_fused:,} fused for inference), {gflops:.1f} GFLOPs (fused, "
+             f"2 FLOPs per multiply-add); {gflops_thop:.1f} counted as ultralytics/thop does (transposed "
+             "conv per output pixel)"]
+    if arch == "yolo26":
+        notes += ["fused = BatchNorm folded, one-to-many and semantic branches dropped (inference keeps the "
+                  "one-to-one head: top-k, no NMS); layer rows and the head row count the training form",
+                  "ultralytics 8.4.190 reference with 2 classes (SPEC §2): yolo26n-seg 3,053,510 (2,689,274 "
+                  "fused), yolo26s-seg 11,435,366 (10,366,114), yolo26n 2,504,580 (2,375,226)"]
+    else:
+        notes.append("YOLO11 reference with 80 classes at 640: n-seg 2,876,848 / 10.5 GFLOPs, "
+                     "s-seg 10,113,248 / 35.8, m-seg 22,420,896 / 123.9")
     return Table(title, columns, rows, notes=notes, digits=3,
-                 data={"model": f"srrnet_{scale}", "variant": variant, "nc": num_classes, "imgsz": imgsz,
-                       "params": params, "gflops": gflops, "gflops_thop": gflops_thop, "layers": layers})
+                 data={"model": name, "arch": arch, "variant": variant, "nc": num_classes, "imgsz": imgsz,
+                       "params": params, "params_fused": params_fused, "gflops": gflops,
+                       "gflops_thop": gflops_thop, "layers": layers})

@@ -304,6 +304,17 @@ def registry_name(arch: str, scale: str) -> str:
     return f"{ARCHS[arch]}_{scale}"
 
 
+def model_spec(model_cfg: dict, num_classes: int) -> tuple[str, dict]:
+    """(registry name, constructor kwargs) from a config's ``model`` section (arch, scale, variant,
+    reg_max, num_masks, ripeness_max). ``reg_max`` applies to yolo11 only: yolo26 regresses the
+    box distances directly (reg_max 1), whatever the key says."""
+    arch = str(model_cfg.get("arch", "yolo11"))
+    name = registry_name(arch, str(model_cfg["scale"]))
+    reg_max = 1 if arch == "yolo26" else int(model_cfg["reg_max"])
+    return name, {"num_classes": int(num_classes), "variant": model_cfg["variant"], "reg_max": reg_max,
+                  "num_masks": int(model_cfg["num_masks"]), "ripeness_max": float(model_cfg["ripeness_max"])}
+
+
 def output_names(variant: str) -> tuple[str, ...]:
     """The output keys of ``variant`` in the fixed export order."""
     names = ("box_logits", "cls_logits")

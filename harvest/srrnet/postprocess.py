@@ -1,7 +1,8 @@
 """From SRR-Net's raw outputs to per-image detections in original-image pixels.
 
 Steps: DFL expectation → (l, t, r, b) → xyxy boxes; confidence filter; class-aware NMS
-(``torchvision.ops.batched_nms``); mask assembly (coefficients × prototypes, sampled straight from
+(``torchvision.ops.batched_nms``) — or, for the end-to-end YOLO26 family, the top-k of the
+one-to-one scores and no NMS (:func:`topk_select`); mask assembly (coefficients × prototypes, sampled straight from
 the prototype grid into the original image through the inverse letterbox, cropped to the box,
 thresholded at probability 0.5); ripeness per detection and the ripe/unripe threshold.
 """
@@ -70,10 +71,12 @@ def letterboxes_from_batch(batch: dict) -> list[Letterbox]:
     return [Letterbox(tuple(s), tuple(p), (int(o[0]), int(o[1]))) for s, p, o in zip(scale, pad, orig)]
 
 
-def decode(outputs: dict, input_size: tuple[int, int], reg_max: int = 16,
+def decode(outputs: dict, input_size: tuple[int, int], reg_max: int | None = None,
            strides: tuple[int, ...] = (8, 16, 32)) -> tuple[torch.Tensor, torch.Tensor]:
-    """Raw outputs → (B, A, 4) xyxy boxes in input pixels and (B, A, C) class probabilities."""
+    """Raw outputs → (B, A, 4) xyxy boxes in input pixels and (B, A, C) class probabilities.
+    ``reg_max`` None: read from ``box_logits`` (4·reg_max values per anchor; 4 = direct distances)."""
     logits = outputs["box_logits"].float()
+    reg_max = logits.shape[-1] // 4 if reg_max is None else reg_max
     points, stride = make_anchors(tuple(input_size), strides, logits.device, torch.float32)
     return decode_boxes(logits, points, stride, reg_max), outputs["cls_logits"].float().sigmoid()
 
@@ -101,6 +104,39 @@ def nms(boxes: torch.Tensor, scores: torch.Tensor, conf: float = 0.25, iou: floa
         anchor, cls, score = anchor[top], cls[top], score[top]
     keep = torchvision.ops.batched_nms(boxes[anchor], score, cls, iou)[:max_det]
     return anchor[keep], cls[keep], score[keep]
+
+
+def one_to_one(outputs: dict) -> dict:
+    """The outputs inference uses: an unfused end-to-end model's one-to-one outputs (``o2o_*``)
+    under the plain keys (``protos`` shared), else ``outputs`` itself (fused YOLO26, or YOLO11)."""
+    if "o2o_box_logits" not in outputs:
+        return outputs
+    plain = {name[4:]: value for name, value in outputs.items() if name.startswith("o2o_")}
+    if "protos" in outputs:
+        plain["protos"] = outputs["protos"]
+    return plain
+
+
+def topk_select(scores: torch.Tensor, max_det: int = 300) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """NMS-free selection of an end-to-end head's detections, batched (also used inside exported graphs).
+
+    As YOLO26 selects them: the k = min(max_det, A) anchors of highest best-class score, then the
+    k highest of those anchors' k·C (anchor, class) scores — so one anchor may give a detection
+    for more than one class (multi-label, like validation's NMS path), and ranking over classes
+    never looks beyond the k strongest anchors. The one-to-one branch was trained to give each
+    object a single high-scoring anchor, so no duplicate suppression follows.
+
+    Args:
+        scores: (B, A, C) class probabilities.
+    Returns:
+        score (B, k), class (B, k) int64, anchor index (B, k) int64, by descending score.
+    """
+    _, num_anchors, num_classes = scores.shape
+    k = min(int(max_det), num_anchors)
+    candidates = scores.amax(-1).topk(k, dim=1).indices  # (B, k)
+    pool = scores.gather(1, candidates[..., None].expand(-1, -1, num_classes)).flatten(1)  # (B, k·C)
+    score, flat = pool.topk(k, dim=1)
+    return score, flat % num_classes, candidates.gather(1, flat // num_classes)
 
 
 def unletterbox_boxes(boxes: torch.Tensor, letterbox: Letterbox) -> torch.Tensor:
@@ -159,25 +195,40 @@ def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tens
 def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequence[Letterbox] | None = None,
                 conf: float = 0.25, iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
                 multi_label: bool = False, with_masks: bool = True, no_ripeness_classes: Sequence[int] = (),
-                reg_max: int = 16, strides: tuple[int, ...] = (8, 16, 32)) -> list[Detections]:
+                reg_max: int | None = None, strides: tuple[int, ...] = (8, 16, 32),
+                end2end: bool | None = None) -> list[Detections]:
     """Raw model outputs of a batch → one :class:`Detections` per image.
 
     Args:
-        outputs: the model's dict (``box_logits``, ``cls_logits``[, ``mask_coeffs``, ``protos``][, ``ripeness``]).
+        outputs: the model's dict (``box_logits``, ``cls_logits``[, ``mask_coeffs``, ``protos``][, ``ripeness``]);
+            an unfused end-to-end model's ``o2o_*`` outputs are used when present (:func:`one_to_one`).
         input_size: (H_in, W_in) of the network input.
         letterboxes: per image, how it was letterboxed; None → the input is the original image.
         conf, iou, max_det: confidence threshold, NMS IoU, detections kept per image.
         ripe_threshold: ripeness ≥ this → ``ripe``. multi_label: see :func:`nms`.
         with_masks: assemble masks (seg/srr). no_ripeness_classes: classes reported with NaN ripeness.
+        reg_max: DFL bins (None: read from the outputs).
+        end2end: the outputs come from a one-to-one head: :func:`topk_select` (then ``conf``)
+            instead of NMS; ``iou`` and ``multi_label`` do not apply. None: True when the outputs
+            carry ``o2o_*`` keys or direct box distances (reg_max 1, the YOLO26 family).
     """
+    if end2end is None:
+        end2end = "o2o_box_logits" in outputs or outputs["box_logits"].shape[-1] == 4
+    outputs = one_to_one(outputs)
     boxes, scores = decode(outputs, input_size, reg_max, strides)
+    if end2end:
+        top_score, top_cls, top_anchor = topk_select(scores, max_det)
     batch = boxes.shape[0]
     if letterboxes is None:
         letterboxes = [Letterbox((1.0, 1.0), (0.0, 0.0), (int(input_size[0]), int(input_size[1])))] * batch
     has_masks = with_masks and "mask_coeffs" in outputs
     results = []
     for i in range(batch):
-        anchor, cls, score = nms(boxes[i], scores[i], conf, iou, max_det, multi_label)
+        if end2end:
+            keep = top_score[i] > conf
+            anchor, cls, score = top_anchor[i][keep], top_cls[i][keep], top_score[i][keep]
+        else:
+            anchor, cls, score = nms(boxes[i], scores[i], conf, iou, max_det, multi_label)
         box = unletterbox_boxes(boxes[i][anchor], letterboxes[i])
         if "ripeness" in outputs:
             ripeness = outputs["ripeness"][i, anchor, 0].float()

@@ -99,7 +99,7 @@ class Predictor:
         outputs = self.model(tensor.to(self.device))
         return postprocess(outputs, tuple(tensor.shape[-2:]), [box], conf=self.conf, iou=self.iou,
                            max_det=self.max_det, ripe_threshold=self.ripe_threshold,
-                           no_ripeness_classes=self.no_ripeness)[0]
+                           no_ripeness_classes=self.no_ripeness, end2end=getattr(self.model, "end2end", None))[0]
 
 
 def mask_polygons(mask: np.ndarray, min_points: int = 3) -> list[list[list[float]]]:

@@ -30,7 +30,7 @@ from harvest.engine.run import options_to_overrides, resolve_run
 from harvest.errors import HarvestError
 
 # command-line options and the config keys they set
-OPTION_KEYS = {"model": "model.scale", "variant": "model.variant", "epochs": "train.epochs",
+OPTION_KEYS = {"arch": "model.arch", "model": "model.scale", "variant": "model.variant", "epochs": "train.epochs",
                "imgsz": "train.imgsz", "batch": "train.batch", "device": "train.device", "seed": "train.seed",
                "workers": "train.workers"}
 AUTO_SGD_FROM_STEPS = 10000  # optimizer "auto": below this many steps AdamW converges faster (as YOLO decides)
@@ -38,10 +38,12 @@ AUTO_SGD_FROM_STEPS = 10000  # optimizer "auto": below this many steps AdamW con
 
 def validate_config(cfg: dict) -> None:
     """Refuse impossible settings before any data is read."""
-    from harvest.srrnet.model import SCALES, VARIANTS
+    from harvest.srrnet.model import ARCHS, SCALES, VARIANTS
     from harvest.srrnet.val import check_imgsz
 
     t, m = cfg["train"], cfg["model"]
+    if m["arch"] not in ARCHS:
+        raise HarvestError(f"unknown model.arch '{m['arch']}'; use one of {', '.join(ARCHS)}", "--arch")
     if m["scale"] not in SCALES:
         raise HarvestError(f"unknown model scale '{m['scale']}'; use one of {', '.join(SCALES)}", "--model")
     if m["variant"] not in VARIANTS:
@@ -138,7 +140,8 @@ def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: str | None = None,
+def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str | None = None,
+                 variant: str | None = None,
                  epochs: int | None = None, imgsz: int | None = None, batch: int | None = None,
                  device: str | None = None, seed: int | None = None, workers: int | None = None,
                  out: str | Path | None = None, resume: str | Path | None = None,
@@ -147,7 +150,8 @@ def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: 
 
     Args:
         data: dataset YAML or a folder holding one (on resume: None → the run's data).
-        model, variant, epochs, imgsz, batch, device, seed, workers: command-line options; None →
+        arch (yolo11 | yolo26), model, variant, epochs, imgsz, batch, device, seed, workers:
+            command-line options; None →
             ``configs/srrnet.yaml`` (or, on resume, the run's value; a differing one is refused).
         out: run folder (default ``runs/srrnet/exp*``). resume: a run folder or its ``last.pt``.
         weights: local checkpoint/state dict to initialise from (tensors that do not fit are skipped).
@@ -169,12 +173,13 @@ def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: 
     from harvest.engine.seed import seed_everything
     from harvest.srrnet import ddp
     from harvest.srrnet.loss import SRRLoss
+    from harvest.srrnet.model import model_spec
     from harvest.srrnet.val import metrics_row, no_ripeness_classes, validate
 
     if resume is not None and weights is not None:
         raise HarvestError("--weights initialises a new run; a resumed run continues from its own last.pt — "
                            "pass one of --resume or --weights")
-    options = {"model": model, "variant": variant, "epochs": epochs, "imgsz": imgsz, "batch": batch,
+    options = {"arch": arch, "model": model, "variant": variant, "epochs": epochs, "imgsz": imgsz, "batch": batch,
                "device": device, "seed": seed, "workers": workers}
     cfg, root, resumed = resolve_run("srrnet", data, options_to_overrides(options, OPTION_KEYS) + list(overrides or ()),
                                      resume, "DATA")
@@ -190,9 +195,8 @@ def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: 
     val_set = YoloSegDataset(root, "val", t["imgsz"], augment=False, cache=bool(t["cache"]), verbose=dist.is_main)
     names = list(train_set.names)
     skip = no_ripeness_classes(names)
-    model_kwargs = {"num_classes": len(names), "variant": m["variant"], "reg_max": int(m["reg_max"]),
-                    "num_masks": int(m["num_masks"]), "ripeness_max": float(m["ripeness_max"])}
-    spec = RunSpec(task="srrnet", model_name=f"srrnet_{m['scale']}", model_kwargs=model_kwargs, names=names,
+    model_name, model_kwargs = model_spec(m, len(names))
+    spec = RunSpec(task="srrnet", model_name=model_name, model_kwargs=model_kwargs, names=names,
                    config=cfg, data_fingerprint=data_fingerprint(train_set, val_set),
                    extra={"data": str(train_set.spec.yaml_path.resolve()), "imgsz": int(t["imgsz"])})
 
@@ -273,7 +277,7 @@ def train_srrnet(data: str | Path | None, *, model: str | None = None, variant: 
         return row
 
     if dist.is_main:
-        _log(f"srrnet_{m['scale']} {m['variant']}: {len(train_set)} train / {len(val_set)} val images "
+        _log(f"{spec.model_name} {m['variant']}: {len(train_set)} train / {len(val_set)} val images "
              f"({', '.join(names)}), imgsz {t['imgsz']}, batch {t['batch']}"
              + (f" over {world} processes" if world > 1 else "")
              + f", {steps_per_epoch} steps/epoch, {type(optimizer).__name__} lr {optimizer.param_groups[0]['initial_lr']:g}, "

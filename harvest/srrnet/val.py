@@ -115,7 +115,8 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
         outputs = model(images)
         detections = postprocess(outputs, tuple(images.shape[-2:]), letterboxes_from_batch(batch_items), conf=conf,
                                  iou=iou, max_det=max_det, ripe_threshold=ripe_threshold,
-                                 multi_label=multi_label, no_ripeness_classes=skip)
+                                 multi_label=multi_label, no_ripeness_classes=skip,
+                                 end2end=getattr(model, "end2end", None))
         for det in detections:
             entry = dataset.entries[index]
             evaluator.add(str(entry.image), gt_from_entry(entry), det.as_prediction())
