@@ -113,3 +113,38 @@ def data_masks(
 
     name_list = [n.strip() for n in names.split(",") if n.strip()] if names else None
     typer.echo(convert_masks(img_dir, label_dir, out, class_map, name_list, val_fraction, seed).to_text())
+
+
+@data_app.command("show")
+def data_show(
+    data: Path = typer.Argument(..., help="Dataset YAML or folder (FaultData / SnapData layout)."),
+    out: Path = typer.Option(Path("grid.png"), "--out", help="PNG file for the grid."),
+    split: str = typer.Option("val", "--split", help="Split to show."),
+    n: int = typer.Option(16, "-n", "--n", help="Number of images (the first n by path)."),
+    tile: int = typer.Option(256, "--tile", help="Side of each grid cell in pixels."),
+) -> None:
+    """Draw the labels (masks, class, ripeness) of the first n images of a split into one grid PNG."""
+    from harvest.datasets.views import show_dataset
+
+    typer.echo(show_dataset(data, out, split, n, tile)[1])
+
+
+@data_app.command("stats")
+def data_stats(
+    data: Path = typer.Argument(..., help="Dataset YAML or folder (FaultData / SnapData layout)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="PNG file for the figure (4 panels)."),
+    split: Optional[str] = typer.Option(None, "--split", help="One split only (default: all)."),
+    table: Optional[Path] = typer.Option(None, "--table", help="Also write the tables (.json, .csv or .md)."),
+) -> None:
+    """Instances per class, ripeness histogram, box-size histogram, instances per image: tables + one figure."""
+    from harvest.datasets.views import dataset_stats, plot_stats
+    from harvest.engine.tables import check_out_path
+
+    if table is not None:
+        check_out_path(table)
+    if out is not None and out.suffix.lower() != ".png":
+        raise HarvestError("--out must be a .png file", out)
+    tables, facts = dataset_stats(data, split)
+    emit(tables, table)
+    if out is not None:
+        typer.echo(f"wrote {plot_stats(facts, out)}")
