@@ -1,8 +1,7 @@
 """SRR-Net inference latency, with YOLO11n-seg as the named baseline in the same process and input.
 
     python benchmarks/latency.py --imgsz 640 --threads 2
-    python benchmarks/latency.py --imgsz 640 --threads 2   # run with the Python of a venv with
-                                                          # ultralytics installed: adds the YOLO baseline
+    # with the Python of a venv with ultralytics installed, the YOLO baseline is timed too
 
 1. Forward latency, batch 1, eval mode, Conv-BN fused, ``torch.inference_mode``: SRR-Net n and s
    (variant srr, 2 classes) at each of ``--sizes`` (and ``--imgsz``), and — where ultralytics is
