@@ -43,7 +43,7 @@ train:                # harvest train srrnet (srrnet/train.py); command-line opt
   epochs: 100         # passes over the train split; YOLO11 trains 100+ from scratch, fine-tuning needs fewer
   imgsz: 640          # px, side of the square network input (multiple of 32); the paper's camera is 640x480
   batch: 16           # images per optimizer step over all processes (DDP splits it across GPUs)
-  device: cpu         # cpu | cuda | cuda:N; under torchrun each process takes cuda:<LOCAL_RANK>
+  device: auto        # auto (the first GPU, else the CPU; printed) | cpu | cuda | cuda:N; under torchrun each process takes cuda:<LOCAL_RANK>
   seed: 0             # seeds init, augmentation and data order: same seed on CPU, bit-identical weights
   workers: 0          # DataLoader worker processes (0: load in the main process; robot PCs have few cores)
   deterministic: false  # torch deterministic kernels (exact on GPU too, slower); CPU runs are exact anyway

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from harvest.srrnet.assign import Assignment, task_aligned_assign
 from harvest.srrnet.ops import bbox2dist, box_ciou, crop_mask, dfl_expectation, dfl_loss, dist2bbox, make_anchors
 
-DEFAULT_GAINS = {"box": 7.5, "cls": 0.5, "dfl": 1.5, "mask": 7.5, "ripeness": 5.0}
+DEFAULT_GAINS = {"box": 7.5, "cls": 0.5, "dfl": 1.5, "l1": 1.5, "mask": 7.5, "ripeness": 5.0, "semantic": 7.5}
 
 
 # px: GT sides below this are widened for the assigner's candidate choice when loss.min_box_side is
@@ -115,36 +115,61 @@ class SRRLoss:
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None
                  ) -> dict[str, torch.Tensor]:
-        if image_size is None:
-            image_size = tuple(targets["images"].shape[-2:])
-        box_logits, cls_logits = outputs["box_logits"], outputs["cls_logits"]
-        b, a, _ = cls_logits.shape
-        device = cls_logits.device
-        points, stride = make_anchors(tuple(image_size), self.strides, device, torch.float32)
-        if points.shape[0] != a:
-            raise ValueError(f"outputs have {a} anchors but image_size {tuple(image_size)} gives {points.shape[0]}")
-        box_logits, cls_logits = box_logits.float(), cls_logits.float()
-        pred_boxes = dist2bbox(dfl_expectation(box_logits, self.reg_max), points)  # (B, A, 4) grid units
+        image_size = tuple(targets["images"].shape[-2:]) if image_size is None else tuple(image_size)
+        b = outputs["cls_logits"].shape[0]
+        points, stride = self.anchors(outputs, image_size)
         gt = pad_targets(targets, b)
-        assignment = task_aligned_assign(cls_logits.detach().sigmoid(), (pred_boxes.detach() * stride),
-                                         points * stride, gt.labels, gt.boxes, gt.valid,
-                                         self.topk, self.alpha, self.beta, min_box_side=self.min_box_side,
-                                         overlap=self.overlap)
-        score_sum = assignment.scores.sum().clamp(min=1.0)
-
-        parts = {"cls": F.binary_cross_entropy_with_logits(cls_logits, assignment.scores.to(cls_logits.dtype),
-                                                           reduction="sum") / score_sum}
-        parts["box"], parts["dfl"] = self._box_loss(box_logits, pred_boxes, points, stride, assignment, score_sum)
-        if self.variant in ("seg", "srr"):
-            parts["mask"] = self._mask_loss(outputs["mask_coeffs"].float(), outputs["protos"].float(), targets,
-                                            gt, assignment, image_size)
-        if self.variant == "srr":
-            parts["ripeness"] = self._ripeness_loss(outputs["ripeness"].float(), targets, gt, assignment)
+        parts = self.branch_parts(outputs, targets, gt, image_size, points, stride)
         gained = {k: v * self.gains[k] for k, v in parts.items()}
         total = sum(gained.values()) * b
         result = {"loss": total}
         result.update({k: v.detach() for k, v in gained.items()})
         return result
+
+    def anchors(self, outputs: dict, image_size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(A, 2) anchor centres in grid units and (A, 1) strides for ``image_size``, checked against the outputs."""
+        a = outputs["cls_logits"].shape[1]
+        points, stride = make_anchors(tuple(image_size), self.strides, outputs["cls_logits"].device, torch.float32)
+        if points.shape[0] != a:
+            raise ValueError(f"outputs have {a} anchors but image_size {tuple(image_size)} gives {points.shape[0]}")
+        return points, stride
+
+    def branch_parts(self, outputs: dict, targets: dict, gt: PaddedTargets, image_size: tuple[int, int],
+                     points: torch.Tensor, stride: torch.Tensor, prefix: str = "", topk: int | None = None,
+                     topk2: int | None = None, protos: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """The un-gained parts of one head branch (they carry the gradient).
+
+        Reads ``outputs[prefix + key]`` for box_logits, cls_logits, mask_coeffs, ripeness (YOLO26's
+        one-to-one branch: prefix ``o2o_``); ``protos`` defaults to ``outputs["protos"]``. ``topk``
+        (default ``self.topk``) and ``topk2`` go to the assigner. Returns ``{"cls", "box", "dfl" | "l1"
+        [, "mask"][, "ripeness"]}``: DFL with ``reg_max`` > 1, else an L1 on the box distances.
+        """
+        box_logits = outputs[prefix + "box_logits"].float()
+        cls_logits = outputs[prefix + "cls_logits"].float()
+        if self.reg_max > 1:
+            pred_boxes = dist2bbox(dfl_expectation(box_logits, self.reg_max), points)  # (B, A, 4) grid units
+        else:  # reg_max 1 (YOLO26): the head regresses the distances themselves
+            pred_boxes = dist2bbox(box_logits, points)
+        assignment = task_aligned_assign(cls_logits.detach().sigmoid(), (pred_boxes.detach() * stride),
+                                         points * stride, gt.labels, gt.boxes, gt.valid,
+                                         self.topk if topk is None else topk, self.alpha, self.beta, topk2=topk2,
+                                         min_box_side=self.min_box_side, overlap=self.overlap)
+        score_sum = assignment.scores.sum().clamp(min=1.0)
+
+        parts = {"cls": F.binary_cross_entropy_with_logits(cls_logits, assignment.scores.to(cls_logits.dtype),
+                                                           reduction="sum") / score_sum}
+        if self.reg_max > 1:
+            parts["box"], parts["dfl"] = self._box_loss(box_logits, pred_boxes, points, stride, assignment, score_sum)
+        else:
+            parts["box"], parts["l1"] = self._box_loss_direct(box_logits, pred_boxes, points, stride, assignment,
+                                                              score_sum, image_size)
+        if self.variant in ("seg", "srr"):
+            protos = outputs["protos"] if protos is None else protos
+            parts["mask"] = self._mask_loss(outputs[prefix + "mask_coeffs"].float(), protos.float(), targets,
+                                            gt, assignment, image_size)
+        if self.variant == "srr":
+            parts["ripeness"] = self._ripeness_loss(outputs[prefix + "ripeness"].float(), targets, gt, assignment)
+        return parts
 
     def _box_loss(self, box_logits, pred_boxes, points, stride, assignment: Assignment, score_sum):
         """CIoU and DFL on positive anchors, each weighted by the anchor's soft class target."""
@@ -159,6 +184,29 @@ class SRRLoss:
         target_dist = bbox2dist(points, target_grid, self.reg_max - 1 - 0.01)[fg]  # (P, 4)
         dfl = (dfl_loss(box_logits[fg].view(-1, 4, self.reg_max), target_dist) * weight).sum() / score_sum
         return box, dfl
+
+    def _box_loss_direct(self, distances, pred_boxes, points, stride, assignment: Assignment, score_sum,
+                         image_size):
+        """CIoU and L1 on positive anchors for directly regressed distances (reg_max 1, YOLO26).
+
+        The L1 compares the (l, t, r, b) distances in pixels divided by the image width (l, r) or
+        height (t, b), averaged over the four sides, weighted by the soft class target as the CIoU.
+        """
+        fg = assignment.fg_mask
+        if not bool(fg.any()):
+            zero = distances.sum() * 0.0
+            return zero, zero
+        weight = assignment.scores.sum(-1)[fg]  # (P,)
+        target_grid = assignment.boxes / stride  # (B, A, 4) grid units of each anchor's level
+        ciou = box_ciou(pred_boxes[fg], target_grid[fg])
+        box = ((1.0 - ciou) * weight).sum() / score_sum
+        h, w = image_size
+        norm = torch.tensor([w, h, w, h], dtype=distances.dtype, device=distances.device)
+        x1y1, x2y2 = target_grid.chunk(2, -1)  # distances unclamped: a floor-widened candidate may lie outside
+        target = torch.cat((points - x1y1, x2y2 - points), -1) * stride / norm  # (B, A, 4)
+        pred = distances * stride / norm
+        l1 = ((pred[fg] - target[fg]).abs().mean(-1) * weight).sum() / score_sum
+        return box, l1
 
     def _mask_loss(self, coeffs, protos, targets, gt: PaddedTargets, assignment: Assignment, image_size):
         """Per positive anchor: BCE of (coefficients · prototypes) against its instance's mask at the

@@ -173,6 +173,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     from harvest.engine.seed import seed_everything
     from harvest.srrnet import ddp
     from harvest.srrnet.loss import SRRLoss
+    from harvest.srrnet.loss_e2e import E2ELoss
     from harvest.srrnet.model import model_spec
     from harvest.srrnet.val import metrics_row, no_ripeness_classes, validate
 
@@ -244,7 +245,8 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         if t["warmup_epochs"] > 0 else 0
     scheduler = build_scheduler(optimizer, total_steps=total_steps, warmup_steps=warmup, kind=t["schedule"],
                                 final_fraction=float(t["final_lr_fraction"]))
-    criterion = SRRLoss.from_config(cfg, len(names), m["variant"], no_ripeness_classes=skip)
+    end2end = bool(getattr(net, "end2end", False))
+    criterion = (E2ELoss if end2end else SRRLoss).from_config(cfg, len(names), m["variant"], no_ripeness_classes=skip)
     needs_masks = m["variant"] != "det"
     world = dist.world_size
 
@@ -253,7 +255,9 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         targets = {k: batch_[k].to(device_, non_blocking=True) for k in ("batch_idx", "classes", "boxes", "ripeness")}
         if needs_masks:
             targets["masks"] = batch_["masks"].to(device_, non_blocking=True)
-        parts = criterion(model_(images), targets, image_size=tuple(images.shape[-2:]))
+        # ProgLoss needs the epoch; the sampler began this epoch's permutation before the first batch
+        extra = {"epoch": sampler.epoch - 1} if end2end else {}
+        parts = criterion(model_(images), targets, image_size=tuple(images.shape[-2:]), **extra)
         if world > 1:  # DDP averages gradients over processes: scale back to the gradient of the full batch
             parts["loss"] = parts["loss"] * world
         return parts

@@ -133,5 +133,6 @@ def test_parts_per_variant(variant, keys):
 def test_from_config_reads_gains():
     cfg = default_config("srrnet")
     loss = SRRLoss.from_config(cfg, 2, "srr")
-    assert loss.gains == {"box": 7.5, "cls": 0.5, "dfl": 1.5, "mask": 7.5, "ripeness": cfg["loss"]["ripeness"]}
+    assert loss.gains == {"box": 7.5, "cls": 0.5, "dfl": 1.5, "l1": 1.5, "mask": 7.5, "ripeness": cfg["loss"]["ripeness"],
+                          "semantic": 7.5}
     assert (loss.topk, loss.alpha, loss.beta) == (10, 0.5, 6.0)
