@@ -18,7 +18,7 @@ def train_slip_cmd(
     data: Path = typer.Option(..., "--data", help="SlipData CSV (sequence,frame,7 features,label)."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/slip.yaml, 40)."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Windows per optimizer step (default 64)."),
-    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda | cuda:N (default auto: the first GPU, else the CPU)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of split, oversampling, init and data order."),
     out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/slip/exp*)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from weights/last.pt."),
@@ -100,7 +100,7 @@ def train_grasp_cmd(
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/grasp.yaml, 30)."),
     imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels (default 224)."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step (default 32)."),
-    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda | cuda:N (default auto: the first GPU, else the CPU)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of init, augmentation and data order."),
     deterministic: Optional[bool] = typer.Option(None, "--deterministic/--no-deterministic",
                                                  help="torch deterministic algorithms (exact on GPU, slower)."),
@@ -126,7 +126,7 @@ def eval_grasp_cmd(
     weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train grasp' (best.pt)."),
     data: Path = typer.Option(..., "--data", help="GraspData folder (its val/ is scored) or one split folder."),
     split: str = typer.Option("val", "--split", help="Split folder under --data to score."),
-    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
     confusion: Optional[Path] = typer.Option(None, "--confusion", help="Also draw the confusion matrix to PNG."),
     out: Optional[Path] = OutOption,
 ) -> None:
@@ -161,7 +161,7 @@ def info_grasp_cmd(
 def reproduce_grasp_cmd(
     weights: Path = typer.Option(..., "--weights", help="Grasp classifier checkpoint (best.pt)."),
     data: Path = typer.Option(..., "--data", help="GraspData folder (its val/ is scored)."),
-    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
     out: Optional[Path] = OutOption,
 ) -> None:
     """The paper's grasp-classifier table (per-class P/R/F1, accuracy, confusion) beside its values."""

@@ -34,7 +34,7 @@ def train_srrnet_cmd(
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/srrnet.yaml, 100)."),
     imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels, multiple of 32 (640)."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step, all processes (16)."),
-    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N (default cpu)."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda | cuda:N (default auto: the first GPU, else the CPU)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of init, augmentation and data order (0)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/srrnet/exp*)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly from weights/last.pt."),
@@ -65,7 +65,7 @@ def eval_srrnet_cmd(
     split: str = typer.Option("val", "--split", help="Split to score: val, train or test."),
     imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
     conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.001, for mAP)."),
-    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
     out: Optional[Path] = OutOption,
 ) -> None:
     """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
@@ -87,7 +87,7 @@ def predict_srrnet_cmd(
     imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
     save_coco: bool = typer.Option(False, "--save-coco", help="Also write predictions.json (COCO results, "
                                                               "scoreable by 'harvest eval detections')."),
-    device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N."),
+    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
 ) -> None:
     """Annotated images/video plus one JSON per image (boxes, polygons, scores, classes, ripeness, ripe)."""
     from harvest.srrnet.predict import predict_srrnet
@@ -104,7 +104,7 @@ def reproduce_perception_cmd(
     model: str = typer.Option("n", "--model", help="Scale n, s or m for all three."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed shared by the three runs."),
-    device: Optional[str] = typer.Option(None, "--device", help="cpu | cuda | cuda:N."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda | cuda:N (default auto)."),
     runs: Optional[Path] = typer.Option(None, "--runs", help="Folder for the three runs (default runs/perception*)."),
     out: Optional[Path] = OutOption,
 ) -> None:

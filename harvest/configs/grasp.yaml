@@ -10,7 +10,7 @@ train:
   epochs: 30                 # passes over train/; a few hundred frames converge in well under 30
   imgsz: 224                 # pixels (square input side); paper/torchvision size, 96-128 is CPU-friendly
   batch: 32                  # images per optimizer step
-  device: cpu                # cpu | cuda | cuda:N
+  device: auto               # auto (the first GPU, else the CPU; printed) | cpu | cuda | cuda:N
   seed: 0                    # integer; seeds python, numpy, torch and the data order
   deterministic: false       # true: torch.use_deterministic_algorithms (slower, exact on GPU too)
   workers: 0                 # DataLoader processes; 0 = main process (small data, exact resume either way)

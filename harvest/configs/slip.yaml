@@ -25,4 +25,4 @@ train:
   max_bad_steps: 5        # non-finite steps in a row before the epoch is rolled back
   seed: 0                 # seeds the split, the oversampling, the init, dropout and the data order
   deterministic: false    # torch deterministic kernels (CPU runs are bit-exact with a seed anyway)
-  device: cpu             # cpu | cuda | cuda:N; the model is tiny, the CPU is usually fast enough
+  device: auto            # auto (first GPU, else CPU; printed) | cpu | cuda | cuda:N; the model is tiny, the CPU is usually fast enough

@@ -1,8 +1,9 @@
-"""Device selection: ``cpu``, ``cuda`` or ``cuda:N``, refused clearly where it does not exist."""
+"""Device selection: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``, refused clearly where it does not exist."""
 
 from __future__ import annotations
 
 import re
+import sys
 
 import torch
 
@@ -13,7 +14,9 @@ def select_device(spec: str | None = "cpu") -> torch.device:
     """Turn a ``--device`` string into a ``torch.device``.
 
     Args:
-        spec: ``"cpu"``, ``"cuda"`` (device 0), ``"cuda:N"``, a bare index ``"N"``, or None/"" (cpu).
+        spec: ``"auto"`` (the first GPU when CUDA is available, else the CPU; the choice is printed
+            to stderr, as ultralytics users expect), ``"cpu"``, ``"cuda"`` (device 0), ``"cuda:N"``,
+            a bare index ``"N"``, or None/"" (cpu).
 
     Raises:
         HarvestError: for an unknown spelling, a CUDA device on a machine without CUDA, or an
@@ -22,11 +25,16 @@ def select_device(spec: str | None = "cpu") -> torch.device:
     text = (spec or "cpu").strip().lower()
     if text == "cpu":
         return torch.device("cpu")
+    if text == "auto":
+        chosen = torch.device("cuda", 0) if torch.cuda.is_available() else torch.device("cpu")
+        what = torch.cuda.get_device_name(0) if chosen.type == "cuda" else "no CUDA GPU found"
+        print(f"device: auto -> {chosen} ({what})", file=sys.stderr)
+        return chosen
     if text.isdigit():
         text = f"cuda:{text}"
     match = re.fullmatch(r"cuda(?::(\d+))?", text)
     if match is None:
-        raise HarvestError(f"unknown device '{spec}'; use cpu, cuda or cuda:N")
+        raise HarvestError(f"unknown device '{spec}'; use auto, cpu, cuda or cuda:N")
     if not torch.cuda.is_available():
         raise HarvestError(f"device '{spec}' requested but CUDA is not available on this machine; "
                            "use --device cpu")
