@@ -12,6 +12,8 @@ loss:
   box: 7.5            # CIoU gain (YOLO11 default)
   cls: 0.5            # BCE classification gain (YOLO11 default)
   dfl: 1.5            # distribution focal loss gain (YOLO11 default)
+  l1: 1.5             # yolo26 (reg_max 1, no DFL): gain of the L1 on box distances / image size (ultralytics uses its dfl gain)
+  semantic: 7.5       # yolo26 seg/srr: gain of the semantic branch's BCE + Dice (ultralytics applies its box gain)
   mask: 7.5           # mask BCE gain, YOLO11-seg's box gain applied to masks (ultralytics default 7.5)
   ripeness: 5.0       # L1 gain: MAE on [0, 1.1] is ~10x smaller than a CIoU loss, so lift it near the box term
   topk: 10            # task-aligned assigner: candidates per GT
@@ -19,6 +21,10 @@ loss:
   beta: 6.0           # assigner: exponent of the overlap in the alignment metric
   overlap: ciou       # ciou | iou: the assigner's overlap; CIoU clamped at 0 is what ultralytics ranks anchors by
   min_box_side: null  # px; GT sides below it are widened for the assigner's candidate choice (0: off). null: by family, 16 for yolo26 (ultralytics 8.4), 0 for the paper's yolo11
+  topk_o2o: 7         # yolo26 one-to-one branch: assigner candidates per GT (YOLO26's E2E loss)
+  topk2_o2o: 1        # yolo26 one-to-one branch: positives kept per GT after conflicts (1: one anchor per object, no NMS)
+  o2m_start: 0.8      # yolo26 ProgLoss: one-to-many weight in the first epoch (one-to-one gets 1 - it)
+  o2m_end: 0.1        # yolo26 ProgLoss: one-to-many weight in the last epoch, reached linearly
 
 postprocess:
   conf: 0.25          # minimum class score kept after decoding (ultralytics predict default)
@@ -42,7 +48,8 @@ augment:              # training augmentations (harvest/datasets/transforms.py);
 train:                # harvest train srrnet (srrnet/train.py); command-line options set these keys
   epochs: 100         # passes over the train split; YOLO11 trains 100+ from scratch, fine-tuning needs fewer
   imgsz: 640          # px, side of the square network input (multiple of 32); the paper's camera is 640x480
-  batch: 16           # images per optimizer step over all processes (DDP splits it across GPUs)
+  batch: 16           # images per batch over all processes (DDP splits it across GPUs)
+  nbs: null           # images per optimizer step (nominal batch): null = batch, a step per batch (harvest's default); 64 = ultralytics' default, gradients of round(nbs/batch) batches are accumulated
   device: auto        # auto (the first GPU, else the CPU; printed) | cpu | cuda | cuda:N; under torchrun each process takes cuda:<LOCAL_RANK>
   seed: 0             # seeds init, augmentation and data order: same seed on CPU, bit-identical weights
   workers: 0          # DataLoader worker processes (0: load in the main process; robot PCs have few cores)

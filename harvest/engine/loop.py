@@ -145,47 +145,72 @@ def _checkpoint(spec: RunSpec, model, optimizer, scheduler, scaler, ema, *, epoc
 
 def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: Callable, device: torch.device,
                     *, scaler, ema, grad_clip: float, max_bad_steps: int, snapshot: dict,
-                    desc: str) -> tuple[dict[str, float], int, int]:
-    """One pass over ``loader``; returns (mean loss parts, optimizer steps taken, bad steps seen).
+                    desc: str, accumulate: int = 1, window: int = 0) -> tuple[dict[str, float], int, int, int]:
+    """One pass over ``loader``; returns (mean loss parts, optimizer steps taken, bad steps seen,
+    batches of the current accumulation window left in the gradients).
 
-    A step whose loss or gradient norm is NaN/inf is skipped with a warning; after
-    ``max_bad_steps`` such steps in a row the model, optimizer, scheduler and EMA roll back to
-    ``snapshot`` (the state at the start of the epoch).
+    ``accumulate`` > 1: the gradients of that many batches are summed (each loss divided by
+    ``accumulate``, so a step sees the mean over the nominal batch) before one optimizer step, as
+    ultralytics' nominal batch ``nbs`` does. A window may span the end of an epoch: ``window`` is
+    the number of batches already in the gradients from the previous epoch (the checkpoint saves
+    them, so resume stays exact).
+
+    A batch whose loss is NaN/inf is skipped with a warning, as is a step whose gradient norm is;
+    after ``max_bad_steps`` such events in a row the model, optimizer, scheduler and EMA roll back
+    to ``snapshot`` (the state at the start of the epoch) and the window restarts.
     """
     model.train()
     sums: dict[str, float] = {}
     counted = steps = bad_total = bad_run = 0
     amp = scaler is not None and scaler.is_enabled()
     bar = progress.epoch_bar(loader, total=len(loader), desc=desc)
+
+    def bad_event():
+        nonlocal bad_total, bad_run, window
+        optimizer.zero_grad(set_to_none=True)
+        window = 0
+        bad_total += 1
+        bad_run += 1
+        warn(f"non-finite loss or gradient at {desc}, batch skipped ({bad_run} in a row)")
+        if bad_run >= max_bad_steps:
+            warn(f"{bad_run} non-finite steps in a row: rolling back to the start of the epoch")
+            _rollback(snapshot, model, optimizer, scheduler, ema)
+            bad_run = 0
+
     for batch in bar:
         with torch.autocast(device_type=device.type, enabled=amp):
             parts = train_step(model, batch, device)
         loss = parts["loss"]
-        finite = bool(torch.isfinite(loss.detach()).all())
-        if finite:
+        if not bool(torch.isfinite(loss.detach()).all()):
+            bad_event()
+            continue
+        if window == 0:
             optimizer.zero_grad(set_to_none=True)
-            if amp:
-                scaler.scale(loss).backward()
-                scaler.unscale_(optimizer)
-            else:
-                loss.backward()
-            norm = nn.utils.clip_grad_norm_(model.parameters(), grad_clip if grad_clip > 0 else math.inf)
-            # with AMP an inf gradient is the scaler's normal calibration: it skips the step itself
-            finite = bool(torch.isfinite(norm)) or amp
-            if amp:
-                scaler.step(optimizer)
-                scaler.update()
-            elif finite:
-                optimizer.step()
+        scaled = loss / accumulate if accumulate > 1 else loss
+        if amp:
+            scaler.scale(scaled).backward()
+        else:
+            scaled.backward()
+        window += 1
+        for key, value in parts.items():
+            sums[key] = sums.get(key, 0.0) + float(value.detach())
+        counted += 1
+        progress.set_postfix(bar, {k: v / counted for k, v in sums.items()})
+        if window < accumulate:
+            continue
+        window = 0
+        if amp:
+            scaler.unscale_(optimizer)
+        norm = nn.utils.clip_grad_norm_(model.parameters(), grad_clip if grad_clip > 0 else math.inf)
+        # with AMP an inf gradient is the scaler's normal calibration: it skips the step itself
+        finite = bool(torch.isfinite(norm)) or amp
+        if amp:
+            scaler.step(optimizer)
+            scaler.update()
+        elif finite:
+            optimizer.step()
         if not finite:
-            optimizer.zero_grad(set_to_none=True)
-            bad_total += 1
-            bad_run += 1
-            warn(f"non-finite loss or gradient at {desc}, batch skipped ({bad_run} in a row)")
-            if bad_run >= max_bad_steps:
-                warn(f"{bad_run} non-finite steps in a row: rolling back to the start of the epoch")
-                _rollback(snapshot, model, optimizer, scheduler, ema)
-                bad_run = 0
+            bad_event()
             continue
         bad_run = 0
         steps += 1
@@ -193,19 +218,32 @@ def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: 
             scheduler.step()
         if ema is not None:
             ema.update(model)
-        for key, value in parts.items():
-            sums[key] = sums.get(key, 0.0) + float(value.detach())
-        counted += 1
-        progress.set_postfix(bar, {k: v / counted for k, v in sums.items()})
     means = {f"train_{k}": v / max(counted, 1) for k, v in sums.items()}
-    return means, steps, bad_total
+    return means, steps, bad_total, window
+
+
+def _pending_grads(model: nn.Module, window: int) -> dict | None:
+    """The gradients of an accumulation window still open at the end of an epoch (None if none)."""
+    if window == 0:
+        return None
+    return {"batches": window, "grads": {name: p.grad.detach().clone() for name, p in model.named_parameters()
+                                         if p.grad is not None}}
+
+
+def _restore_grads(model: nn.Module, pending: dict | None) -> int:
+    if not pending:
+        return 0
+    params = dict(model.named_parameters())
+    for name, grad in pending["grads"].items():
+        params[name].grad = grad.to(params[name].device).clone()
+    return int(pending["batches"])
 
 
 def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loader, train_step: Callable,
         evaluate: Callable, *, spec: RunSpec, run_dir: str | Path, device: torch.device,
         generator: torch.Generator, epochs: int, ema: ModelEMA | None = None, amp: bool = False,
         grad_clip: float = 10.0, max_bad_steps: int = 5, resume: dict | None = None,
-        after_epoch: Callable[[Path], None] | None = None) -> dict:
+        after_epoch: Callable[[Path], None] | None = None, accumulate: int = 1) -> dict:
     """Train for ``epochs`` epochs, evaluating, logging and checkpointing after each.
 
     Args:
@@ -221,6 +259,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         resume: a ``last.pt`` dict already checked with :func:`check_resume`; training continues
             from its epoch with every state restored.
         after_epoch: called with ``run_dir`` after each epoch's files are written (plots).
+        accumulate: batches per optimizer step (gradient accumulation, see :func:`train_one_epoch`).
 
     Returns:
         ``{"best_fitness", "epochs", "last", "best", "metrics"}`` (metrics of the final epoch).
@@ -230,7 +269,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
     weights.mkdir(parents=True, exist_ok=True)
     last_path, best_path = weights / "last.pt", weights / "best.pt"
     scaler = torch.amp.GradScaler(device.type, enabled=amp and device.type in AMP_DEVICES)
-    start_epoch, step, best_fitness, bad_steps_total = 0, 0, -math.inf, 0
+    start_epoch, step, best_fitness, bad_steps_total, window = 0, 0, -math.inf, 0, 0
     if resume is not None:
         model.load_state_dict(resume["state_dict"])
         optimizer.load_state_dict(resume["optimizer"])
@@ -244,6 +283,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         best_fitness = fitness_or_neg_inf(resume["best_fitness"])
         bad_steps_total = int(resume.get("bad_steps_total", 0))
         restore_rng_state(resume["rng"], generator)
+        window = _restore_grads(model, resume.get("pending_grads"))
         truncate_results(run_dir, start_epoch)
     kill_after = kill_hook_epoch()
     metrics: dict = {}
@@ -251,15 +291,18 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         t0 = time.perf_counter()
         snapshot = _snapshot(model, optimizer, scheduler, ema)
         lr = optimizer.param_groups[0]["lr"]
-        losses, steps, bad = train_one_epoch(model, optimizer, scheduler, train_loader, train_step, device,
-                                             scaler=scaler, ema=ema, grad_clip=grad_clip,
-                                             max_bad_steps=max_bad_steps, snapshot=snapshot,
-                                             desc=f"epoch {epoch + 1}/{epochs}")
+        losses, steps, bad, window = train_one_epoch(model, optimizer, scheduler, train_loader, train_step, device,
+                                                     scaler=scaler, ema=ema, grad_clip=grad_clip,
+                                                     max_bad_steps=max_bad_steps, snapshot=snapshot,
+                                                     desc=f"epoch {epoch + 1}/{epochs}", accumulate=accumulate,
+                                                     window=window)
         step += steps
         bad_steps_total += bad
         if not all_finite(model.state_dict()) or (ema is not None and not all_finite(ema.module.state_dict())):
             warn(f"epoch {epoch + 1} ended with non-finite weights: rolled back to the start of the epoch")
             _rollback(snapshot, model, optimizer, scheduler, ema)
+            optimizer.zero_grad(set_to_none=True)
+            window = 0
         metrics = evaluate(ema.module if ema is not None else model, device)
         fitness = fitness_or_neg_inf(metrics.get("fitness"))
         improved = fitness > best_fitness
@@ -272,6 +315,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         ckpt = _checkpoint(spec, model, optimizer, scheduler, scaler, ema, epoch=epoch + 1, epochs=epochs,
                            step=step, best_fitness=best_fitness, generator=generator,
                            bad_steps_total=bad_steps_total)
+        ckpt["pending_grads"] = _pending_grads(model, window)
         if improved or not best_path.exists():
             save_checkpoint(ckpt, best_path)
         save_checkpoint(ckpt, last_path)

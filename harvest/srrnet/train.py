@@ -71,6 +71,16 @@ def validate_config(cfg: dict) -> None:
         raise HarvestError(f"val.every must be at least 1, got {cfg['val']['every']}", "--set")
 
 
+def accumulation(t: dict) -> int:
+    """Batches per optimizer step: ``round(nbs / batch)`` (at least 1) when ``train.nbs`` is set,
+    else 1 (a step per batch). ``nbs: 64`` is ultralytics' nominal batch."""
+    if t.get("nbs") in (None, 0):
+        return 1
+    if int(t["nbs"]) < 1:
+        raise HarvestError(f"train.nbs must be a positive number of images or null, got {t['nbs']}", "--set")
+    return max(int(round(int(t["nbs"]) / int(t["batch"]))), 1)
+
+
 def build_optimizer(model: nn.Module, cfg: dict, num_classes: int, total_steps: int) -> torch.optim.Optimizer:
     """SGD (Nesterov) or AdamW with two groups: conv/linear weights decay, BatchNorm weights and biases do not.
 
@@ -238,11 +248,13 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     train_loader = DataLoader(items, batch_size=per_rank, sampler=sampler, num_workers=int(t["workers"]),
                               collate_fn=functools.partial(collate, mask_stride=4), persistent_workers=False,
                               pin_memory=dev.type == "cuda")
-    steps_per_epoch = len(train_loader)
-    total_steps = int(t["epochs"]) * steps_per_epoch
+    steps_per_epoch = len(train_loader)  # batches per epoch
+    accumulate = accumulation(t)
+    total_steps = int(t["epochs"]) * steps_per_epoch // accumulate  # optimizer steps
     optimizer = build_optimizer(net, cfg, len(names), total_steps)
+    # warm-up counted in batches (ultralytics counts iterations), converted to optimizer steps
     warmup = max(int(math.ceil(float(t["warmup_epochs"]) * steps_per_epoch)), int(t["warmup_min_steps"])) \
-        if t["warmup_epochs"] > 0 else 0
+        // accumulate if t["warmup_epochs"] > 0 else 0
     scheduler = build_scheduler(optimizer, total_steps=total_steps, warmup_steps=warmup, kind=t["schedule"],
                                 final_fraction=float(t["final_lr_fraction"]))
     end2end = bool(getattr(net, "end2end", False))
@@ -284,7 +296,9 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         _log(f"{spec.model_name} {m['variant']}: {len(train_set)} train / {len(val_set)} val images "
              f"({', '.join(names)}), imgsz {t['imgsz']}, batch {t['batch']}"
              + (f" over {world} processes" if world > 1 else "")
-             + f", {steps_per_epoch} steps/epoch, {type(optimizer).__name__} lr {optimizer.param_groups[0]['initial_lr']:g}, "
+             + (f", {steps_per_epoch} steps/epoch" if accumulate == 1 else
+                f", {steps_per_epoch} batches/epoch ({accumulate} per optimizer step: nominal batch {t['nbs']})")
+             + f", {total_steps} optimizer steps, {type(optimizer).__name__} lr {optimizer.param_groups[0]['initial_lr']:g}, "
                f"warm-up {warmup} steps, device {dev}"
              + (f"; per-epoch validation on the first {max_val} val images (CPU)" if 0 < max_val < len(val_set) else ""))
     try:
@@ -292,7 +306,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
                      device=dev, generator=generator, epochs=int(t["epochs"]), ema=ema, amp=bool(t["amp"]),
                      grad_clip=float(t["grad_clip"]), max_bad_steps=int(t["max_bad_steps"]),
                      resume=resumed[0] if resumed else None,
-                     after_epoch=plot_results if dist.is_main else None)
+                     after_epoch=plot_results if dist.is_main else None, accumulate=accumulate)
         ddp.barrier(dist)
     finally:
         if scratch is not None:

@@ -159,3 +159,45 @@ def test_amp_path_scales_steps_checkpoints_and_resumes_exactly(tmp_path, monkeyp
     _, resumed, _ = _run(tmp_path / "cut", resume=cut, amp=True)
     for a, b in zip(full_model.state_dict().values(), resumed.state_dict().values()):
         assert torch.equal(a, b)
+
+
+def test_accumulation_equals_the_larger_batch(tmp_path):
+    """Two batches of 4 accumulated = one batch of 8: same weights (no dropout/BN, SGD, fixed order)."""
+    data = torch.randn(32, 6, generator=torch.Generator().manual_seed(1))
+    target = data @ torch.arange(6.0)
+
+    def run(batch, accumulate, folder):
+        torch.manual_seed(0)
+        model = nn.Linear(6, 1)
+        loader = DataLoader(TensorDataset(data, target), batch_size=batch, shuffle=False)
+        opt = torch.optim.SGD(model.parameters(), lr=0.01)
+        spec = RunSpec(task="toy", model_name="lin", model_kwargs={}, names=["a"], config={}, data_fingerprint="x")
+
+        def step(m, b, device):
+            return {"loss": nn.functional.mse_loss(m(b[0])[:, 0], b[1])}
+
+        result = fit(model, opt, None, loader, step, lambda m, d: {"fitness": 0.0}, spec=spec,
+                     run_dir=tmp_path / folder, device=torch.device("cpu"), generator=torch.Generator(), epochs=3,
+                     accumulate=accumulate)
+        return model, load_checkpoint(result["last"])["step"]
+
+    big, big_steps = run(8, 1, "big")
+    acc, acc_steps = run(4, 2, "acc")
+    one, one_steps = run(4, 1, "one")
+    assert big_steps == acc_steps == 12 and one_steps == 24
+    for a, b in zip(big.parameters(), acc.parameters()):
+        assert torch.allclose(a, b, atol=1e-6)
+    assert not torch.allclose(big.weight, one.weight, atol=1e-4)  # stepping every batch of 4 differs
+
+
+def test_resume_is_exact_with_a_window_across_epochs(tmp_path):
+    """6 batches/epoch, 4 per step: epoch 1 ends with 2 batches in the gradients; resume keeps them."""
+    _, full_model, _ = _run(tmp_path / "full", accumulate=4)
+    with pytest.raises(_Stop):
+        _run(tmp_path / "cut", stop_after=1, accumulate=4)
+    ckpt = load_checkpoint(tmp_path / "cut" / "weights" / "last.pt")
+    assert ckpt["pending_grads"]["batches"] == 2 and ckpt["step"] == 1
+    _, resumed, _ = _run(tmp_path / "cut", resume=ckpt, accumulate=4)
+    for a, b in zip(full_model.state_dict().values(), resumed.state_dict().values()):
+        assert torch.equal(a, b)
+    assert load_checkpoint(tmp_path / "full" / "weights" / "last.pt")["step"] == 6  # 24 batches / 4
