@@ -66,6 +66,10 @@ def eval_srrnet_cmd(
     imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
     conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.001, for mAP)."),
     device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
+    multi_label: Optional[bool] = typer.Option(None, "--multi-label/--single-label",
+                                               help="NMS: a box per anchor and class above --conf (multi-label, "
+                                                    "YOLO val) or one per anchor (ultralytics predict). "
+                                                    "Default: the run's val.multi_label."),
     out: Optional[Path] = OutOption,
 ) -> None:
     """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
@@ -75,7 +79,7 @@ def eval_srrnet_cmd(
     if out is not None:
         check_out_path(out)
     _echo_root(data)
-    emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device), out)
+    emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device, multi_label=multi_label), out)
 
 
 @predict_app.command("srrnet")

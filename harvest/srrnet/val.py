@@ -128,11 +128,12 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
 
 def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", imgsz: int | None = None,
                     conf: float | None = None, device: str = "cpu", batch: int | None = None,
-                    workers: int = 0):
+                    workers: int = 0, multi_label: bool | None = None):
     """``harvest eval srrnet``: a checkpoint on a whole split → the per-class metrics :class:`Table`.
 
     ``imgsz`` defaults to the training size stored in the checkpoint, ``conf`` to ``val.conf``
-    (0.001). The checkpoint's classes must match the dataset's names (order included).
+    (0.001), ``multi_label`` (NMS keeps one box per anchor and class above ``conf``; False: one per
+    anchor, as ultralytics' predict does) to ``val.multi_label``. The checkpoint's classes must match the dataset's names (order included).
 
     Raises:
         HarvestError: bad checkpoint, dataset, split or size; class names that differ.
@@ -155,13 +156,15 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     check_names(ckpt, dataset.names, weights, dataset.spec.yaml_path)
     model = build_from_checkpoint(ckpt, weights).to(dev)
     post = cfg.get("postprocess", {})
+    multi = bool(vcfg.get("multi_label", True)) if multi_label is None else bool(multi_label)
     results = validate(model, dataset, dev, conf=threshold, iou=float(vcfg.get("iou", 0.7)),
-                       max_det=int(vcfg.get("max_det", 300)), multi_label=bool(vcfg.get("multi_label", True)),
+                       max_det=int(vcfg.get("max_det", 300)), multi_label=multi,
                        batch=int(batch or vcfg.get("batch", 16)), workers=workers,
                        ripe_threshold=float(post.get("ripe_threshold", 0.8)))
     seconds = results["all"].pop("seconds")
     notes = [f"{Path(weights).name} ({ckpt['model']}, variant {ckpt['model_kwargs'].get('variant')}), "
-             f"imgsz {size}, conf {threshold:g}, {seconds:.1f}s",
+             f"imgsz {size}, conf {threshold:g}, NMS IoU {float(vcfg.get('iou', 0.7)):g} "
+             f"{'multi-label' if multi else 'single-label'}, {seconds:.1f}s",
              f"fitness (0.1·mAP50 + 0.9·mAP50-95, box + mask) {fitness(results):.4f}",
              "AP: COCO 101-point interpolation, IoU 0.50:0.05:0.95, greedy matching by score"]
     if dataset.skipped:
