@@ -659,3 +659,64 @@ cases:
     make: [{fixture: checkpoint, path: w.pt, task: slip, model: slip_lstm, num_classes: null, weights: model}]
     argv: [simulate, --cycles, "2", --slip-weights, "{case}/w.pt"]
     error: ["{case}/w.pt", "checkpoint lacks 'extra.mean'"]
+
+  # -- COCO import (`data coco`): every input checked before anything is written (issue 14) -------
+  - id: coco-import-not-json
+    input: COCO annotations (data coco)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json:2:", "not valid JSON"]
+    subprocess: true
+  - id: coco-import-category-not-in-classes
+    input: COCO annotations (data coco --classes)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out", --classes, "fruit=strawberry"]
+    error: ["{case}/ann.json", "annotations entry 1 (id 2): category 'leaf' is not in --classes"]
+  - id: coco-import-rle-size-differs
+    input: COCO annotations (an RLE of another size than its image)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 7): RLE size [32, 32] differs from its image's [64, 64]"]
+  - id: coco-import-rle-bomb
+    input: COCO annotations (an RLE claiming 100000x100000 pixels)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "RLE size [100000, 100000] differs"]
+  - id: coco-import-image-size-differs
+    input: COCO annotations (width/height disagree with the image file)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "images entry 0 (id 1): width x height 640x480 disagree with the image"]
+  - id: coco-import-file-name-escapes
+    input: COCO annotations (file_name climbs out of --images)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "points outside --images"]
+  - id: coco-import-ripeness-map-missing-category
+    input: COCO annotations (data coco --ripeness-map)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out", --ripeness-map, "fruit=1.0"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 3): category 'leaf'", "not in --ripeness-map"]
+
+  # -- instance-ID PNGs (`data masks`) ---------------------------------------------------------------
+  - id: masks-png-size-differs
+    input: instance-ID PNG of another size than its image
+    make: [{fixture: labelme_image, path: img/a.png}, {fixture: instance_png, path: label/a.png, width: 32, height: 48}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/label/a.png", "label PNG is 32x48 but its image", "64x64"]
+    subprocess: true
+  - id: masks-png-missing
+    input: an image without its instance-ID PNG
+    make: [{fixture: labelme_image, path: img/a.png}, {fixture: labelme_image, path: img/b.png}, {fixture: instance_png, path: label/a.png}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/label/b.png", "label PNG not found"]
+  - id: masks-id-not-in-class-map
+    input: instance-ID PNG (an id no --class-map range covers)
+    make: [{fixture: labelme_image, path: img/a.png}, {fixture: instance_png, path: label/a.png, instance_id: 5}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out", --class-map, "100-199=hand"]
+    error: ["{case}/label/a.png", "instance id 5 is not covered by --class-map"]
+  - id: masks-png-is-text
+    input: instance-ID PNG that is not an image
+    make: [{fixture: labelme_image, path: img/a.png}, {fixture: text_file, path: label/a.png}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/label/a.png", "cannot decode this instance-ID PNG"]

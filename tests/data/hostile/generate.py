@@ -69,6 +69,16 @@ def labelme_image(case_dir: Path, tmp: Path, path: str = "a.png") -> None:
     _write_new(case_dir / path, encoded(".png"))
 
 
+def instance_png(case_dir: Path, tmp: Path, path: str, width: int = SIZE, height: int = SIZE,
+                 instance_id: int = 5) -> None:
+    """An instance-ID label PNG (StrawDI style): a disk of pixel value ``instance_id`` on 0."""
+    ids = np.zeros((height, width), np.uint8)
+    cv2.circle(ids, (width // 2, height // 2), min(width, height) // 4, int(instance_id), -1)
+    ok, buf = cv2.imencode(".png", ids)
+    assert ok
+    _write_new(case_dir / path, buf.tobytes())
+
+
 # -- hostile images -----------------------------------------------------------------------------
 
 
@@ -207,6 +217,7 @@ FIXTURES = {
     "yolo_base": yolo_base,
     "grasp_base": grasp_base,
     "labelme_image": labelme_image,
+    "instance_png": instance_png,
     "truncated": truncated,
     "zero_bytes": zero_bytes,
     "text_file": text_file,
