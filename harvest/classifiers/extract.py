@@ -20,8 +20,6 @@ absolute difference per feature.
 
 from __future__ import annotations
 
-import csv
-import io
 import re
 import time
 from dataclasses import dataclass
@@ -32,6 +30,7 @@ import numpy as np
 
 from harvest.datasets.images import is_image_file, read_image
 from harvest.datasets.slip import COLUMNS, FEATURES
+from harvest.engine.csvrows import CsvLayoutError, CsvRow, csv_text, read_csv
 from harvest.errors import HarvestError
 
 FRAME_NAME = re.compile(r"^(?P<sequence>.+)_f(?P<frame>\d+)$")
@@ -52,36 +51,39 @@ class FrameRef:
 def _states_frames(root: Path) -> list[FrameRef]:
     path = root / STATES_FILE
     text = path.read_text(encoding="utf-8-sig", errors="replace")
-    reader = csv.reader(io.StringIO(text))
-    header = [h.strip() for h in next(reader, [])]
-    missing = [c for c in ("sequence", "frame", "image") if c not in header]
-    if missing:
-        raise HarvestError(f"missing column(s) {', '.join(missing)}; states.csv needs sequence,frame,image[,state]",
-                           path, 1)
-    col = {name: header.index(name) for name in header}
-    frames = []
-    for row in reader:
-        line = reader.line_num
-        if not any(cell.strip() for cell in row):
-            continue
-        if len(row) != len(header):
-            raise HarvestError(f"{len(row)} cells but the header has {len(header)}; one value per column", path, line)
-        try:
-            frame = int(row[col["frame"]])
-        except ValueError:
-            raise HarvestError(f"frame '{row[col['frame']]}' is not a whole number", path, line) from None
-        state = None
-        if "state" in col and row[col["state"]].strip() != "":
-            raw = row[col["state"]].strip()
-            if raw not in ("0", "1", "2"):
-                raise HarvestError(f"state '{raw}' is not 0 (normal), 1 (slipping) or 2 (slipped)", path, line)
-            state = int(raw)
-        image = root / row[col["image"]].strip()
-        if not image.is_file():
-            raise HarvestError(f"image '{row[col['image']].strip()}' not found below {root}; fix the path "
-                               "(relative to the folder holding states.csv)", path, line)
-        frames.append(FrameRef(row[col["sequence"]].strip(), frame, image, state))
+    try:
+        table = read_csv(text, "sequence,frame,image[,state]", "a states.csv")
+        missing = [c for c in ("sequence", "frame", "image") if c not in table.header]
+        if missing:
+            raise HarvestError(f"missing column(s) {', '.join(missing)}; states.csv needs sequence,frame,image[,state]",
+                               path, table.header_line)
+        col = table.index()
+        frames = [_states_row(row, col, root, path) for row in table.rows]
+    except CsvLayoutError as exc:
+        raise HarvestError(exc.message, path, exc.line) from None
     return frames
+
+
+def _states_row(row: CsvRow, col: dict[str, int], root: Path, path: Path) -> FrameRef:
+    """One row of ``states.csv`` as a :class:`FrameRef`; HarvestError naming the line if it is malformed."""
+    line = row.line
+    if row.problem:
+        raise HarvestError(row.problem, path, line)
+    try:
+        frame = int(row.get(col, "frame"))
+    except ValueError:
+        raise HarvestError(f"frame '{row.get(col, 'frame')}' is not a whole number", path, line) from None
+    state = None
+    if "state" in col and row.get(col, "state") != "":
+        raw = row.get(col, "state")
+        if raw not in ("0", "1", "2"):
+            raise HarvestError(f"state '{raw}' is not 0 (normal), 1 (slipping) or 2 (slipped)", path, line)
+        state = int(raw)
+    image = root / row.get(col, "image")
+    if not image.is_file():
+        raise HarvestError(f"image '{row.get(col, 'image')}' not found below {root}; fix the path "
+                           "(relative to the folder holding states.csv)", path, line)
+    return FrameRef(row.get(col, "sequence"), frame, image, state)
 
 
 def _named_frames(root: Path) -> list[FrameRef]:
@@ -125,11 +127,8 @@ def find_frames(source: str | Path) -> list[FrameRef]:
 
 def slip_csv_text(frames: list[FrameRef], features: np.ndarray) -> str:
     """The SlipData CSV (``COLUMNS``) of ``frames`` with their (N, 7) ``features``; unknown labels empty."""
-    lines = [",".join(COLUMNS)]
-    for ref, row in zip(frames, features):
-        label = "" if ref.state is None else str(ref.state)
-        lines.append(f"{ref.sequence},{ref.frame}," + ",".join(f"{v:.6f}" for v in row) + f",{label}")
-    return "\n".join(lines) + "\n"
+    return csv_text(COLUMNS, ([ref.sequence, ref.frame, *(f"{v:.6f}" for v in row), ref.state]
+                              for ref, row in zip(frames, features)))
 
 
 def _truth(path: Path) -> dict:

@@ -18,7 +18,6 @@ fitted on the training split.
 
 from __future__ import annotations
 
-import csv
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from harvest.datasets.problems import Problem
+from harvest.engine.csvrows import CsvLayoutError, read_csv
 from harvest.errors import HarvestError
 
 FEATURES = ("strawberry_area", "gripper_area", "background_area", "w", "h", "x", "y")
@@ -34,7 +34,6 @@ COLUMNS = ("sequence", "frame", *FEATURES, "label")
 CLASS_NAMES = ("normal", "slipping", "slipped")
 NUM_CLASSES = len(CLASS_NAMES)
 LABEL_RULES = ("max", "last", "majority")
-MAX_LINE_CHARS = 100_000  # below csv's field size limit (131072), far above any real row
 
 
 @dataclass
@@ -74,22 +73,11 @@ def _parse(path: Path) -> tuple[list[SlipSequence], list[Problem]]:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         return [], [Problem("unreadable", src, f"cannot read the file as UTF-8 text ({exc}); save it as a UTF-8 CSV")]
-    lines = text.splitlines()
-    for number, raw_line in enumerate(lines, start=1):  # beyond csv's field limit it raises, not reports
-        if len(raw_line) > MAX_LINE_CHARS:
-            return [], [Problem("line_too_long", src, f"line has {len(raw_line)} characters (a SlipData row has "
-                                "about 60); is this the SlipData CSV?", number)]
-    reader = csv.reader(lines)
-    header = None
-    for header in reader:
-        if any(cell.strip() for cell in header):
-            break
-    else:
-        header = None
-    if header is None:
-        return [], [Problem("empty_file", src, "the file is empty; expected a header line " + ",".join(COLUMNS))]
-    header_line = reader.line_num
-    names = [cell.strip() for cell in header]
+    try:
+        table = read_csv(text, ",".join(COLUMNS), "the SlipData CSV (a SlipData row has about 60 characters)")
+    except CsvLayoutError as exc:
+        return [], [Problem(exc.kind, src, exc.message, exc.line)]
+    header_line, names = table.header_line, table.header
     missing = [c for c in COLUMNS if c not in names]
     if missing:
         listed = ", ".join(f"'{c}'" for c in missing)
@@ -100,13 +88,10 @@ def _parse(path: Path) -> tuple[list[SlipSequence], list[Problem]]:
     rows: dict[str, dict] = {}  # sequence name -> {"frames": [...], "features": [...], "labels": [...]}
     last_frame: dict[str, tuple[int, int]] = {}  # sequence -> (frame, line)
     seen: dict[tuple[str, int], int] = {}  # (sequence, frame) -> line
-    for cells in reader:
-        line = reader.line_num
-        if not any(cell.strip() for cell in cells):
-            continue
-        if len(cells) != len(names):
-            problems.append(Problem("wrong_cell_count", src, f"row has {len(cells)} cells but the header has "
-                                    f"{len(names)}; every row needs one value per column", line))
+    for row in table.rows:
+        line, cells = row.line, row.cells
+        if row.problem:
+            problems.append(Problem("wrong_cell_count", src, row.problem, line))
             continue
         bad = False
         seq = cells[index["sequence"]].strip()

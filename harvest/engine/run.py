@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import io
 import math
 import platform
 import subprocess
@@ -21,6 +20,7 @@ from typing import Iterable
 
 import yaml
 
+from harvest.engine.csvrows import csv_text
 from harvest.engine.tables import atomic_write_text
 from harvest.errors import HarvestError
 
@@ -112,12 +112,8 @@ def _write_rows(path: Path, rows: Iterable[dict]) -> None:
     columns: list[str] = []
     for row in rows:
         columns += [k for k in row if k not in columns]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n", restval="")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    atomic_write_text(path, buf.getvalue())
+    cells = ([f"{v:.6g}" if isinstance(v, float) else v for v in (row.get(k) for k in columns)] for row in rows)
+    atomic_write_text(path, csv_text(columns, cells))
 
 
 def append_results(run_dir: Path, row: dict) -> None:

@@ -8,14 +8,13 @@ beside ``"paper"``); CSV and Markdown carry the rows as shown.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+from harvest.engine.csvrows import csv_text
 from harvest.engine.durable import durable_write_text as atomic_write_text  # re-exported: callers import it from here
 from harvest.errors import HarvestError
 
@@ -73,12 +72,7 @@ class Table:
         return "\n".join(out) + "\n"
 
     def to_csv(self) -> str:
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(self.columns)
-        for row in self.rows:
-            writer.writerow(["" if v is None else v for v in row])
-        return buf.getvalue()
+        return csv_text(self.columns, self.rows)
 
     def to_json(self) -> str:
         payload = self.data if self.data is not None else {

@@ -7,8 +7,6 @@ per-cycle CSV is written by :func:`write_cycles_csv`.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import statistics
 from collections import Counter
@@ -16,6 +14,7 @@ from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from harvest.engine.config import load_config
+from harvest.engine.csvrows import csv_text
 from harvest.engine.tables import Table, atomic_write_text
 from harvest.errors import HarvestError
 from harvest.reference import paper_tables
@@ -67,15 +66,13 @@ def _rounded_stages(record: CycleRecord) -> Dict[str, float]:
 
 def cycles_csv(records: Iterable[CycleRecord]) -> str:
     """One row per cycle, columns ``CYCLE_COLUMNS``; the stage columns sum to ``total_s``."""
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(CYCLE_COLUMNS)
+    rows = []
     for i, record in enumerate(records):
         stages = _rounded_stages(record)
         total = round(sum(stages.values()), 4)  # the sum of the written (rounded) stage times
-        writer.writerow([i, record.scenario, record.outcome, int(record.compensated), record.regrasps,
-                         f"{total:.4f}", *[f"{stages[s]:.4f}" for s in STAGES], ">".join(record.path)])
-    return buf.getvalue()
+        rows.append([i, record.scenario, record.outcome, int(record.compensated), record.regrasps,
+                     f"{total:.4f}", *[f"{stages[s]:.4f}" for s in STAGES], ">".join(record.path)])
+    return csv_text(CYCLE_COLUMNS, rows)
 
 
 def write_cycles_csv(records: Iterable[CycleRecord], path: str | Path) -> Path:

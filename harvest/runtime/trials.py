@@ -13,20 +13,19 @@ physical error after compensation. The packaged file is the paper's 20 trials.
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Dict, List, Optional
 
+from harvest.engine.csvrows import CsvLayoutError, read_csv
 from harvest.errors import HarvestError
 from harvest.runtime.compensation import Compensation, compensate
 
 REQUIRED = ("trial", "xs", "ys", "zs", "xe", "ye", "ze")
 OPTIONAL = ("dx_visual", "dy_visual", "dx_physical", "dy_physical", "xc", "yc", "zc", "ex_after", "ey_after")
 PACKAGED = "harvest/reference/table2_compensation.csv"
-MAX_LINE_CHARS = 100_000  # below csv's field size limit (131072), far above any real row
 
 
 @dataclass
@@ -70,32 +69,25 @@ def _number(cell: str, column: str, path: str, line: int, required: bool) -> Opt
 
 def parse_trials(text: str, path: str) -> List[Trial]:
     """Trials from CSV ``text``; errors name ``path`` and the 1-based line."""
-    lines = text.splitlines()  # any line ending, even a lone '\r', which csv would refuse with csv.Error
-    for number, raw_line in enumerate(lines, start=1):
-        if len(raw_line) > MAX_LINE_CHARS:  # beyond csv's field size limit it raises instead of reporting
-            raise HarvestError(f"line has {len(raw_line)} characters; is this a trials CSV?", path, number)
-    reader = csv.reader(lines)
     try:
-        header = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise HarvestError(f"empty file; expected a header line {','.join(REQUIRED)},...", path, 1) from None
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        raise HarvestError(f"missing column(s) {', '.join(missing)}; the header must include {','.join(REQUIRED)}",
-                           path, 1)
-    unknown = [c for c in header if c not in REQUIRED + OPTIONAL]
-    if unknown:
-        raise HarvestError(f"unknown column(s) {', '.join(unknown)}; valid: {', '.join(REQUIRED + OPTIONAL)}", path, 1)
-    trials: List[Trial] = []
-    for row in reader:
-        line = reader.line_num
-        if not any(cell.strip() for cell in row):
-            continue
-        if len(row) != len(header):
-            raise HarvestError(f"{len(row)} cells but the header has {len(header)}; one value per column",
-                               path, line)
-        values = {col: _number(cell, col, path, line, col in REQUIRED) for col, cell in zip(header, row)}
-        trials.append(Trial(line=line, values=values))
+        table = read_csv(text, ",".join(REQUIRED) + ",...", "a trials CSV")
+        header = table.header
+        missing = [c for c in REQUIRED if c not in header]
+        if missing:
+            raise HarvestError(f"missing column(s) {', '.join(missing)}; the header must include {','.join(REQUIRED)}",
+                               path, table.header_line)
+        unknown = [c for c in header if c not in REQUIRED + OPTIONAL]
+        if unknown:
+            raise HarvestError(f"unknown column(s) {', '.join(unknown)}; valid: {', '.join(REQUIRED + OPTIONAL)}",
+                               path, table.header_line)
+        trials: List[Trial] = []
+        for row in table.rows:
+            if row.problem:
+                raise HarvestError(row.problem, path, row.line)
+            values = {col: _number(cell, col, path, row.line, col in REQUIRED) for col, cell in zip(header, row.cells)}
+            trials.append(Trial(line=row.line, values=values))
+    except CsvLayoutError as exc:
+        raise HarvestError(exc.message, path, exc.line) from None
     if not trials:
         raise HarvestError("no trials below the header; add one row per trial", path)
     return trials
