@@ -1,28 +1,32 @@
-"""Does SRR-Net learn as well as the reference? SRR-Net-n `srr` against ultralytics YOLO11n-seg.
+"""Does SRR-Net learn as well as the reference? SRR-Net-n against ultralytics YOLO11n-seg (and YOLO26).
 
-Both networks train from scratch on the SAME synthetic FaultData (same images, same split, same
-epochs, batch, image size and seed, on the CPU), and both are scored by the SAME evaluator:
-``harvest eval srrnet`` for SRR-Net's ``best.pt``, ``harvest eval detections`` for a COCO results
-file of YOLO11n-seg's ``best.pt`` predictions on the val split. Ultralytics' own reported mAP is
-noted beside, for reference only (its evaluator differs in details).
+A matrix of configurations × training seeds on ONE synthetic FaultData set, every run trained from
+scratch on the CPU with the same images, split, epochs, batch, image size and seed, and every run
+scored by the SAME evaluator with the SAME post-processing (conf 0.001, IoU 0.7, single-label NMS,
+300 detections; end-to-end YOLO26 models take their top-k): ``harvest eval srrnet --single-label``
+for harvest's ``best.pt``, ``harvest eval detections`` for a COCO results file of ultralytics'
+``best.pt`` predictions on the val split. Ultralytics' own validator's figures are kept beside.
 
-Ultralytics is never imported by the toolkit: it lives in its own venv (``--ulvenv``, default
-/work/ulvenv), and this file re-runs itself there (``python compare_ultralytics.py ul-train …``)
-with only the standard library, numpy and ultralytics imported. The YOLO model is built from
-``yolo11n-seg.yaml`` (no pretrained weights); everything in ultralytics that downloads is off
-(``YOLO_OFFLINE=1``, settings sync off, ``plots=False``, AMP only matters on CUDA). Its labels are
-a converted copy with the ripeness column stripped (rows ``<cls> <polygon>``); the images are
-hard links to the same files.
+Configurations (``CONFIGS``): harvest with its default step per batch and with ``train.nbs=64``
+(gradient accumulation to ultralytics' nominal batch), ultralytics with its default ``nbs 64``
+and with ``nbs`` equal to the batch (a step per batch); ``seg`` against YOLO11n-seg, and ``srr``.
+The report gives mean ± sample SD over the seeds of box/mask mAP50-95 and mAP50, ripeness MAE,
+the optimizer steps each run took (counted: harvest's checkpoint, a wrapper on ultralytics'
+``optimizer_step``) and the training time, then paired (same-seed) differences for each
+comparison in ``COMPARISONS``.
 
-    python benchmarks/compare_ultralytics.py --work /tmp/cmp --train 200 --val 50 --size 256 \\
-        --epochs 25 --batch 16 --seed 0 --threads 1 --results docs/results
+Ultralytics is never imported by the toolkit: it lives in its own venv (``--ulvenv``), and this
+file re-runs itself there (``python compare_ultralytics.py ul-train …``) with only the standard
+library, numpy and ultralytics imported. YOLO models are built from their YAML (no pretrained
+weights); everything in ultralytics that downloads is off (``YOLO_OFFLINE=1``, settings sync off,
+``plots=False``). Its labels are a converted copy with the ripeness column stripped; the images
+are hard links to the same files.
 
-Stages (``--stages``, comma separated, default all): data, srrnet, ultralytics, score. The two
-trainings run one after the other (equal CPU for both); on a machine with a core per training they
-can instead run at the same time as two ``--stages srrnet`` / ``--stages ultralytics`` processes,
-then ``--stages score --concurrent`` says so in the report. Prints both tables
-side by side, the wall times and ``ratio srrnet / ultralytics train time: X.XX``; ``--results``
-also writes ``compare_ultralytics.md`` and ``.json`` there.
+    python benchmarks/compare_ultralytics.py --work /tmp/cmp --family yolo11 --seeds 0,1,2 \
+        --train 120 --val 40 --size 160 --imgsz 160 --epochs 20 --jobs 2 --results docs/results
+
+Runs already scored in ``--work`` are reused (``--force`` retrains), so an interrupted matrix
+continues where it stopped.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ import shutil
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 HERE = Path(__file__).resolve()
@@ -77,19 +82,31 @@ def ul_offline_settings(project: Path, threads: int) -> None:
 
 
 def ul_train(args) -> None:
-    """Train YOLO11n-seg from its YAML, then write val predictions (COCO results) and its own metrics."""
+    """Train a YOLO model from its YAML (random init), then write val predictions (COCO results), its own
+    metrics and the number of optimizer steps it took."""
     from ultralytics import YOLO
 
     project = Path(args.project).resolve()
     ul_offline_settings(project, args.threads)
-    model = YOLO("yolo11n-seg.yaml", task="segment")  # architecture only: random initialisation
+    model = YOLO(args.model_yaml, task="segment")  # architecture only: random initialisation
+    steps = {"optimizer": 0}
+
+    def count_steps(trainer):  # wrap the trainer's optimizer step: the count is measured, not derived
+        original = trainer.optimizer_step
+
+        def counted():
+            steps["optimizer"] += 1
+            original()
+        trainer.optimizer_step = counted
+
+    model.add_callback("on_train_start", count_steps)
     start = time.perf_counter()
     model.train(data=str(Path(args.data).resolve()), epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
-                seed=args.seed, device="cpu", workers=0, pretrained=False, plots=False, amp=False,
+                nbs=args.nbs, seed=args.seed, device="cpu", workers=0, pretrained=False, plots=False, amp=False,
                 project=str(project), name="train", exist_ok=True, deterministic=True, verbose=True)
     train_seconds = time.perf_counter() - start
     best = project / "train" / "weights" / "best.pt"
-    report = {"train_seconds": round(train_seconds, 1), "best": str(best)}
+    report = {"train_seconds": round(train_seconds, 1), "best": str(best), "optimizer_steps": steps["optimizer"]}
     report.update(ul_predict_and_val(best, args))
     (project / "ultralytics_report.json").write_text(json.dumps(report, indent=2))
 
@@ -104,7 +121,8 @@ def ul_predict_and_val(best: Path, args) -> dict:
     entries = []
     start = time.perf_counter()
     for path in images:
-        # conf 0.001, iou 0.7, max_det 300: the same post-processing SRR-Net is scored with
+        # conf 0.001, iou 0.7, max_det 300, single-label NMS (end-to-end models: top-k, no NMS): the
+        # same post-processing SRR-Net is scored with (`harvest eval srrnet --single-label`)
         result = model.predict(str(path), imgsz=args.imgsz, conf=0.001, iou=0.7, max_det=300, device="cpu",
                                retina_masks=True, verbose=False)[0]
         boxes = result.boxes
@@ -132,8 +150,52 @@ def ul_predict_and_val(best: Path, args) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
-# toolkit side: data, SRR-Net training, scoring, the side-by-side report
+# toolkit side: data, the runs of every configuration and seed, scoring, the aggregated report
 # ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Config:
+    """One trained configuration. ``tool``: harvest | ultralytics; ``model``: the harvest arch or the
+    ultralytics YAML; ``nbs``: nominal batch (None: harvest's step per batch; "batch": equal to the
+    batch, i.e. ultralytics without accumulation)."""
+
+    tool: str
+    model: str
+    variant: str = "seg"
+    nbs: object = None
+
+
+CONFIGS = {
+    "srrnet-n seg": Config("harvest", "yolo11", "seg"),
+    "srrnet-n srr": Config("harvest", "yolo11", "srr"),
+    "srrnet-n seg nbs64": Config("harvest", "yolo11", "seg", 64),
+    "yolo11n-seg": Config("ultralytics", "yolo11n-seg.yaml", nbs=64),
+    "yolo11n-seg nbs=batch": Config("ultralytics", "yolo11n-seg.yaml", nbs="batch"),
+    "srrnet26-n seg": Config("harvest", "yolo26", "seg"),
+    "srrnet26-n srr": Config("harvest", "yolo26", "srr"),
+    "yolo26n-seg": Config("ultralytics", "yolo26n-seg.yaml", nbs=64),
+    "yolo26n-seg nbs=batch": Config("ultralytics", "yolo26n-seg.yaml", nbs="batch"),
+}
+FAMILIES = {"yolo11": ["srrnet-n seg", "srrnet-n srr", "srrnet-n seg nbs64", "yolo11n-seg", "yolo11n-seg nbs=batch"],
+            "yolo26": ["srrnet26-n seg", "srrnet26-n srr", "yolo26n-seg nbs=batch"]}
+# (title, harvest config, ultralytics config): the comparisons the report states, paired by seed
+COMPARISONS = [
+    ("defaults vs defaults (harvest steps every batch; ultralytics accumulates to nbs 64)",
+     "srrnet-n seg", "yolo11n-seg"),
+    ("matched steps, a step per batch of 16 (ultralytics nbs = batch)", "srrnet-n seg", "yolo11n-seg nbs=batch"),
+    ("matched steps, nominal batch 64 (harvest train.nbs=64)", "srrnet-n seg nbs64", "yolo11n-seg"),
+    ("srr (with the ripeness branch) vs YOLO11n-seg, defaults", "srrnet-n srr", "yolo11n-seg"),
+    ("YOLO26 family, matched steps (a step per batch)", "srrnet26-n seg", "yolo26n-seg nbs=batch"),
+]
+
+
+def slug(name: str) -> str:
+    return name.replace(" ", "_").replace("=", "-")
+
+
+def run_dir(work: Path, name: str, seed: int) -> Path:
+    return work / "runs" / slug(name) / f"seed{seed}"
+
 
 def harvest_cli() -> str:
     """The ``harvest`` entry point of the interpreter running this script."""
@@ -169,7 +231,7 @@ def make_data(work: Path, args) -> None:
     if data.exists():
         shutil.rmtree(data)
     run_logged([harvest_cli(), "data", "synth", "fault", "--out", str(data), "--train", str(args.train),
-                "--val", str(args.val), "--size", args.size, "--seed", str(args.seed)], work / "synth.log")
+                "--val", str(args.val), "--size", args.size, "--seed", str(args.data_seed)], work / "synth.log")
     strip_ripeness(data, work / "fault_ul")
 
 
@@ -218,20 +280,6 @@ def thread_env(threads: int) -> dict:
     return env
 
 
-def train_srrnet(work: Path, args) -> None:
-    run_dir = work / "srrnet"
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
-    seconds = run_logged([harvest_cli(), "train", "srrnet", "--data", str(work / "fault"), "--model", "n",
-                          "--variant", "srr", "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
-                          "--batch", str(args.batch), "--seed", str(args.seed), "--device", "cpu",
-                          "--out", str(run_dir)] + [f"--set={item}" for item in args.set],
-                         work / "srrnet_train.log", env=thread_env(args.threads),
-                         done=lambda: epochs_done(run_dir / "results.csv") == args.epochs
-                         and (run_dir / "weights" / "best.pt").exists())
-    (work / "srrnet_time.json").write_text(json.dumps({"train_seconds": round(seconds, 1)}))
-
-
 def epochs_done(results_csv: Path) -> int:
     """Rows (epochs) in a run's ``results.csv``; 0 when there is none."""
     if not results_csv.exists():
@@ -239,50 +287,58 @@ def epochs_done(results_csv: Path) -> int:
     return max(0, len([line for line in results_csv.read_text().splitlines() if line.strip()]) - 1)
 
 
-def train_ultralytics(work: Path, args) -> None:
-    python = Path(args.ulvenv) / "bin" / "python"
-    if not python.exists():
-        raise SystemExit(f"error: {python} not found; create the ultralytics venv or pass --ulvenv")
-    project = work / "ultralytics"
-    if project.exists():
-        shutil.rmtree(project)
-    project.mkdir(parents=True)
+def train_and_score(work: Path, name: str, seed: int, args) -> dict:
+    """Train configuration ``name`` with ``seed``, score it with the toolkit's evaluator, write score.json."""
+    cfg, folder = CONFIGS[name], run_dir(work, name, seed)
+    if (folder / "score.json").exists() and not args.force:
+        return json.loads((folder / "score.json").read_text())
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
     env = thread_env(args.threads)
-    env.update(OFFLINE_ENV)
-    env["YOLO_CONFIG_DIR"] = str(project / "settings")  # private settings file: nothing shared is changed
-    seconds = run_logged([str(python), str(HERE), "ul-train", "--data", str(work / "fault_ul" / "data.yaml"),
-                          "--project", str(project), "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
-                          "--batch", str(args.batch), "--seed", str(args.seed), "--threads", str(args.threads)],
-                         work / "ultralytics_train.log", env=env)
-    report = json.loads((project / "ultralytics_report.json").read_text())
-    report["process_seconds"] = round(seconds, 1)
-    (project / "ultralytics_report.json").write_text(json.dumps(report, indent=2))
+    if cfg.tool == "harvest":
+        train = folder / "train"
+        options = ["--set", f"model.arch={cfg.model}"] + (["--set", f"train.nbs={cfg.nbs}"] if cfg.nbs else [])
+        seconds = run_logged([harvest_cli(), "train", "srrnet", "--data", str(work / "fault"), "--model", "n",
+                              "--variant", cfg.variant, "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
+                              "--batch", str(args.batch), "--seed", str(seed), "--device", "cpu", "--out", str(train),
+                              *options, *[f"--set={item}" for item in args.set]], folder / "train.log", env=env,
+                             done=lambda: epochs_done(train / "results.csv") == args.epochs
+                             and (train / "weights" / "best.pt").exists())
+        scored = folder / "eval.json"
+        run_logged([harvest_cli(), "eval", "srrnet", "--weights", str(train / "weights" / "best.pt"), "--data",
+                    str(work / "fault"), "--single-label", "--device", "cpu", "--out", str(scored)],
+                   folder / "eval.log", env=env)
+        result = {"train_seconds": round(seconds, 1), "optimizer_steps": harvest_steps(train / "weights" / "last.pt"),
+                  "measured": load_payload(scored), "curve": str(train / "results.csv")}
+    else:
+        python = Path(args.ulvenv) / "bin" / "python"
+        if not python.exists():
+            raise SystemExit(f"error: {python} not found; create the ultralytics venv or pass --ulvenv")
+        env.update(OFFLINE_ENV)
+        env["YOLO_CONFIG_DIR"] = str(folder / "settings")  # private settings file: nothing shared is changed
+        nbs = args.batch if cfg.nbs == "batch" else int(cfg.nbs)
+        run_logged([str(python), str(HERE), "ul-train", "--data", str(work / "fault_ul" / "data.yaml"),
+                    "--project", str(folder), "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
+                    "--batch", str(args.batch), "--seed", str(seed), "--threads", str(args.threads),
+                    "--model-yaml", cfg.model, "--nbs", str(nbs)], folder / "train.log", env=env)
+        report = json.loads((folder / "ultralytics_report.json").read_text())
+        scored = folder / "eval.json"
+        run_logged([harvest_cli(), "eval", "detections", report["predictions"], "--data", str(work / "fault"),
+                    "--out", str(scored)], folder / "eval.log", env=thread_env(args.threads))
+        result = {"train_seconds": report["train_seconds"], "optimizer_steps": report["optimizer_steps"],
+                  "measured": load_payload(scored), "ultralytics_own_val": report["ultralytics_own_val"],
+                  "curve": str(folder / "train" / "results.csv")}
+    result.update({"config": name, "seed": seed})
+    (folder / "score.json").write_text(json.dumps(result, indent=2))
+    return result
 
 
-def score(work: Path, args) -> dict:
-    """Both models through the toolkit's evaluator → the comparison dict (also written as JSON/MD)."""
-    srr_json, ul_json = work / "srrnet_eval.json", work / "ultralytics_eval.json"
-    run_logged([harvest_cli(), "eval", "srrnet", "--weights", str(work / "srrnet" / "weights" / "best.pt"),
-                "--data", str(work / "fault"), "--out", str(srr_json)], work / "srrnet_eval.log",
-               env=thread_env(args.threads))
-    ul_report = json.loads((work / "ultralytics" / "ultralytics_report.json").read_text())
-    run_logged([harvest_cli(), "eval", "detections", ul_report["predictions"], "--data", str(work / "fault"),
-                "--out", str(ul_json)], work / "ultralytics_eval.log", env=thread_env(args.threads))
-    srr_time = json.loads((work / "srrnet_time.json").read_text())["train_seconds"]
-    return {
-        "setup": {"train_images": args.train, "val_images": args.val, "size": args.size, "imgsz": args.imgsz,
-                  "epochs": args.epochs, "batch": args.batch, "seed": args.seed, "threads": args.threads,
-                  "concurrent": bool(args.concurrent),
-                  "device": "cpu", "srrnet_overrides": list(args.set)},
-        "srrnet": {"model": "SRR-Net-n srr (harvest train srrnet)", "train_seconds": srr_time,
-                   "measured": load_payload(srr_json)},
-        "ultralytics": {"model": "YOLO11n-seg from yolo11n-seg.yaml (ultralytics, no pretrained weights)",
-                        "train_seconds": ul_report["train_seconds"], "measured": load_payload(ul_json),
-                        "ultralytics_own_val": ul_report["ultralytics_own_val"]},
-        "ratio_train_time": round(srr_time / ul_report["train_seconds"], 3),
-        "curves": {"srrnet": str(work / "srrnet" / "results.csv"),
-                   "ultralytics": str(work / "ultralytics" / "train" / "results.csv")},
-    }
+def harvest_steps(last_pt: Path) -> int:
+    """Optimizer steps of a harvest run, read from its last checkpoint (the count the loop kept)."""
+    code = ("import sys, torch; print(torch.load(sys.argv[1], map_location='cpu', weights_only=True)['step'])")
+    out = subprocess.run([sys.executable, "-c", code, str(last_pt)], capture_output=True, text=True, check=True)
+    return int(out.stdout.strip())
 
 
 def load_payload(path: Path) -> dict:
@@ -294,79 +350,120 @@ def load_payload(path: Path) -> dict:
     return payload
 
 
-def fmt(value) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
-    return f"{value:.3f}"
+def run_matrix(work: Path, names: list[str], seeds: list[int], args) -> list[dict]:
+    """Every (configuration, seed), ``args.jobs`` at a time (each its own process tree)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = [(name, seed) for seed in seeds for name in names]
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        return list(pool.map(lambda job: train_and_score(work, job[0], job[1], args), jobs))
 
 
-def side_by_side(report: dict) -> str:
-    """Markdown: one row per class and model, box and mask P/R/mAP50/mAP50-95, ripeness MAE."""
-    head = ["class", "model", "instances"] + [f"box {m}" for m in METRICS] + [f"mask {m}" for m in METRICS] \
-        + ["ripeness MAE"]
-    lines = ["| " + " | ".join(h.replace("_", "-") for h in head) + " |", "|" + "---|" * len(head)]
-    classes = [c for c in report["srrnet"]["measured"] if c != "all"] + ["all"]
-    for name in classes:
-        for key, label in (("srrnet", "SRR-Net-n"), ("ultralytics", "YOLO11n-seg")):
-            row = report[key]["measured"].get(name, {})
-            cells = [name, label, str(row.get("instances", "-"))]
-            for kind in ("box", "mask"):
-                cells += [fmt((row.get(kind) or {}).get(m)) for m in METRICS]
-            cells.append(fmt(row.get("ripeness_MAE")))
-            lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+# ---------------------------------------------------------------------------------------------
+# aggregation: mean ± SD over seeds, paired differences
+# ---------------------------------------------------------------------------------------------
+
+FIGURES = (("box mAP50-95", ("box", "mAP50_95")), ("box mAP50", ("box", "mAP50")),
+           ("mask mAP50-95", ("mask", "mAP50_95")), ("mask mAP50", ("mask", "mAP50")))
 
 
-def verdict(report: dict) -> list[str]:
-    srr, ul = report["srrnet"]["measured"]["all"], report["ultralytics"]["measured"]["all"]
-    out = []
-    for kind in ("box", "mask"):
-        gap = srr[kind]["mAP50_95"] - ul[kind]["mAP50_95"]
-        out.append(f"{kind} mAP50-95 (mean over classes): SRR-Net-n {srr[kind]['mAP50_95']:.3f}, YOLO11n-seg "
-                   f"{ul[kind]['mAP50_95']:.3f}, difference {gap:+.3f} (target >= -0.030: "
-                   f"{'met' if gap >= -0.03 else 'NOT met'})")
-    mae = srr.get("ripeness_MAE")
-    if mae is not None:
-        out.append(f"ripeness MAE (strawberry, matched at IoU >= 0.5): {mae:.3f} (target <= 0.15: "
-                   f"{'met' if mae <= 0.15 else 'NOT met'})")
+def figure(result: dict, path: tuple[str, str]):
+    node = result["measured"].get("all", {}).get(path[0]) or {}
+    return node.get(path[1])
+
+
+def mean_sd(values: list[float]) -> tuple[float, float]:
+    """Mean and sample SD (ddof 1; 0 for a single value)."""
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if not values:
+        return float("nan"), float("nan")
+    mean = sum(values) / len(values)
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1)) if len(values) > 1 else 0.0
+    return mean, sd
+
+
+def aggregate(results: list[dict]) -> dict:
+    """Per configuration: mean/SD over seeds of every figure, ripeness MAE, steps, train time."""
+    by_config: dict[str, list[dict]] = {}
+    for r in results:
+        by_config.setdefault(r["config"], []).append(r)
+    out = {}
+    for name, runs in by_config.items():
+        entry = {"seeds": [r["seed"] for r in runs]}
+        for label, path in FIGURES:
+            entry[label] = dict(zip(("mean", "sd"), mean_sd([figure(r, path) for r in runs])),
+                                values=[figure(r, path) for r in runs])
+        maes = [r["measured"].get("strawberry", {}).get("ripeness_MAE") for r in runs]
+        entry["ripeness MAE"] = dict(zip(("mean", "sd"), mean_sd(maes)), values=maes)
+        entry["optimizer steps"] = dict(zip(("mean", "sd"), mean_sd([r["optimizer_steps"] for r in runs])),
+                                        values=[r["optimizer_steps"] for r in runs])
+        entry["train s"] = dict(zip(("mean", "sd"), mean_sd([r["train_seconds"] for r in runs])),
+                                values=[r["train_seconds"] for r in runs])
+        own = [r["ultralytics_own_val"] for r in runs if "ultralytics_own_val" in r]
+        if own:
+            entry["ultralytics own val"] = {
+                f"{kind} {m}": dict(zip(("mean", "sd"), mean_sd([o[kind][m] for o in own])))
+                for kind in ("box", "mask") for m in ("mAP50", "mAP50_95")}
+        out[name] = entry
     return out
 
 
-def write_report(report: dict, results: Path | None) -> None:
-    s, u = report["srrnet"], report["ultralytics"]
-    own = u["ultralytics_own_val"]
-    setup = report["setup"]
-    text = [f"# SRR-Net-n vs YOLO11n-seg on synthetic FaultData",
-            "",
-            f"{setup['train_images']} train / {setup['val_images']} val images ({setup['size']} px synthetic "
-            f"FaultData, seed {setup['seed']}), imgsz {setup['imgsz']}, {setup['epochs']} epochs, batch "
-            f"{setup['batch']}, CPU, {setup['threads']} thread(s) per training, "
-            + ("trainings run at the same time, one process each on its own core (separate `--stages srrnet` and "
-               "`--stages ultralytics` runs)." if setup.get("concurrent") else "trainings run one after the other."),
-            "Both rows are scored by the toolkit's evaluator (`harvest eval srrnet` / `harvest eval detections`) "
-            "on the whole val split, conf 0.001, NMS IoU 0.7, 300 detections per image.",
-            "",
-            side_by_side(report),
-            "",
-            f"- training wall time: SRR-Net-n {s['train_seconds']:.0f} s, YOLO11n-seg {u['train_seconds']:.0f} s; "
-            f"ratio srrnet / ultralytics train time: {report['ratio_train_time']:.2f}",
-            f"- ultralytics' own val of its best.pt (all classes, for reference): box P {own['box']['P']:.3f} "
-            f"R {own['box']['R']:.3f} mAP50 {own['box']['mAP50']:.3f} mAP50-95 {own['box']['mAP50_95']:.3f}; "
-            f"mask P {own['mask']['P']:.3f} R {own['mask']['R']:.3f} mAP50 {own['mask']['mAP50']:.3f} "
-            f"mAP50-95 {own['mask']['mAP50_95']:.3f}"]
-    text += [f"- {line}" for line in verdict(report)]
-    markdown = "\n".join(text) + "\n"
-    print(markdown)
-    print(f"ratio srrnet / ultralytics train time: {report['ratio_train_time']:.2f}")
-    if results is not None:
-        results.mkdir(parents=True, exist_ok=True)
-        stem = f"compare_ultralytics_{setup['epochs']}ep"
-        (results / f"{stem}.md").write_text(markdown)
-        (results / f"{stem}.json").write_text(json.dumps(report, indent=2) + "\n")
-        for name, csv_path in report.get("curves", {}).items():  # per-epoch curves of both runs
-            if Path(csv_path).exists():
-                shutil.copyfile(csv_path, results / f"{stem}_{name}_results.csv")
-        print(f"wrote {results / (stem + '.md')} and .json")
+def paired(results: list[dict], a: str, b: str) -> dict:
+    """Differences a − b of every figure, paired by seed: mean ± SD over the seeds both have."""
+    runs_a = {r["seed"]: r for r in results if r["config"] == a}
+    runs_b = {r["seed"]: r for r in results if r["config"] == b}
+    seeds = sorted(set(runs_a) & set(runs_b))
+    out = {"seeds": seeds}
+    for label, path in FIGURES:
+        diffs = [figure(runs_a[s], path) - figure(runs_b[s], path) for s in seeds]
+        out[label] = dict(zip(("mean", "sd"), mean_sd(diffs)), values=diffs)
+    return out
+
+
+def pm(stat: dict, digits: int = 3) -> str:
+    if stat is None or math.isnan(stat.get("mean", float("nan"))):
+        return "-"
+    return f"{stat['mean']:.{digits}f} ± {stat['sd']:.{digits}f}"
+
+
+def report_markdown(summary: dict, setup: dict) -> str:
+    seeds = ", ".join(str(s) for s in setup["seeds"])
+    lines = [f"Synthetic FaultData (`harvest data synth fault --train {setup['train']} --val {setup['val']} --size "
+             f"{setup['size']} --seed {setup['data_seed']}`), imgsz {setup['imgsz']}, {setup['epochs']} epochs, batch "
+             f"{setup['batch']}, CPU, {setup['threads']} thread per training, {setup['jobs']} trainings at a time; "
+             f"training seeds {seeds} (one dataset). Every row is scored by the toolkit's evaluator on the whole val "
+             "split with the same post-processing: conf 0.001, IoU 0.7, single-label NMS, 300 detections "
+             "(end-to-end YOLO26 models: top-k, no NMS). Figures: mean ± sample SD over the seeds; all computed.",
+             "",
+             "| configuration | optimizer steps | " + " | ".join(label for label, _ in FIGURES)
+             + " | ripeness MAE | train s |",
+             "|---|---|" + "---|" * (len(FIGURES) + 2)]
+    for name, entry in summary["configs"].items():
+        lines.append(f"| {name} | {pm(entry['optimizer steps'], 0)} | "
+                     + " | ".join(pm(entry[label]) for label, _ in FIGURES)
+                     + f" | {pm(entry['ripeness MAE'])} | {pm(entry['train s'], 0)} |")
+    lines += ["", "Paired differences (harvest − ultralytics, same seed), mean ± SD:", "",
+              "| comparison | " + " | ".join(label for label, _ in FIGURES) + " |",
+              "|---|" + "---|" * len(FIGURES)]
+    for item in summary["comparisons"]:
+        lines.append(f"| {item['title']}: {item['harvest']} − {item['ultralytics']} | "
+                     + " | ".join(pm(item["difference"][label]) for label, _ in FIGURES) + " |")
+    own = {n: e["ultralytics own val"] for n, e in summary["configs"].items() if "ultralytics own val" in e}
+    if own:
+        lines += ["", "Ultralytics' own validator on its best.pt (multi-label NMS, its letterboxing; for reference):", ""]
+        lines += [f"- {n}: " + ", ".join(f"{k.replace('_', '-')} {pm(v)}" for k, v in o.items()) for n, o in own.items()]
+    lines += ["", "Not matched: the augmentation pipelines (each tool's own mosaic/affine/HSV; harvest has no hue "
+              "jitter), the warm-up (ultralytics ramps its accumulation from 1 to nbs/batch during warm-up; harvest "
+              "accumulates a constant round(nbs/batch) batches), weight-decay scaling, and each tool's loss "
+              "normalisation. The optimizer-step column shows what each run actually took."]
+    return "\n".join(lines)
+
+
+def build_summary(results: list[dict], setup: dict) -> dict:
+    configs = aggregate(results)
+    comparisons = [{"title": title, "harvest": a, "ultralytics": b, "difference": paired(results, a, b)}
+                   for title, a, b in COMPARISONS if a in configs and b in configs]
+    return {"setup": setup, "configs": configs, "comparisons": comparisons, "runs": results}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -374,43 +471,56 @@ def main(argv: list[str] | None = None) -> None:
     if argv and argv[0] == "ul-train":  # the ultralytics venv's half
         parser = argparse.ArgumentParser(prog="compare_ultralytics.py ul-train")
         for name, kind in (("--data", str), ("--project", str), ("--epochs", int), ("--imgsz", int),
-                           ("--batch", int), ("--seed", int), ("--threads", int)):
+                           ("--batch", int), ("--seed", int), ("--threads", int), ("--model-yaml", str),
+                           ("--nbs", int)):
             parser.add_argument(name, type=kind, required=True)
         ul_train(parser.parse_args(argv[1:]))
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", default="/tmp/compare_ultralytics", help="folder for data, runs and logs")
-    parser.add_argument("--train", type=int, default=200, help="synthetic train images")
-    parser.add_argument("--val", type=int, default=50, help="synthetic val images")
-    parser.add_argument("--size", default="256", help="synthetic image size, S or WxH (S → S x 3S/4)")
-    parser.add_argument("--imgsz", type=int, default=256, help="network input size for both trainings")
-    parser.add_argument("--epochs", type=int, default=25)
+    parser.add_argument("--train", type=int, default=120, help="synthetic train images")
+    parser.add_argument("--val", type=int, default=40, help="synthetic val images")
+    parser.add_argument("--size", default="160", help="synthetic image size, S or WxH (S → S x 3S/4)")
+    parser.add_argument("--imgsz", type=int, default=160, help="network input size for every training")
+    parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--batch", type=int, default=16)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data-seed", type=int, default=0, help="seed of the synthetic dataset (one for all runs)")
+    parser.add_argument("--seeds", default="0,1,2", help="training seeds, comma separated")
+    parser.add_argument("--family", default="yolo11", help=f"comma separated subset of {', '.join(FAMILIES)}")
+    parser.add_argument("--configs", default=None, help=f"comma separated configuration names (default: the "
+                                                         f"family's); known: {'; '.join(CONFIGS)}")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads for each training")
+    parser.add_argument("--jobs", type=int, default=2, help="trainings at a time (one core each)")
     parser.add_argument("--ulvenv", default="/work/ulvenv", help="venv with ultralytics installed")
-    parser.add_argument("--stages", default=",".join(STAGES), help=f"comma separated subset of {STAGES}")
-    parser.add_argument("--set", action="append", default=[], help="extra key=value for harvest train srrnet")
-    parser.add_argument("--concurrent", action="store_true",
-                        help="score stage: say in the report that the two training stages ran at the same time "
-                             "(started as separate --stages runs, one core each)")
-    parser.add_argument("--results", default=None, help="folder for compare_ultralytics_<E>ep.md/.json")
+    parser.add_argument("--set", action="append", default=[], help="extra key=value for every harvest training")
+    parser.add_argument("--force", action="store_true", help="retrain runs that already have a score.json")
+    parser.add_argument("--no-data", action="store_true", help="reuse WORK/fault instead of generating it")
+    parser.add_argument("--name", default=None, help="artifact name (default compare_ultralytics_<family>)")
+    parser.add_argument("--results", default=None, help="folder for <name>.json/.md (docs/results)")
     args = parser.parse_args(argv)
-    stages = [s for s in args.stages.split(",") if s]
-    unknown = sorted(set(stages) - set(STAGES))
+    families = [f for f in args.family.split(",") if f]
+    names = args.configs.split(",") if args.configs else [n for f in families for n in FAMILIES[f]]
+    unknown = [n for n in names if n not in CONFIGS]
     if unknown:
-        raise SystemExit(f"error: unknown stage(s) {unknown}; use a subset of {', '.join(STAGES)}")
+        raise SystemExit(f"error: unknown configuration(s) {unknown}; known: {', '.join(CONFIGS)}")
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     work = Path(args.work).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    if "data" in stages:
+    if not (args.no_data and (work / "fault").exists()):
         make_data(work, args)
-    if "srrnet" in stages:
-        train_srrnet(work, args)
-    if "ultralytics" in stages:
-        train_ultralytics(work, args)
-    if "score" in stages:
-        report = score(work, args)
-        write_report(report, Path(args.results) if args.results else None)
+    results = run_matrix(work, names, seeds, args)
+    setup = {k: getattr(args, k) for k in ("train", "val", "size", "imgsz", "epochs", "batch", "data_seed",
+                                            "threads", "jobs")}
+    setup.update({"seeds": seeds, "configs": names, "harvest_overrides": list(args.set)})
+    summary = build_summary(results, setup)
+    markdown = report_markdown(summary, setup)
+    print(markdown)
+    if args.results:
+        from common import write_result
+
+        name = args.name or "compare_ultralytics_" + "_".join(families)
+        write_result(Path(args.results), name, summary, markdown, threads=args.threads)
+        print(f"wrote {Path(args.results) / name}.md and .json")
 
 
 if __name__ == "__main__":
