@@ -54,9 +54,12 @@ train:                # harvest train srrnet (srrnet/train.py); command-line opt
   seed: 0             # seeds init, augmentation and data order: same seed on CPU, bit-identical weights
   workers: 0          # DataLoader worker processes (0: load in the main process; robot PCs have few cores)
   deterministic: false  # torch deterministic kernels (exact on GPU too, slower); CPU runs are exact anyway
-  optimizer: auto     # auto | sgd | adamw. auto: AdamW at lr 0.002·5/(4+nc) for short runs (< 10000 steps), else SGD 0.01, as YOLO does
+  optimizer: auto     # auto | sgd | adamw | musgd. auto: AdamW at lr 0.002·5/(4+nc) for short runs (< 10000 steps), else SGD 0.01 (yolo11) / MuSGD 0.01 (yolo26), as YOLO does
   lr: 0.01            # base learning rate for sgd/adamw chosen explicitly (auto picks its own, see above)
   momentum: 0.937     # SGD momentum / AdamW beta1 (YOLO11 default; auto+AdamW uses 0.9)
+  muon_scale: 0.2     # musgd: LR factor of the Muon (orthogonalised) update on conv/linear weights (YOLO26: 0.2)
+  muon_sgd_scale: 1.0 # musgd: LR factor of the SGD update those weights get besides (YOLO26: 1.0)
+  muon_head_lr_gain: 3.0  # musgd: LR multiplier of the class and semantic branches (YOLO26 boosts them 3x)
   weight_decay: 0.0005  # L2 on conv/linear weights only; BatchNorm weights and all biases get none
   warmup_epochs: 3.0  # epochs of linear LR warm-up (at least warmup_min_steps steps): avoids early BN/loss blow-ups
   warmup_min_steps: 100  # optimizer steps of warm-up at least, so tiny datasets still warm up (YOLO: 100)

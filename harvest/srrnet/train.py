@@ -34,6 +34,10 @@ OPTION_KEYS = {"arch": "model.arch", "model": "model.scale", "variant": "model.v
                "imgsz": "train.imgsz", "batch": "train.batch", "device": "train.device", "seed": "train.seed",
                "workers": "train.workers"}
 AUTO_SGD_FROM_STEPS = 10000  # optimizer "auto": below this many steps AdamW converges faster (as YOLO decides)
+OPTIMIZERS = ("auto", "sgd", "adamw", "musgd")
+# MuSGD: parameters whose names start so learn at train.muon_head_lr_gain × the LR — YOLO26 boosts its
+# class branches (both heads) and the semantic branch (tests/srrnet/test_train_weights.py checks the names)
+MUSGD_BOOSTED = ("head.cls.", "head.o2o_cls.", "head.proto.semantic.")
 
 
 def validate_config(cfg: dict) -> None:
@@ -54,8 +58,8 @@ def validate_config(cfg: dict) -> None:
     check_imgsz(int(t["imgsz"]))
     if t["workers"] < 0:
         raise HarvestError(f"train.workers must be >= 0, got {t['workers']}", "--workers")
-    if t["optimizer"] not in ("auto", "sgd", "adamw"):
-        raise HarvestError(f"unknown train.optimizer '{t['optimizer']}'; use auto, sgd or adamw", "--set")
+    if t["optimizer"] not in OPTIMIZERS:
+        raise HarvestError(f"unknown train.optimizer '{t['optimizer']}'; use {', '.join(OPTIMIZERS)}", "--set")
     if not t["lr"] > 0:
         raise HarvestError(f"train.lr must be positive, got {t['lr']}", "--set")
     if t["close_mosaic"] < 0:
@@ -82,12 +86,26 @@ def accumulation(t: dict) -> int:
 
 
 def build_optimizer(model: nn.Module, cfg: dict, num_classes: int, total_steps: int) -> torch.optim.Optimizer:
-    """SGD (Nesterov) or AdamW with two groups: conv/linear weights decay, BatchNorm weights and biases do not.
+    """SGD (Nesterov) or AdamW with two groups: conv/linear weights decay, BatchNorm weights and biases do not;
+    or MuSGD (:mod:`harvest.engine.musgd`: Muon + SGD on conv/linear weights, SGD on the rest).
 
-    ``auto`` picks AdamW at lr ``0.002·5/(4+nc)`` (beta1 0.9) for runs under 10000 steps and SGD at
-    0.01 otherwise — YOLO's rule: adaptive steps learn faster in short runs, SGD generalises in long ones.
+    ``auto`` picks AdamW at lr ``0.002·5/(4+nc)`` (beta1 0.9) for runs under 10000 optimizer steps and
+    otherwise SGD (yolo11) or MuSGD (yolo26) at 0.01, momentum 0.9 — ultralytics' rule (8.4 picks
+    MuSGD for every family; the paper's YOLO11 profile keeps the SGD of the ultralytics it used):
+    adaptive steps learn faster in short runs, SGD generalises in long ones.
     """
     t = cfg["train"]
+    kind, lr, momentum = t["optimizer"], float(t["lr"]), float(t["momentum"])
+    if kind == "auto":
+        long_run = "musgd" if cfg["model"].get("arch", "yolo11") == "yolo26" else "sgd"
+        kind, lr, momentum = ("adamw", round(0.002 * 5 / (4 + num_classes), 6), 0.9) \
+            if total_steps < AUTO_SGD_FROM_STEPS else (long_run, 0.01, 0.9)
+    if kind == "musgd":
+        from harvest.engine.musgd import MuSGD, muon_param_groups
+
+        groups = muon_param_groups(model, float(t["weight_decay"]), MUSGD_BOOSTED, float(t["muon_head_lr_gain"]), lr)
+        return MuSGD(groups, lr=lr, momentum=momentum, nesterov=True, muon_scale=float(t["muon_scale"]),
+                     sgd_scale=float(t["muon_sgd_scale"]))
     decay, no_decay = [], []
     for module in model.modules():
         for name, p in module.named_parameters(recurse=False):
@@ -95,10 +113,6 @@ def build_optimizer(model: nn.Module, cfg: dict, num_classes: int, total_steps: 
                 continue
             is_norm = isinstance(module, nn.modules.batchnorm._BatchNorm)
             (no_decay if is_norm or name == "bias" or p.ndim <= 1 else decay).append(p)
-    kind, lr, momentum = t["optimizer"], float(t["lr"]), float(t["momentum"])
-    if kind == "auto":
-        kind, lr, momentum = ("adamw", round(0.002 * 5 / (4 + num_classes), 6), 0.9) \
-            if total_steps < AUTO_SGD_FROM_STEPS else ("sgd", 0.01, 0.9)
     groups = [{"params": decay, "weight_decay": float(t["weight_decay"])},
               {"params": no_decay, "weight_decay": 0.0}]
     if kind == "sgd":

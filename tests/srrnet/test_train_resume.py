@@ -72,3 +72,30 @@ def test_resume_with_other_settings_is_refused(data, tmp_path):
     assert killed.returncode == -signal.SIGKILL
     other = harvest("train", "srrnet", "--out", cut, "--resume", *COMMON, "--set", "train.lr=0.02")
     assert other.returncode == 2 and "config.train.lr" in other.stderr, other.stderr
+
+
+def test_yolo26_with_musgd_resumes_bit_identical(data, tmp_path):
+    """The end-to-end family with MuSGD (its Muon and SGD buffers live in last.pt) and the ProgLoss
+    weight (taken from the epoch): killed after epoch 1 of 2 and resumed, it ends bit-identical."""
+    common = ["--epochs", "2", "--imgsz", "64", "--batch", "2", "--seed", "3", "--set", "model.arch=yolo26",
+              "--set", "train.optimizer=musgd", "--set", "train.close_mosaic=1", "--set", "train.ema_tau=3",
+              "--set", "train.warmup_min_steps=2"]
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    done = harvest("train", "srrnet", "--data", data, "--out", full, *common)
+    assert done.returncode == 0, done.stderr
+    assert "MuSGD" in done.stderr and "srrnet26_n" in done.stderr
+    killed = harvest("train", "srrnet", "--data", data, "--out", cut, *common,
+                     env_extra={"HARVEST_KILL_AFTER_EPOCH": "1"})
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    resumed = harvest("train", "srrnet", "--out", cut, "--resume", *common)
+    assert resumed.returncode == 0, resumed.stderr
+    ckpt = torch.load(cut / "weights" / "last.pt", map_location="cpu", weights_only=True)
+    assert any("muon_buffer" in s for s in ckpt["optimizer"]["state"].values())
+    a, b = _weights(full), _weights(cut)
+    assert a["step"] == b["step"] == 4
+    for part in ("model", "ema"):
+        for key in a[part]:
+            assert torch.equal(a[part][key], b[part][key]), f"{part}.{key} differs after resume"
+    rows = read_results(cut)
+    assert [r["train_o2m_weight"] for r in rows] == pytest.approx([0.8, 0.1])
+    assert [r["train_loss"] for r in rows] == [r["train_loss"] for r in read_results(full)]

@@ -55,6 +55,33 @@ def test_no_weight_decay_on_batchnorm_and_biases():
     assert isinstance(build_optimizer(model, cfg, 2, total_steps=20000), torch.optim.SGD)
 
 
+def test_auto_picks_musgd_for_long_yolo26_runs_and_adamw_stays_selectable():
+    from harvest.engine.musgd import MuSGD
+    from harvest.srrnet.train import MUSGD_BOOSTED
+
+    model = build_model("srrnet26_n", num_classes=2, variant="srr")
+    cfg = load_config("srrnet")
+    cfg["model"]["arch"] = "yolo26"
+    assert isinstance(build_optimizer(model, cfg, 2, total_steps=100), torch.optim.AdamW)  # short run
+    opt = build_optimizer(model, cfg, 2, total_steps=20000)
+    assert isinstance(opt, MuSGD)
+    assert {g["momentum"] for g in opt.param_groups} == {0.9} and {g["nesterov"] for g in opt.param_groups} == {True}
+    assert sum(p.numel() for g in opt.param_groups for p in g["params"]) == sum(
+        p.numel() for p in model.parameters() if p.requires_grad)
+    muon = [p for g in opt.param_groups if g["use_muon"] for p in g["params"]]
+    assert muon and all(p.ndim == 4 for p in muon)
+    # the class branches of both heads and the semantic branch learn at 3x the LR (YOLO26), by name
+    names = [n for n, _ in model.named_parameters()]
+    assert all(any(n.startswith(prefix) for n in names) for prefix in MUSGD_BOOSTED)
+    boosted = {id(p) for n, p in model.named_parameters() if n.startswith(MUSGD_BOOSTED)}
+    for g in opt.param_groups:
+        assert g["lr"] == pytest.approx(0.03 if id(g["params"][0]) in boosted else 0.01)
+    cfg["train"]["optimizer"] = "adamw"
+    assert isinstance(build_optimizer(model, cfg, 2, total_steps=20000), torch.optim.AdamW)
+    cfg["train"]["optimizer"] = "musgd"  # explicit: at train.lr
+    assert isinstance(build_optimizer(model, cfg, 2, total_steps=10), MuSGD)
+
+
 def test_fine_tune_cli_on_three_classes(tmp_path):
     fault = tmp_path / "fault"
     generate("fault", fault, train=2, val=1, size="96x64", seed=2)
