@@ -9,7 +9,8 @@ pooling, softmax, additions) is not counted, as in ultralytics' figures.
 Ultralytics' published GFLOPs (thop) count a transposed convolution as if each *output* pixel did
 a full k×k×C_in dot product, which for the prototype net's 2×2 stride-2 upsampling is 4× its real
 work. ``gflops_thop`` repeats that convention so the figures can be compared one to one
-(n-seg at 640 with 80 classes: 9.8 real, 10.5 thop-style = ultralytics' number).
+(n-seg at 640 with 80 classes, as ``harvest info srrnet --nc 80 --variant seg`` computes it:
+9.80 real, 10.43 thop-style, printed 10.4; ultralytics reports 10.5).
 """
 
 from __future__ import annotations
