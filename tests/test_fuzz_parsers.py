@@ -296,5 +296,23 @@ def test_image_bytes_only_problems_or_harvest_error(data):
     assert image.shape[0] * image.shape[1] <= 10_000
 
 
-def test_examples_setting_is_honoured():
-    assert EXAMPLES >= 1 and FUZZ.max_examples == EXAMPLES
+def test_every_property_runs_the_configured_number_of_examples():
+    """HARVEST_FUZZ_EXAMPLES reaches every property: each one carries the FUZZ settings (a property
+    that forgot ``@FUZZ`` would run hypothesis' default 100), and a FUZZ property really runs
+    EXAMPLES examples (not fewer, e.g. because of a filter or an exhausted strategy)."""
+    properties = {name: fn for name, fn in globals().items()
+                  if name.startswith("test_") and hasattr(fn, "hypothesis")}
+    assert len(properties) >= 7, sorted(properties)
+    wrong = {name: fn._hypothesis_internal_use_settings.max_examples for name, fn in properties.items()
+             if fn._hypothesis_internal_use_settings.max_examples != EXAMPLES}
+    assert not wrong, f"properties not run with HARVEST_FUZZ_EXAMPLES={EXAMPLES}: {wrong}"
+
+    seen = []
+
+    @FUZZ
+    @given(value=st.integers())
+    def count(value):
+        seen.append(value)
+
+    count()
+    assert len(seen) >= EXAMPLES
