@@ -3,7 +3,7 @@
 - ``show``: a grid of the first ``n`` images of a split (sorted by path) with every label drawn:
   the filled mask and outline of each instance, and its class name and ripeness value as text
   (OpenCV's built-in Hershey font: nothing is downloaded). Classes with ripeness are coloured by
-  it, green (0) → red (1); an unknown ripeness is drawn white and labelled ``r=?``; other classes get
+  it, green (0) → red (1); an unknown ripeness is drawn white and tagged ``r=?``; other classes get
   a fixed colour. An image whose label has a problem is shown with the problem instead of its labels.
 - ``stats``: instances per class and split, the ripeness histogram, the box-size histogram
   (sqrt(w·h) in pixels of the image as stored) and the number of instances per image, printed as
@@ -48,32 +48,56 @@ def ripeness_colour(value: float) -> tuple[int, int, int]:
 
 
 def draw_labels(image: np.ndarray, entry, names: list[str], has_ripeness: np.ndarray) -> np.ndarray:
-    """Draw one entry's instances on its (H, W, 3) uint8 RGB image (a copy is returned)."""
+    """Draw one entry's instances on its (H, W, 3) uint8 RGB image (a copy is returned).
+
+    Each instance: its mask filled at 35 % opacity, its outline, and a tag ``<class> <ripeness>``
+    on a dark box at its top-left corner, moved down past tags already placed so none overlap.
+    """
     h, w = image.shape[:2]
     out = image.copy()
     overlay = image.copy()
-    texts = []
+    tags = []
     for cls, rip, poly in zip(entry.rows.classes, entry.rows.ripeness, entry.rows.polygons):
         pts = np.round(poly * np.array([w, h])).astype(np.int32).reshape(-1, 1, 2)
         if has_ripeness[cls]:
             colour = ripeness_colour(rip) if math.isfinite(rip) else (255, 255, 255)
-            text = f"{names[cls]} r={rip:.2f}" if math.isfinite(rip) else f"{names[cls]} r=?"
+            text = f"{names[cls]} {rip:.2f}" if math.isfinite(rip) else f"{names[cls]} r=?"
         else:
             colour = CLASS_COLOURS[int(cls) % len(CLASS_COLOURS)]
             text = names[cls]
         cv2.fillPoly(overlay, [pts], colour)
         cv2.polylines(out, [pts], True, colour, 1, cv2.LINE_AA)
         x0, y0 = pts.reshape(-1, 2).min(0)
-        texts.append((text, int(x0), int(y0), colour))
+        tags.append((text, int(x0), int(y0), colour))
     out = cv2.addWeighted(overlay, 0.35, out, 0.65, 0)
-    for text, x0, y0, colour in texts:
-        _text(out, text, x0, max(y0 - 3, 10), colour)
+    placed: list[tuple[int, int, int, int]] = []
+    for text, x0, y0, colour in tags:
+        placed.append(_tag(out, text, x0, y0, colour, placed))
     return out
 
 
+def _tag(image: np.ndarray, text: str, x: int, y: int, colour, placed: list, scale: float = 0.33):
+    """A text tag on a dark box with its top-left near (x, y), below any overlapping box in
+    ``placed`` (x0, y0, x1, y1); returns its own box."""
+    (tw, th), base = cv2.getTextSize(text, FONT, scale, 1)
+    bw, bh = tw + 4, th + base + 3
+    h, w = image.shape[:2]
+    x = min(max(x, 0), max(w - bw, 0))
+    y = min(max(y - bh, 0), max(h - bh, 0))
+    for _ in range(len(placed) + 1):
+        hit = next((b for b in placed if x < b[2] and b[0] < x + bw and y < b[3] and b[1] < y + bh), None)
+        if hit is None:
+            break
+        y = hit[3] + 1
+    y = min(y, max(h - bh, 0))
+    cv2.rectangle(image, (x, y), (x + bw, y + bh), (20, 20, 20), -1)
+    cv2.putText(image, text, (x + 2, y + th + 1), FONT, scale, colour, 1, cv2.LINE_AA)
+    return (x, y, x + bw, y + bh)
+
+
 def _text(image: np.ndarray, text: str, x: int, y: int, colour, scale: float = 0.38) -> None:
-    """Text with a dark outline so it reads on any background."""
-    cv2.putText(image, text, (x, y), FONT, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    """Text with a dark outline so it reads on any background (captions and messages)."""
+    cv2.putText(image, text, (x, y), FONT, scale, (0, 0, 0), 2, cv2.LINE_AA)
     cv2.putText(image, text, (x, y), FONT, scale, colour, 1, cv2.LINE_AA)
 
 
@@ -242,7 +266,7 @@ def plot_stats(facts: dict, out: str | Path) -> Path:
     for a in axes.ravel():
         a.tick_params(labelsize=7)
         a.grid(alpha=0.3)
-    fig.suptitle(facts["root"], fontsize=8)
+    fig.suptitle(Path(facts["root"]).name, fontsize=8)  # the folder name: no machine-specific path in a figure
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
