@@ -563,7 +563,7 @@ cases:
     input: CLI option
     make: [grasp_base, {fixture: checkpoint, path: w.pt}]
     argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}", --device, tpu]
-    error: ["unknown device 'tpu'; use cpu, cuda or cuda:N"]
+    error: ["unknown device 'tpu'; use auto, cpu, cuda or cuda:N"]
   - id: option-unknown-model-scale
     input: CLI option
     make: [yolo_base]
