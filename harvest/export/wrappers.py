@@ -69,10 +69,14 @@ class SRRNetExport(nn.Module):
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, ...]:
         raw = self.model(images)
-        # the head's DFL module (a fixed 1x1 conv over the bins) rather than ops.dfl_expectation:
-        # its bin weights are a module tensor, so the traced file has no CPU-only constant and
-        # runs wherever torch.jit.load(..., map_location=...) puts it
-        distances = self.model.head.dfl(raw["box_logits"].transpose(1, 2)).transpose(1, 2)  # (B, A, 4)
+        # the bin indices of the head's DFL module (a module tensor, so the traced file has no
+        # CPU-only constant and runs wherever torch.jit.load(..., map_location=...) puts it);
+        # softmax over the last axis, then a (16, 1) matmul: a softmax over any other axis costs
+        # ONNX Runtime two transposes (~10 % of its time at n, 640 px, profiled)
+        logits = raw["box_logits"]
+        bins = self.model.head.dfl.conv.weight.reshape(self.reg_max, 1)
+        probs = logits.reshape(logits.shape[0], logits.shape[1], 4, self.reg_max).softmax(-1)
+        distances = (probs @ bins).squeeze(-1)  # (B, A, 4) in stride units
         boxes = dist2bbox(distances, self.anchor_points) * self.anchor_strides
         out = [boxes, raw["cls_logits"].sigmoid()]
         if "mask_coeffs" in raw:

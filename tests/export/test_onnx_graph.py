@@ -1,0 +1,54 @@
+"""The SRR-Net ONNX graph has the form ONNX Runtime runs fast (issue 16), with parity to eager.
+
+What was slow, profiled at n, 640 px: ScatterND from the prototype tail's in-place border fix
+(traced through torch.export), 6-D Transposes of the phase interleave (two when traced in
+channels_last) and a DFL softmax over a non-last axis (two hidden transposes).
+"""
+
+import pytest
+import torch
+
+from harvest.export.export import export_model, load_onnx, prepare
+from harvest.export.wrappers import example_input
+
+onnx = pytest.importorskip("onnx")
+pytest.importorskip("onnxruntime")
+
+
+def _ops(path) -> list[str]:
+    return [node.op_type for node in onnx.load(str(path)).graph.node]
+
+
+@pytest.mark.parametrize("exporter", ["legacy", "dynamo"])
+def test_srrnet_onnx_graph_has_no_scatter_and_one_phase_interleave(checkpoints, tmp_path, exporter):
+    if exporter == "dynamo":
+        pytest.importorskip("onnxscript")
+    result = export_model("srrnet", checkpoints["srrnet"], "onnx", out=tmp_path / "m.onnx", onnx_exporter=exporter)
+    assert result.parity_ok and max(result.max_rel_error.values()) <= 1e-4, result.max_rel_error
+    ops = _ops(result.path)
+    assert not {"ScatterND", "ScatterElements"} & set(ops), sorted(set(ops))
+    softmax_axes = [a.i for n in onnx.load(str(result.path)).graph.node if n.op_type == "Softmax"
+                    for a in n.attribute if a.name == "axis"]
+    assert softmax_axes and all(axis in (-1, 3) for axis in softmax_axes), softmax_axes  # (B, A, 4, 16)
+    if exporter == "legacy":
+        assert ops.count("DepthToSpace") == 1
+    # the phase interleave and at most the per-level flattening of the head's 4 outputs × 3 levels
+    transposes_6d = [n for n in onnx.load(str(result.path)).graph.node if n.op_type == "Transpose"
+                     and len(next(a.ints for a in n.attribute if a.name == "perm")) == 6]
+    assert len(transposes_6d) == (0 if exporter == "legacy" else 1)
+
+
+def test_srrnet_onnx_protos_match_eager_including_the_border(checkpoints, tmp_path):
+    """The border correction of the sub-pixel tail: the prototype maps' edge rows and columns, where
+    the upsampling bias differs from the interior, match eager (both exporters use it)."""
+    result = export_model("srrnet", checkpoints["srrnet"], "onnx", out=tmp_path / "m.onnx", onnx_exporter="legacy")
+    module = prepare("srrnet", checkpoints["srrnet"])[0]
+    x = example_input("srrnet", 64, batch=1, seed=3)
+    with torch.no_grad():
+        want = module(x)[module.output_names.index("protos")].numpy()
+    session = load_onnx(result.path)[0]
+    got = session.run(None, {session.get_inputs()[0].name: x.numpy()})[module.output_names.index("protos")]
+    scale = abs(want).max()
+    for edge in (got[..., 0, :] - want[..., 0, :], got[..., -1, :] - want[..., -1, :],
+                 got[..., :, 0] - want[..., :, 0], got[..., :, -1] - want[..., :, -1]):
+        assert abs(edge).max() <= 1e-5 * scale
