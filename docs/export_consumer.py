@@ -3,7 +3,9 @@
     python export_consumer.py best.torchscript image.jpg [CONF]
 
 Prints a JSON list of detections in original-image pixels: class, score, box xyxy, ripeness
-(null for classes without ripeness, e.g. hand), ripe, mask_area (pixels).
+(null for classes without ripeness, e.g. hand), ripe, mask_area (pixels). Both SRR-Net families:
+an end-to-end (YOLO26, ``postprocess.end2end``) file already returns its top detections, so only
+the score threshold applies; a YOLO11 file returns per-anchor outputs that need NMS.
 """
 import json
 import sys
@@ -29,9 +31,13 @@ def detect(model_path, image_path, conf=None):
     x[0, :, top:top + nh, left:left + nw] = F.interpolate(image[None], (nh, nw), mode="bilinear", antialias=True)[0]
     with torch.no_grad():
         out = {o["name"]: t[0] for o, t in zip(meta["outputs"], model(x))}
-    score, cls = out["scores"].max(1)
-    keep = (score > conf).nonzero()[:, 0]
-    keep = keep[batched_nms(out["boxes"][keep], score[keep], cls[keep], post["iou"])][:post["max_det"]]
+    if post.get("end2end"):  # rows are the top-k detections by descending score: threshold, no NMS
+        score, cls = out["scores"], out["classes"]
+        keep = (score > conf).nonzero()[:, 0][:post["max_det"]]
+    else:  # rows are anchors: best class, threshold, class-aware NMS
+        score, cls = out["scores"].max(1)
+        keep = (score > conf).nonzero()[:, 0]
+        keep = keep[batched_nms(out["boxes"][keep], score[keep], cls[keep], post["iou"])][:post["max_det"]]
     sx, sy = nw / w, nh / h
     boxes = (out["boxes"][keep] - torch.tensor([left, top, left, top])) / torch.tensor([sx, sy, sx, sy])
     boxes = torch.stack([boxes[:, 0].clamp(0, w), boxes[:, 1].clamp(0, h), boxes[:, 2].clamp(0, w),
@@ -44,7 +50,7 @@ def detect(model_path, image_path, conf=None):
         cols, rows = torch.arange(w) + 0.5, torch.arange(h)[:, None] + 0.5
         for m, (x1, y1, x2, y2) in zip(masks, boxes.tolist()):
             m &= (cols >= x1) & (cols < x2) & (rows >= y1) & (rows < y2)  # crop to the box
-    ripeness = out["ripeness"][keep, 0] if "ripeness" in out else torch.full((len(keep),), float("nan"))
+    ripeness = out["ripeness"].reshape(-1)[keep] if "ripeness" in out else torch.full((len(keep),), float("nan"))
     results = []
     for i, c in enumerate(cls[keep].tolist()):
         rip = None if (c in post["no_ripeness_classes"] or ripeness[i].isnan()) else float(ripeness[i])

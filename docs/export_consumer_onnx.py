@@ -3,7 +3,9 @@
     python export_consumer_onnx.py best.onnx frame.npy [CONF]     # frame: (H, W, 3) uint8 RGB array
 
 On a robot, pass the camera frame to ``detect`` directly. Prints the same JSON as
-export_consumer.py: class, score, box xyxy (original pixels), ripeness, ripe, mask_area.
+export_consumer.py: class, score, box xyxy (original pixels), ripeness, ripe, mask_area. Both
+SRR-Net families: an end-to-end (YOLO26) file's rows are already its top detections (threshold
+only); a YOLO11 file's rows are anchors (threshold + NMS).
 """
 import json
 import sys
@@ -52,10 +54,14 @@ def detect(model_path, image, conf=None):
     canvas[top:top + nh, left:left + nw] = image[rows][:, cols]
     x = canvas.transpose(2, 0, 1)[None].astype(np.float32) / 255
     out = {o["name"]: t[0] for o, t in zip(meta["outputs"], session.run(None, {meta["input"]["name"]: x}))}
-    score, cls = out["scores"].max(1), out["scores"].argmax(1)
-    cand = np.nonzero(score > conf)[0]
-    offset = (cls[cand] * 4 * size)[:, None]  # class-aware NMS: classes never overlap
-    keep = cand[nms(out["boxes"][cand] + offset, score[cand], post["iou"])][:post["max_det"]]
+    if post.get("end2end"):  # rows are the top-k detections by descending score: threshold, no NMS
+        score, cls = out["scores"], out["classes"]
+        keep = np.nonzero(score > conf)[0][:post["max_det"]]
+    else:  # rows are anchors: best class, threshold, class-aware NMS
+        score, cls = out["scores"].max(1), out["scores"].argmax(1)
+        cand = np.nonzero(score > conf)[0]
+        offset = (cls[cand] * 4 * size)[:, None]  # class-aware NMS: classes never overlap
+        keep = cand[nms(out["boxes"][cand] + offset, score[cand], post["iou"])][:post["max_det"]]
     sx, sy = nw / w, nh / h
     boxes = (out["boxes"][keep] - [left, top, left, top]) / [sx, sy, sx, sy]
     boxes = np.clip(boxes, 0, [w, h, w, h])
@@ -68,7 +74,7 @@ def detect(model_path, image, conf=None):
         cy, cx = np.arange(h)[:, None] + 0.5, np.arange(w)[None, :] + 0.5
         for m, (x1, y1, x2, y2) in zip(masks, boxes):
             m &= (cx >= x1) & (cx < x2) & (cy >= y1) & (cy < y2)  # crop to the box
-    ripeness = out["ripeness"][keep, 0] if "ripeness" in out else np.full(len(keep), np.nan)
+    ripeness = out["ripeness"].reshape(-1)[keep] if "ripeness" in out else np.full(len(keep), np.nan)
     results = []
     for i, c in enumerate(cls[keep].tolist()):
         rip = None if (c in post["no_ripeness_classes"] or np.isnan(ripeness[i])) else float(ripeness[i])

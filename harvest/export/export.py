@@ -222,6 +222,8 @@ def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor)
     exported = run_exported(handle, fmt, x)
     if len(exported) != len(eager):
         raise RuntimeError(f"{path} returns {len(exported)} outputs, the eager model {len(eager)}")
+    if hasattr(module, "align_rows"):  # end-to-end SRR-Net: match detections by (anchor, class) first
+        exported, eager = module.align_rows(exported, eager)
     return {name: relative_error(a, b) for name, a, b in zip(module.output_names, exported, eager)}
 
 

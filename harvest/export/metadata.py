@@ -52,6 +52,7 @@ OUTPUT_MEANINGS_E2E = dict(
     boxes="xyxy boxes in input (letterboxed) pixels of the top-k detections, by descending score (no NMS needed)",
     scores="class probability of each detection; keep those > postprocess.conf",
     classes="class id of each detection (int64)",
+    anchors="index of the anchor each detection comes from (int64; level-major, row-major over strides 8, 16, 32)",
     mask_coeffs="mask coefficients of each detection; mask logits = coeffs @ protos",
     ripeness="ripeness of each detection in [0, ripeness_max]; ripe when >= postprocess.ripe_threshold",
 )

@@ -27,8 +27,11 @@ k = min(max_det, A)) runs inside the graph and the outputs have a fixed size:
         mask_coeffs (B, k, 32)  mask coefficients of each detection           [seg, srr]
         protos      (B, 32, S/4, S/4) mask prototypes (logit space)             [seg, srr]
         ripeness    (B, k)      ripeness in [0, ripeness_max]                 [srr]
+        anchors     (B, k)      index of the anchor each detection comes from (int64)
 
-The consumer keeps the rows with ``scores > conf`` and assembles masks (``docs/export_consumer_e2e.py``).
+The consumer keeps the rows with ``scores > conf`` and assembles masks (``docs/export_consumer.py``
+and ``docs/export_consumer_onnx.py`` read both layouts). ``anchors`` lets a parity check match rows:
+two runtimes may order near-equal scores differently (:meth:`SRRNetE2EExport.align_rows`).
 
 The grasp and slip classifiers are exported exactly as their eager ``forward``: logits. Their
 preprocessing (ImageNet normalisation; slip feature standardisation) is described in the metadata.
@@ -110,7 +113,8 @@ class SRRNetE2EExport(nn.Module):
             names += ["mask_coeffs", "protos"]
         if model.variant == "srr":
             names += ["ripeness"]
-        self.output_names = tuple(names)
+        self.output_names = tuple(names + ["anchors"])
+        self.num_classes = int(model.num_classes)
 
     @staticmethod
     def _rows(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -127,7 +131,37 @@ class SRRNetE2EExport(nn.Module):
             out += [self._rows(raw["mask_coeffs"], anchor), raw["protos"]]
         if "ripeness" in raw:
             out.append(self._rows(raw["ripeness"], anchor)[..., 0])
+        out.append(anchor)
         return tuple(out)
+
+    def align_rows(self, exported: list, eager: list, min_matched: float = 0.9) -> tuple[list, list]:
+        """Exported and eager outputs (numpy, this module's output order) with the detection rows
+        matched by (anchor, class): ONNX Runtime and PyTorch round differently in the last bits,
+        which may swap detections of near-equal scores, and a swap at the k-th place exchanges a
+        detection for another. Per-detection outputs become (matched rows, ...) over the batch;
+        rows without a partner are left out of both. If fewer than ``min_matched`` of the rows
+        match, both are returned unchanged (a broken export then shows its full error rather than
+        an empty comparison)."""
+        import numpy as np
+
+        ia, ic = self.output_names.index("anchors"), self.output_names.index("classes")
+        rows = [i for i, name in enumerate(self.output_names) if name != "protos"]
+        picked_x, picked_e = {i: [] for i in rows}, {i: [] for i in rows}
+        matched = 0
+        for b in range(len(eager[ia])):
+            key_x = (np.asarray(exported[ia][b]) * self.num_classes + np.asarray(exported[ic][b])).tolist()
+            key_e = (np.asarray(eager[ia][b]) * self.num_classes + np.asarray(eager[ic][b])).tolist()
+            where = {k: j for j, k in enumerate(key_x)}
+            pairs = [(where[k], j) for j, k in enumerate(key_e) if k in where]
+            matched += len(pairs)
+            jx, je = [p[0] for p in pairs], [p[1] for p in pairs]
+            for i in rows:
+                picked_x[i].append(np.asarray(exported[i][b])[jx])
+                picked_e[i].append(np.asarray(eager[i][b])[je])
+        if matched < min_matched * np.asarray(eager[ia]).size:
+            return list(exported), list(eager)
+        return ([np.concatenate(picked_x[i]) if i in rows else t for i, t in enumerate(exported)],
+                [np.concatenate(picked_e[i]) if i in rows else t for i, t in enumerate(eager)])
 
 
 def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300) -> nn.Module:
