@@ -57,8 +57,8 @@ def data_labelme(
 
 @data_app.command("coco")
 def data_coco(
-    annotations: Path = typer.Argument(..., metavar="ANNOTATIONS.json",
-                                       help="COCO instance-segmentation JSON (the train split with --val-annotations)."),
+    annotations: Path = typer.Argument(..., metavar="ANNOTATIONS.json", help="COCO instance-segmentation JSON "
+                                       "(the train split with --val-annotations)."),
     images: Path = typer.Option(..., "--images", help="Folder the JSON's file_name entries are relative to."),
     out: Path = typer.Option(..., "--out", help="New, empty folder for the FaultData layout."),
     classes: Optional[str] = typer.Option(None, "--classes", help="CATEGORY=CLASS,... (CLASS a name or an id into "

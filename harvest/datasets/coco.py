@@ -54,12 +54,10 @@ import numpy as np
 
 from harvest.datasets.images import MAX_PIXELS
 from harvest.datasets.polygons import join_parts, mask_to_polygon
-from harvest.datasets.writer import (Item, Shape, check_val_fraction, parse_pairs, read_source_image,
+from harvest.datasets.writer import (PLACEHOLDER, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.errors import HarvestError
-
-PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (SPEC §6)
 
 
 @dataclass

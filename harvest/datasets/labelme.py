@@ -31,13 +31,12 @@ import numpy as np
 
 from harvest.datasets.images import inspect_bytes
 from harvest.datasets.problems import Problem
-from harvest.datasets.writer import (IMAGE_EXTS, Item, Shape, check_val_fraction, require_new_folder,
+from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check_val_fraction, require_new_folder,
                                      unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.errors import HarvestError
 
 DEFAULT_NAMES = ("strawberry", "hand")
-PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (SPEC §6)
 _SUFFIX = re.compile(r"^(.*?)[_ ]([-+]?\d*\.?\d+)$")
 # a malformed shape drops its whole file: converting the rest would label that object as background
 _FILE_LEFT_OUT = "file left out (fix the shape in Labelme)"

@@ -34,12 +34,10 @@ import numpy as np
 
 from harvest.datasets.images import is_image_file
 from harvest.datasets.polygons import mask_to_polygon
-from harvest.datasets.writer import (Item, Shape, check_val_fraction, parse_pairs, read_source_image,
+from harvest.datasets.writer import (PLACEHOLDER, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES
 from harvest.errors import HarvestError
-
-PLACEHOLDER = 2.0
 
 
 @dataclass

@@ -1,6 +1,7 @@
-"""Write a new FaultData-layout dataset: the one writing path of every importer and generator.
+"""Write a new FaultData-layout dataset: the one writing path of the importers (and the generators' YAML).
 
-``harvest data labelme``, ``data coco``, ``data masks`` and ``data synth`` all end here::
+``harvest data labelme``, ``data coco`` and ``data masks`` write through :func:`write_dataset`;
+``data synth`` renders its own files but writes the same ``data.yaml`` (:func:`write_data_yaml`)::
 
     DST/data.yaml                         train: images/train  val: images/val  names (no 'path')
     DST/images/{train,val}/<name>.<ext>   copies of the images (sources are never moved or changed)
@@ -23,6 +24,7 @@ import numpy as np
 from harvest.errors import HarvestError
 
 SPLITS = ("train", "val")
+PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (hand, background; SPEC §6)
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff")
 
 
