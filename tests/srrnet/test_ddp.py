@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 import torch
 
 from harvest.datasets.synth import generate
@@ -31,7 +32,9 @@ def test_sampler_shards_one_permutation_per_epoch():
     assert list(EpochSampler(10, gen, 5)) == a
 
 
-def test_torchrun_two_processes_gloo(tmp_path):
+@pytest.mark.parametrize("family", [[], ["--set", "model.arch=yolo26", "--set", "train.optimizer=musgd"]],
+                         ids=["yolo11", "yolo26-musgd"])
+def test_torchrun_two_processes_gloo(tmp_path, family):
     data = tmp_path / "data"
     generate("fault", data, train=8, val=2, size="96x64", seed=1)
     run = tmp_path / "run"
@@ -39,7 +42,7 @@ def test_torchrun_two_processes_gloo(tmp_path):
     # 8 images, 4 per process each; batch 4 over 2 processes → 2 per process per step → 2 iterations
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "-m", "harvest.cli", "train", "srrnet", "--data", str(data), "--out", str(run), "--epochs", "1",
-           "--imgsz", "64", "--batch", "4", "--seed", "0"]
+           "--imgsz", "64", "--batch", "4", "--seed", "0", *family]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "over 2 processes" in proc.stderr and "2 steps/epoch" in proc.stderr
@@ -48,7 +51,10 @@ def test_torchrun_two_processes_gloo(tmp_path):
     assert not any(k.startswith(("module.", "ddp.")) for k in ckpt["state_dict"])  # loads into a plain model
     from harvest.engine.checkpoint import build_from_checkpoint
 
-    build_from_checkpoint(ckpt, run / "weights" / "last.pt")
+    model = build_from_checkpoint(ckpt, run / "weights" / "last.pt")
+    assert getattr(model, "end2end", False) == bool(family)
+    if family:  # MuSGD's Muon buffers were all-reduced into identical steps and saved
+        assert any("muon_buffer" in s for s in ckpt["optimizer"]["state"].values())
     # one row, written once by rank 0; nothing else appeared beside the run
     assert (run / "results.csv").read_text().count("\n") == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "run"]

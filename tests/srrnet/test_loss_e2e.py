@@ -8,10 +8,12 @@ import torch
 from harvest.srrnet.assign import task_aligned_assign
 from harvest.srrnet.loss import SRRLoss, pad_targets
 from harvest.srrnet.loss_e2e import E2ELoss, bce_dice_loss, one_to_many_weight, semantic_targets
+from harvest.srrnet.metrics import DetectionEvaluator
 from harvest.srrnet.model26 import SRRNet26
 from harvest.srrnet.ops import dist2bbox
+from harvest.srrnet.postprocess import postprocess
 
-from test_model_learns import draw_batch
+from test_model_learns import SIZE, draw_batch, flip
 
 
 def test_one_to_many_weight_falls_linearly_per_epoch():
@@ -129,3 +131,35 @@ def test_loss_falls_when_overfitting_two_images():
     assert mean_last < 0.5 * first["loss"], (first["loss"], mean_last)
     # both branches learn: the one-to-one sum falls too
     assert sum(h["o2o"] for h in last) / len(last) < 0.7 * first["o2o"]
+
+
+@pytest.mark.slow
+def test_yolo26_overfits_four_images_nms_free():
+    """srrnet26_n (srr) trained on the 4 images of the YOLO11 overfit test with the end-to-end loss
+    (ProgLoss over 10 pseudo-epochs) finds them again without NMS: train-set box mAP50 ≥ 0.8 from the
+    one-to-one head's top-k in eval mode."""
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    images, targets = draw_batch()
+    model = SRRNet26(2, "n", "srr")
+    iterations = 300
+    criterion = E2ELoss(SRRLoss(2, "srr", reg_max=1, no_ripeness_classes=(1,), min_box_side=16.0), epochs=10)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3, weight_decay=0.0)
+    model.train()
+    for step in range(iterations):
+        batch_images, batch_targets = flip(images, targets, torch.rand(images.shape[0]) < 0.5)
+        parts = criterion(model(batch_images), batch_targets, epoch=step * 10 // iterations)
+        optimiser.zero_grad()
+        parts["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+        optimiser.step()
+    model.eval()
+    with torch.no_grad():
+        dets = postprocess(model(images), (SIZE, SIZE), conf=0.001)
+    evaluator = DetectionEvaluator(2, ["strawberry", "hand"])
+    for b, d in enumerate(dets):
+        rows = targets["batch_idx"] == b
+        evaluator.add(b, {"boxes": targets["boxes"][rows], "classes": targets["classes"][rows]},
+                      {"boxes": d.boxes, "scores": d.scores, "classes": d.classes})
+    box = evaluator.compute()["all"]["box"]
+    assert box["mAP50"] >= 0.8, box
