@@ -143,3 +143,16 @@ def test_ripeness_map_must_cover_the_categories_and_cli_errors(tmp_path):
                                       "--out", str(tmp_path / "o")])
     assert result.exit_code == 2 and "broken.json:2: not valid JSON" in result.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_classes_by_id_into_names_and_unknown_category(tmp_path):
+    write_coco(tmp_path / "src")
+    src = tmp_path / "src"
+    report = convert_coco(src / "instances.json", src / "images", tmp_path / "ids",
+                          classes="b_green=0,b_half_ripened=0,b_fully_ripened=0,gripper=1")
+    assert report.instances == {"strawberry": 4, "hand": 1}  # ids index the default names strawberry, hand
+    with pytest.raises(HarvestError, match="--classes: 'b_red' is not a category of the COCO file"):
+        convert_coco(src / "instances.json", src / "images", tmp_path / "x", classes="b_red=strawberry")
+    with pytest.raises(HarvestError, match="class id 2 for 'gripper' is beyond the names"):
+        convert_coco(src / "instances.json", src / "images", tmp_path / "x", classes="b_green=0,gripper=2")
+    assert not (tmp_path / "x").exists()
