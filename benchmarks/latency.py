@@ -1,7 +1,9 @@
 """SRR-Net inference latency, with YOLO11n-seg as the named baseline in the same process and input.
 
     python benchmarks/latency.py --imgsz 640 --threads 2
-    # with the Python of a venv with ultralytics installed, the YOLO baseline is timed too
+    # with the Python of a venv with ultralytics installed, the YOLO baselines are timed too
+    OMP_NUM_THREADS=2 /work/ulvenv/bin/python benchmarks/latency.py --imgsz 640 --threads 2 --results docs/results
+    # also writes docs/results/latency.json/.md (with the machine line)
 
 1. Forward latency, batch 1, eval mode, Conv-BN fused, ``torch.inference_mode``: SRR-Net n and s
    (variant srr, 2 classes) at each of ``--sizes`` (and ``--imgsz``), and — where ultralytics is
@@ -17,11 +19,20 @@
    without channels_last) and "yolo11n-seg channels_last" (the baseline converted to
    channels_last, its input converted inside the timed call), with the like-for-like ratio
    printed before the last line.
-2. End-to-end predict latency per image (SRR-Net n): letterbox of a ``--frame`` uint8 image, the
+   The YOLO26 family: "srrnet26-n" (srr, fused: one-to-one head only, channels_last), "srrnet26-n
+   + top-k" (the exported end-to-end graph: decoding and the top-300 selection, the same work
+   ultralytics' end-to-end eval forward does) and, with ultralytics, YOLO26n-seg from its YAML
+   (nc 2, fused) in NCHW and channels_last. Printed before the last line:
+   ``ratio srrnet26-n / yolo26n-seg: X.XX`` (srrnet26-n + top-k against the faster layout of
+   YOLO26n-seg, i.e. each in its best memory layout) and ``ratio srrnet26-n / srrnet-n: X.XX``
+   (fused forward against fused forward).
+2. End-to-end predict latency per image (SRR-Net n, and SRR-Net-26 n interleaved with it): letterbox of a ``--frame`` uint8 image, the
    model, and post-processing (decode, confidence filter, class-aware NMS, masks at the original
-   resolution, ripeness). Without ``--weights`` the network is untrained, so the confidence
-   threshold is set per frame such that ``--candidates`` anchors enter NMS (a realistic load;
-   an untrained net at conf 0.25 would yield no detection and skip the mask work).
+   resolution, ripeness) — for SRR-Net-26 the top-k of the one-to-one scores instead of NMS.
+   Without ``--weights`` the networks are untrained, so the confidence threshold is set per frame
+   such that ``--candidates`` anchors pass it (for YOLO11 they enter NMS; a realistic load: an
+   untrained net at conf 0.25 would yield no detection and skip the mask work); both keep at most
+   ``--max-det`` detections, so both assemble about as many masks.
 
 The toolkit never imports ultralytics; this script does, optionally. Figures are medians over
 interleaved rounds; the machine's load average is printed with them.
@@ -40,30 +51,34 @@ from common import (add_omp_wait_option, apply_omp_wait, machine_lines, markdown
 
 BASELINE = "yolo11n-seg"
 CL_BASELINE = f"{BASELINE} channels_last"
+BASELINE26 = "yolo26n-seg"
+CL_BASELINE26 = f"{BASELINE26} channels_last"
+E2E_ROW = "srrnet26-n + top-k"
 
 
 def params(model) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
-def build_srrnet(scale: str, device: str, half: bool, variant: str = "srr"):
-    """(fused eval SRR-Net, parameters before fusion)."""
+def build_srrnet(scale: str, device: str, half: bool, variant: str = "srr", arch: str = "yolo11"):
+    """(fused eval SRR-Net of ``arch``, parameters before fusion)."""
     from harvest.engine.registry import build_model
+    from harvest.srrnet.model import registry_name
 
-    model = build_model(f"srrnet_{scale}", num_classes=2, variant=variant)
+    model = build_model(registry_name(arch, scale), num_classes=2, variant=variant)
     count = params(model)
     model = model.fuse().eval().to(device)
     return (model.half() if half else model), count
 
 
-def build_yolo(nc: int | None, device: str, half: bool):
-    """(YOLO11n-seg from its YAML, random init, fused, eval; parameters before fusion), or None
-    when ultralytics is missing."""
+def build_yolo(nc: int | None, device: str, half: bool, yaml: str = "yolo11n-seg.yaml"):
+    """(YOLO11n-seg (or ``yaml``) from its YAML, random init, fused, eval; parameters before
+    fusion), or None when ultralytics is missing."""
     try:
         from ultralytics.nn.tasks import SegmentationModel
     except ImportError:
         return None
-    model = SegmentationModel("yolo11n-seg.yaml", nc=nc, verbose=False)
+    model = SegmentationModel(yaml, nc=nc, verbose=False)
     count = params(model)
     model = model.fuse(verbose=False).eval().to(device)
     return (model.half() if half else model), count
@@ -73,7 +88,7 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
     """Rows of the forward-latency table and {(name, size): Timing}."""
     import torch
 
-    from harvest.export.wrappers import SRRNetExport
+    from harvest.export.wrappers import SRRNetE2EExport, SRRNetExport
 
     dtype = torch.float16 if args.half else torch.float32
     built = {f"srrnet-{s}": build_srrnet(s, device, args.half) for s in args.models}
@@ -84,6 +99,13 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
         nchw, count = build_srrnet("n", device, args.half)
         nchw.channels_last = False
         built["srrnet-n NCHW"] = (nchw.to(memory_format=torch.contiguous_format), count)
+        built["srrnet26-n"] = build_srrnet("n", device, args.half, arch="yolo26")
+        built["srrnet26-n seg"] = build_srrnet("n", device, args.half, variant="seg", arch="yolo26")
+    yolo26 = build_yolo(2, device, args.half, "yolo26n-seg.yaml") if "n" in args.models else None
+    if yolo26 is not None:  # its eval forward decodes and takes the top 300 (end-to-end head)
+        built[BASELINE26] = yolo26
+        cl26 = build_yolo(2, device, args.half, "yolo26n-seg.yaml")
+        built[CL_BASELINE26] = (cl26[0].to(memory_format=torch.channels_last), cl26[1])
     if yolo2 is not None:
         built[BASELINE] = yolo2
         built[f"{BASELINE} (nc 80)"] = yolo80
@@ -98,11 +120,14 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
         candidates = {}
         for name, model in models.items():
             candidates[name] = (lambda m=model: m(x))
-        if CL_BASELINE in models:  # converts its input inside the timed call, as SRR-Net's forward does
-            candidates[CL_BASELINE] = lambda m=models[CL_BASELINE]: m(x.contiguous(memory_format=torch.channels_last))
+        for cl_name in (CL_BASELINE, CL_BASELINE26):  # input converted inside the timed call, as SRR-Net does
+            if cl_name in models:
+                candidates[cl_name] = lambda m=models[cl_name]: m(x.contiguous(memory_format=torch.channels_last))
         if "n" in args.models:
             decoded = SRRNetExport(models["srrnet-n"], size).to(device)
             candidates["srrnet-n + decode"] = lambda m=decoded: m(x)
+            e2e = SRRNetE2EExport(models["srrnet26-n"], size, max_det=300).to(device)
+            candidates[E2E_ROW] = lambda m=e2e: m(x)
         if args.torchscript:
             import warnings
 
@@ -121,15 +146,11 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
     return rows, timings
 
 
-def end_to_end(args, device: str, sync) -> list[list]:
-    """Per-image predict latency of SRR-Net n, split into its stages."""
-    import statistics
-    import time
-
-    import numpy as np
+def _pipelines(args, device: str) -> dict:
+    """{label: (Predictor, conf or None)}: the checkpoint of ``--weights``, or untrained srrnet-n
+    and srrnet26-n (conf None: chosen per frame, see the module docstring)."""
     import torch
 
-    from harvest.srrnet.postprocess import postprocess
     from harvest.srrnet.predict import Predictor
 
     if args.weights:
@@ -138,47 +159,87 @@ def end_to_end(args, device: str, sync) -> list[list]:
         ckpt = load_checkpoint(args.weights, expect={"task": "srrnet"})
         model = build_from_checkpoint(ckpt, args.weights).fuse().to(device)
         conf = float(((ckpt.get("config") or {}).get("postprocess") or {}).get("conf", 0.25))
-        names = list(ckpt.get("names") or [])
+        built = {ckpt["model"]: (model, conf, list(ckpt.get("names") or []))}
     else:
-        model, conf, names = build_srrnet("n", device, False)[0], None, ["strawberry", "hand"]
+        built = {"srrnet-n": (build_srrnet("n", device, False)[0], None, ["strawberry", "hand"]),
+                 "srrnet26-n": (build_srrnet("n", device, False, arch="yolo26")[0], None, ["strawberry", "hand"])}
     # the predict command's own letterbox and settings; its __call__ is split here to time the stages
-    predictor = Predictor(model, names, args.imgsz, conf=0.25 if conf is None else conf, max_det=args.max_det,
-                          device=torch.device(device))
+    return {label: (Predictor(model, names, args.imgsz, conf=0.25 if conf is None else conf, max_det=args.max_det,
+                              device=torch.device(device)), conf)
+            for label, (model, conf, names) in built.items()}
+
+
+def end_to_end(args, device: str, sync) -> dict[str, list[list]]:
+    """Per-image predict latency, split into its stages: {label: table rows}, the pipelines timed
+    interleaved (one frame each per round, the order rotating)."""
+    import statistics
+    import time
+
+    import numpy as np
+    import torch
+
+    from harvest.srrnet.postprocess import postprocess
+
+    pipelines = _pipelines(args, device)
     w, h = args.frame
     frame = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
-    stages = {"letterbox + to tensor (Predictor.prepare)": [], "model": [], "postprocess (NMS, masks)": [], "total": []}
-    detections, jitter = [], None
+    names = list(pipelines)
+    stages = {label: {"letterbox + to tensor (Predictor.prepare)": [], "model": [],
+                      ("postprocess (top-k, masks)" if pipelines[label][0].model.end2end
+                       else "postprocess (NMS, masks)"): [], "total": []} for label in names}
+    detections = {label: [] for label in names}
+    jitter: dict[str, torch.Tensor] = {}
     with torch.inference_mode():
         for i in range(args.warmup + args.rounds):
-            t0 = time.perf_counter()
-            x, box = predictor.prepare(frame)
-            x = x.to(device)
-            sync()
-            t1 = time.perf_counter()
-            raw = model(x)
-            sync()
-            t2 = time.perf_counter()
-            frame_conf = conf
-            if frame_conf is None:  # untrained: admit the top --candidates anchors (see module docstring)
-                # a fresh head scores every anchor of a level alike (its bias prior); a fixed spread
-                # of logits stands in for a trained net's, so the top-k cut is well defined
-                if jitter is None:
-                    jitter = torch.randn(raw["cls_logits"].shape, generator=torch.Generator().manual_seed(0))
-                raw["cls_logits"] = raw["cls_logits"] + jitter.to(raw["cls_logits"])
-                scores = raw["cls_logits"].amax(-1).flatten().float().sigmoid()
-                frame_conf = float(scores.topk(min(args.candidates + 1, scores.numel())).values[-1])
-            dets = postprocess(raw, (args.imgsz, args.imgsz), [box], conf=frame_conf, iou=predictor.iou,
-                               max_det=predictor.max_det, ripe_threshold=predictor.ripe_threshold,
-                               no_ripeness_classes=predictor.no_ripeness)
-            sync()
-            t3 = time.perf_counter()
-            if i >= args.warmup:
-                for key, seconds in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t3 - t0)):
-                    stages[key].append(seconds * 1000.0)
-                detections.append(len(dets[0]))
-    rows = [[name, f"{statistics.median(v):.1f}", f"{min(v):.1f}-{max(v):.1f}"] for name, v in stages.items()]
-    rows.append(["detections per image (median)", f"{statistics.median(detections):.0f}", ""])
-    return rows
+            for label in names[i % len(names):] + names[:i % len(names)]:
+                predictor, conf = pipelines[label]
+                model = predictor.model
+                t0 = time.perf_counter()
+                x, box = predictor.prepare(frame)
+                x = x.to(device)
+                sync()
+                t1 = time.perf_counter()
+                raw = model(x)
+                sync()
+                t2 = time.perf_counter()
+                frame_conf = conf
+                if frame_conf is None:  # untrained: admit the top --candidates anchors (see module docstring)
+                    # a fresh head scores every anchor of a level alike (its bias prior); a fixed spread
+                    # of logits stands in for a trained net's, so the top-k cut is well defined
+                    if label not in jitter:
+                        jitter[label] = torch.randn(raw["cls_logits"].shape, generator=torch.Generator().manual_seed(0))
+                    raw["cls_logits"] = raw["cls_logits"] + jitter[label].to(raw["cls_logits"])
+                    scores = raw["cls_logits"].amax(-1).flatten().float().sigmoid()
+                    frame_conf = float(scores.topk(min(args.candidates + 1, scores.numel())).values[-1])
+                dets = postprocess(raw, (args.imgsz, args.imgsz), [box], conf=frame_conf, iou=predictor.iou,
+                                   max_det=predictor.max_det, ripe_threshold=predictor.ripe_threshold,
+                                   no_ripeness_classes=predictor.no_ripeness, end2end=model.end2end)
+                sync()
+                t3 = time.perf_counter()
+                if i >= args.warmup:
+                    for key, seconds in zip(stages[label], (t1 - t0, t2 - t1, t3 - t2, t3 - t0)):
+                        stages[label][key].append(seconds * 1000.0)
+                    detections[label].append(len(dets[0]))
+    tables = {}
+    for label in names:
+        rows = [[name, f"{statistics.median(v):.1f}", f"{min(v):.1f}-{max(v):.1f}"] for name, v in stages[label].items()]
+        rows.append(["detections per image (median)", f"{statistics.median(detections[label]):.0f}", ""])
+        tables[label] = rows
+    return tables
+
+
+def family_ratios(timings: dict, imgsz: int) -> dict[str, str]:
+    """The YOLO26 lines: {key: "ratio ...: X.XX"} for what was timed at ``imgsz``."""
+    lines = {}
+    ours, e2e = timings.get(("srrnet26-n", imgsz)), timings.get((E2E_ROW, imgsz))
+    bases = [timings[(n, imgsz)] for n in (BASELINE26, CL_BASELINE26) if (n, imgsz) in timings]
+    if e2e is not None and bases:  # each in its best layout; both decode and take the top 300
+        best = min(bases, key=lambda t: t.median_ms)
+        lines["srrnet26_vs_yolo26"] = f"ratio srrnet26-n / {BASELINE26}: {e2e.median_ms / best.median_ms:.2f}"
+    if ours is not None and ("srrnet-n", imgsz) in timings:
+        lines["srrnet26_vs_srrnet"] = (f"ratio srrnet26-n / srrnet-n: "
+                                       f"{ours.median_ms / timings[('srrnet-n', imgsz)].median_ms:.2f}")
+    return lines
 
 
 def parse_frame(text: str) -> tuple[int, int]:
@@ -203,6 +264,7 @@ def main(argv=None) -> None:
     parser.add_argument("--max-det", type=int, default=30, help="end-to-end: detections kept per image")
     parser.add_argument("--no-e2e", action="store_true", help="skip the end-to-end measurement")
     parser.add_argument("--quick", action="store_true", help="320 only, 5 rounds (smoke run)")
+    parser.add_argument("--results", default=None, help="folder for latency.json/.md (docs/results)")
     add_omp_wait_option(parser)
     args = parser.parse_args(argv)
     args.sizes = sorted({int(s) for s in args.sizes.split(",") if s} | {args.imgsz})
@@ -224,12 +286,38 @@ def main(argv=None) -> None:
     rows, timings = forward_table(args, device, sync)
     columns = ["model", "imgsz", "params (unfused)", "median ms", "p10-p90 ms", "FPS", f"ratio vs {BASELINE}"]
     print(markdown_table(columns, rows))
+    report = [markdown_table(columns, rows)]
+    e2e_tables = {}
     if not args.no_e2e:
-        print(f"\nend-to-end predict, SRR-Net n, {args.frame[0]}x{args.frame[1]} frame -> {args.imgsz} input"
-              + ("" if args.weights else f" (untrained: top {args.candidates} anchors enter NMS, "
-                                         f"max_det {args.max_det})") + "\n")
-        print(markdown_table(["stage", "median ms", "min-max ms"], end_to_end(args, device, sync)))
-    print(f"\nload average after the run: {machine_lines()[0].split('load average (1/5/15 min) ')[1]}")
+        e2e_tables = end_to_end(args, device, sync)
+        for label, e2e_rows in e2e_tables.items():
+            head = (f"\nend-to-end predict, {label}, {args.frame[0]}x{args.frame[1]} frame -> {args.imgsz} input"
+                    + ("" if args.weights else f" (untrained: the top {args.candidates} anchors pass conf, "
+                                               f"max_det {args.max_det}; pipelines timed interleaved)") + "\n")
+            table = markdown_table(["stage", "median ms", "min-max ms"], e2e_rows)
+            print(head)
+            print(table)
+            report += [head, table]
+    load_after = machine_lines()[0].split('load average (1/5/15 min) ')[1]
+    print(f"\nload average after the run: {load_after}")
+    ratios = family_ratios(timings, args.imgsz)
+    for line in ratios.values():
+        print(line)
+    if args.results:
+        from common import write_result
+
+        data = {"args": {k: v for k, v in vars(args).items() if k != "frame"} | {"frame": list(args.frame)},
+                "forward": [dict(zip(columns, r)) for r in rows],
+                "end_to_end": {label: [dict(zip(["stage", "median ms", "min-max ms"], r)) for r in t]
+                               for label, t in e2e_tables.items()},
+                "ratios": {k: v.rsplit(": ", 1)[1] for k, v in ratios.items()}, "load_after": load_after}
+        note = ("Inputs: the command line above (models, sizes, rounds, threads, frame, candidates, max_det). "
+                "Computed: every ms, FPS and ratio column (medians of interleaved rounds, load as printed).")
+        paths = write_result(args.results, "latency", data, "\n".join(
+            [f"command: `{' '.join(['python', 'benchmarks/latency.py'] + list(argv if argv is not None else sys.argv[1:]))}`",
+             "", note, "", *report, "", f"load average after the run: {load_after}", "",
+             *(f"- {line}" for line in ratios.values())]), threads=args.threads, device=device)
+        print(f"wrote {paths[0]} and {paths[1]}")
     if (BASELINE, args.imgsz) in timings and ("srrnet-n", args.imgsz) in timings:
         ours, base = timings[("srrnet-n", args.imgsz)], timings[(BASELINE, args.imgsz)]
         # other processes only ever add time, so the fast tail is the least load-sensitive estimate

@@ -1,5 +1,6 @@
 """Smoke runs of the latency benchmarks and run_all on tiny settings (they measure, never assert speed)."""
 
+import json
 import os
 import subprocess
 import sys
@@ -16,10 +17,17 @@ def _run(*args, timeout=600):
     return proc.stdout
 
 
-def test_latency_prints_table_and_end_to_end_stages():
+def test_latency_prints_table_and_end_to_end_stages(tmp_path):
     out = _run("benchmarks/latency.py", "--sizes", "64", "--imgsz", "64", "--models", "n", "--rounds", "1",
-               "--warmup", "1", "--threads", "1", "--frame", "96x64", "--candidates", "10")
+               "--warmup", "1", "--threads", "1", "--frame", "96x64", "--candidates", "10",
+               "--results", str(tmp_path))
     assert "| srrnet-n | 64 |" in out and "| srrnet-n + decode | 64 |" in out
+    # the YOLO26 family beside it: the seg variant has YOLO26n-seg's parameter count
+    assert "| srrnet26-n seg | 64 | 3,053,510 |" in out and "| srrnet26-n + top-k | 64 |" in out
+    assert "| postprocess (top-k, masks) |" in out and "ratio srrnet26-n / srrnet-n: " in out
+    md = (tmp_path / "latency.md").read_text()
+    assert "ratio srrnet26-n / srrnet-n" in md and "| srrnet26-n |" in md
+    assert json.loads((tmp_path / "latency.json").read_text())["provenance"]
     assert "| srrnet-n seg | 64 | 2,842,998 |" in out  # the seg variant has YOLO11n-seg's parameter count
     assert "| srrnet-n NCHW | 64 |" in out  # the inference rewrites without the channels_last layout
     assert "| postprocess (NMS, masks) |" in out and "| total |" in out
@@ -27,6 +35,7 @@ def test_latency_prints_table_and_end_to_end_stages():
     try:
         import ultralytics  # noqa: F401
         assert last.startswith("ratio srrnet-n / yolo11n-seg: ")
+        assert "ratio srrnet26-n / yolo26n-seg: " in out
     except ImportError:
         assert "no yolo11n-seg baseline" in last
 
