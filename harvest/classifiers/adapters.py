@@ -16,16 +16,17 @@ reused by the next call: the controller converts them to a class at once; copy t
 Buffers are rebuilt only when the camera's resolution changes. The forward pass itself of course
 makes its intermediate tensors (PyTorch's allocator recycles them).
 
-Both an eager harvest checkpoint (``weights/best.pt``, loaded with ``weights_only``) and a
-TorchScript file written by ``harvest export`` are accepted; the file's kind is read from the
-archive, not from its name. Eager SRR-Net runs through the same decoding wrapper as the export
-(:class:`harvest.export.wrappers.SRRNetExport`), so both kinds share one post-processing path.
+An eager harvest checkpoint (``weights/best.pt``, loaded with ``weights_only``) and every file
+``harvest export`` writes (TorchScript, ExportedProgram ``.pt2``, AOTInductor ``.aoti.pt2``, ONNX,
+INT8 ONNX) are accepted; the file's kind is read from its content, not from its name
+(:func:`harvest.export.formats.file_kind`). Eager SRR-Net runs through the same decoding wrapper as
+the export (:class:`harvest.export.wrappers.SRRNetExport`), so all kinds share one post-processing
+path; an exported file's module takes and returns torch tensors whatever runs it (ONNX Runtime
+included, :class:`harvest.export.formats.OnnxRunner`).
 """
 
 from __future__ import annotations
 
-import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
@@ -47,11 +48,9 @@ PAD_VALUE = 114  # letterbox border grey, as SRR-Net was trained
 
 def is_torchscript(path: str | Path) -> bool:
     """True when ``path`` is a TorchScript archive (it holds compiled ``code/``), not a ``torch.save`` file."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            return any("/code/" in name for name in archive.namelist())
-    except (zipfile.BadZipFile, OSError):
-        return False
+    from harvest.export.formats import file_kind
+
+    return file_kind(path) == "torchscript"
 
 
 @dataclass
@@ -61,7 +60,7 @@ class LoadedModel:
     Attributes:
         module: eval-mode callable; grasp/slip return logits (or a 1-tuple of them), srrnet the export
             layout (boxes xyxy input px, scores, mask_coeffs, protos[, ripeness]).
-        kind: ``eager`` | ``torchscript``. task: ``grasp`` | ``slip`` | ``srrnet``.
+        kind: ``eager`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``. task: ``grasp`` | ``slip`` | ``srrnet``.
         names: class names (index = class id). imgsz: square input side (None for slip).
         info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``/``end2end``
             (True: the module returns top-k detections, :class:`harvest.export.wrappers.SRRNetE2EExport`).
@@ -102,46 +101,43 @@ def _load_eager(path: Path, task: str) -> LoadedModel:
     return LoadedModel(module, "eager", task, names, imgsz, info, str(path))
 
 
-def _load_torchscript(path: Path, task: str) -> LoadedModel:
-    from harvest.export.export import load_torchscript
+def _load_exported(path: Path, task: str, kind: str) -> LoadedModel:
+    from harvest.export.formats import load_exported_file
 
+    label = {"torchscript": "TorchScript", "exported": "ExportedProgram", "aoti": "AOTInductor",
+             "onnx": "ONNX"}[kind]
     try:
-        module, meta = load_torchscript(path)
-    except json.JSONDecodeError as exc:  # no meta.json (reads as "") or a broken one
-        raise HarvestError(f"this TorchScript file has no readable meta.json ({exc.msg}); it was not written by "
-                           f"'harvest export {task} --format torchscript' — re-export it", path) from None
-    except (RuntimeError, KeyError, ValueError) as exc:
-        raise HarvestError(f"cannot load this TorchScript file ({str(exc).splitlines()[0]}); export it with "
-                           f"'harvest export {task} --format torchscript'", path) from None
-    if not isinstance(meta, dict):
-        raise HarvestError(f"this TorchScript file's meta.json is a {type(meta).__name__}, not an object; "
-                           f"re-export it with 'harvest export {task} --format torchscript'", path)
+        loaded = load_exported_file(path)
+    except HarvestError as exc:  # the reason, with this task's export command as the fix
+        raise HarvestError(f"{exc.message.split('; ')[0]}; export it with 'harvest export {task} --format {kind}'",
+                           path) from None
+    module, meta = loaded.module, loaded.meta
     if meta.get("task") != task:
         raise HarvestError(f"exported model is for task '{meta.get('task')}', expected '{task}'; pass a "
                            f"file from 'harvest export {task}'", path)
     try:
-        return _torchscript_model(module, meta, path, task)
+        return _exported_model(module, meta, path, task, kind)
     except (KeyError, IndexError, TypeError, ValueError) as exc:  # a hand-edited or foreign meta.json
-        raise HarvestError(f"this TorchScript file's meta.json lacks or garbles {exc}; re-export it with "
-                           f"'harvest export {task} --format torchscript'", path) from None
+        raise HarvestError(f"this {label} file's meta.json lacks or garbles {exc}; re-export it with "
+                           f"'harvest export {task} --format {kind}'", path) from None
 
 
-def _torchscript_model(module, meta: dict, path: Path, task: str) -> LoadedModel:
+def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> LoadedModel:
     names = list(meta.get("names") or [])
     if task == "slip":
         info = {"mean": meta["mean"], "std": meta["std"], "window": int(meta.get("window", 5))}
-        return LoadedModel(module, "torchscript", task, names, None, info, str(path))
+        return LoadedModel(module, kind, task, names, None, info, str(path))
     imgsz = int(meta["input"]["shape"][-1])
     info = {}
     if task == "srrnet":
         post = meta.get("postprocess") or {}
         info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
                 "max_det": int(post.get("max_det", 300)), "end2end": bool(post.get("end2end", False))}
-    return LoadedModel(module, "torchscript", task, names, imgsz, info, str(path))
+    return LoadedModel(module, kind, task, names, imgsz, info, str(path))
 
 
 def load_model(path: str | Path, task: str) -> LoadedModel:
-    """Load a harvest checkpoint or an exported TorchScript file of ``task`` for inference on the CPU.
+    """Load a harvest checkpoint or any exported file of ``task`` for inference on the CPU.
 
     Raises:
         HarvestError: missing file, unsafe or foreign checkpoint, or a model of another task.
@@ -150,7 +146,10 @@ def load_model(path: str | Path, task: str) -> LoadedModel:
     if not path.is_file():
         raise HarvestError(f"{task} model not found; pass weights/best.pt from 'harvest train {task}' or a "
                            f"file from 'harvest export {task}'", path)
-    return _load_torchscript(path, task) if is_torchscript(path) else _load_eager(path, task)
+    from harvest.export.formats import FORMATS, file_kind
+
+    kind = file_kind(path)
+    return _load_exported(path, task, kind) if kind in FORMATS else _load_eager(path, task)
 
 
 def _first(out):
@@ -204,7 +203,7 @@ class GraspClassifier:
 
 
 def load_grasp(path: str | Path) -> GraspClassifier:
-    """A :class:`GraspClassifier` from a grasp checkpoint or exported TorchScript file."""
+    """A :class:`GraspClassifier` from a grasp checkpoint or any exported file (TorchScript, .pt2, .aoti.pt2, ONNX)."""
     loaded = load_model(path, "grasp")
     return GraspClassifier(loaded.module, loaded.imgsz)
 
@@ -225,7 +224,7 @@ class _Logits:
 
 
 def load_slip(path: str | Path):
-    """A :class:`harvest.classifiers.slip.SlipPredictor` from a slip checkpoint or TorchScript file."""
+    """A :class:`harvest.classifiers.slip.SlipPredictor` from a slip checkpoint or any exported file."""
     from harvest.classifiers.slip import SlipPredictor
 
     loaded = load_model(path, "slip")
@@ -334,7 +333,7 @@ class SnapFeatures:
 
 
 def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Optional[int] = None) -> SnapFeatures:
-    """A :class:`SnapFeatures` from a SnapData SRR-Net checkpoint or exported TorchScript file.
+    """A :class:`SnapFeatures` from a SnapData SRR-Net checkpoint or any exported file.
 
     ``conf`` defaults to the model's ``postprocess.conf`` (0.25); ``imgsz`` to its training size
     (an eager checkpoint only: an exported file is fixed to the size it was traced at).
@@ -343,7 +342,7 @@ def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Op
     size = loaded.imgsz
     module = loaded.module
     if imgsz is not None and int(imgsz) != size:
-        if loaded.kind == "torchscript":
+        if loaded.kind != "eager":
             raise HarvestError(f"this exported SRR-Net is fixed to imgsz {size}; drop --imgsz or re-export "
                                f"with 'harvest export srrnet --imgsz {imgsz}'", path)
         if int(imgsz) < 32 or int(imgsz) % 32:

@@ -8,18 +8,39 @@ from typing import List, Optional
 import typer
 
 from harvest.cli.common import SetOption, app, emit, export_app, reproduce_app
+from harvest.errors import HarvestError
 
 # -- export (harvest/export/) --
 
 ExportWeights = typer.Option(..., "--weights", help="Checkpoint from 'harvest train' (weights/best.pt).")
-ExportFormat = typer.Option("torchscript", "--format", help="torchscript | onnx (onnx needs harvestflex[export]).")
-ExportOut = typer.Option(None, "--out", help="Output file (default: the weights' path with .torchscript/.onnx).")
+ExportFormat = typer.Option("torchscript", "--format", help="torchscript | exported (torch.export .pt2) | aoti "
+                            "(AOTInductor CPU package) | onnx (onnx needs harvestflex[export]).")
+ExportOut = typer.Option(None, "--out", help="Output file (default: the weights' path with .torchscript/.pt2/"
+                         ".aoti.pt2/.onnx, .int8.onnx with --int8).")
+OnnxExporter = typer.Option(None, "--onnx-exporter", help="dynamo (default: torch.onnx.export(dynamo=True)) | "
+                            "legacy (the TorchScript-based exporter).")
+Int8 = typer.Option(False, "--int8", help="ONNX only: static INT8 quantization (QDQ) calibrated on --data, "
+                    "accuracy drop on its val split written to meta.json.")
+CalibData = typer.Option(None, "--data", help="With --int8: the training dataset (SRR-Net: dataset YAML or folder; "
+                         "grasp: GRASP_DIR): calibration images from train, evaluation on val.")
+Calib = typer.Option(100, "--calib", help="With --int8: calibration images (from the train split).")
+Threads = typer.Option(None, "--threads", help="torch threads while exporting; an aoti package's kernels are "
+                       "generated for this count (default: torch's, one per core).")
 
 
-def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Optional[int]) -> None:
+def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Optional[int],
+            onnx_exporter: Optional[str] = None, int8: bool = False, data: Optional[Path] = None,
+            calib: int = 100, threads: Optional[int] = None) -> None:
+    import torch
+
     from harvest.export.export import export_model, summary_lines
 
-    result = export_model(task, weights, fmt, out=out, imgsz=imgsz)
+    if threads is not None:
+        if threads < 1:
+            raise HarvestError(f"--threads {threads} must be >= 1")
+        torch.set_num_threads(threads)
+    result = export_model(task, weights, fmt, out=out, imgsz=imgsz, onnx_exporter=onnx_exporter, int8=int8,
+                          data=data, calib=calib, log=lambda m: typer.echo(m, err=True))
     for line in summary_lines(result):
         typer.echo(line)
     if not result.parity_ok:
@@ -30,24 +51,30 @@ def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Opti
 @export_app.command("srrnet")
 def export_srrnet_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
                       imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side, multiple "
-                                                          "of 32 (default: the run's train.imgsz).")) -> None:
+                                                          "of 32 (default: the run's train.imgsz)."),
+                      onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
+                      calib: int = Calib, threads: Optional[int] = Threads) -> None:
     """SRR-Net -> per-anchor decoded boxes, scores, mask coefficients, ripeness + prototypes."""
-    _export("srrnet", weights, fmt, out, imgsz)
+    _export("srrnet", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads)
 
 
 @export_app.command("grasp")
 def export_grasp_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
                      imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side "
-                                                         "(default: the run's train.imgsz).")) -> None:
+                                                         "(default: the run's train.imgsz)."),
+                     onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
+                     calib: int = Calib, threads: Optional[int] = Threads) -> None:
     """Grasp classifier -> logits (3 classes); ImageNet normalisation in the metadata."""
-    _export("grasp", weights, fmt, out, imgsz)
+    _export("grasp", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads)
 
 
 @export_app.command("slip")
 def export_slip_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
-                    imgsz: Optional[int] = typer.Option(None, "--imgsz", hidden=True)) -> None:
+                    imgsz: Optional[int] = typer.Option(None, "--imgsz", hidden=True),
+                    onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
+                    calib: int = Calib, threads: Optional[int] = Threads) -> None:
     """Slip LSTM -> logits (3 classes); feature mean/std and window length in the metadata."""
-    _export("slip", weights, fmt, out, imgsz)
+    _export("slip", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads)
 
 
 # -- demo, reproduce all / grasp / slip (harvest/demo.py, harvest/reproduce_all.py) --

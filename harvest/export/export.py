@@ -1,4 +1,5 @@
-"""``harvest export``: checkpoint → TorchScript or ONNX file with ``meta.json``, checked against eager.
+"""``harvest export``: checkpoint → TorchScript, ExportedProgram, AOTInductor or ONNX file with
+``meta.json``, checked against eager (the formats and their loaders: :mod:`harvest.export.formats`).
 
     result = export_model("srrnet", "runs/srrnet/exp/weights/best.pt", "torchscript", imgsz=640)
     result.path, result.max_rel_error   # {"boxes": 2e-7, ...}, each <= result.tolerance
@@ -6,12 +7,16 @@
 TorchScript files are traced (the fused eval model has no data-dependent control flow; the slip
 LSTM is scripted so its initial state follows the input's device) and carry
 ``meta.json`` as a TorchScript extra file: ``torch.jit.load(path, _extra_files={"meta.json": ""})``.
-ONNX files (opset 17, legacy TorchScript-based exporter, which needs no onnxscript) carry the same
-JSON in ``metadata_props["meta.json"]``. Both have a free batch dimension.
+ExportedProgram (``.pt2``), AOTInductor (``.aoti.pt2``) and ONNX files come from one ``torch.export``
+trace with a free batch dimension; ONNX goes through the dynamo exporter (opset 18, onnxscript), or
+with ``onnx_exporter="legacy"`` through the TorchScript-based one (opset 17). ONNX files carry the
+JSON in ``metadata_props["meta.json"]``; ``int8=True`` quantizes the ONNX model
+(:mod:`harvest.export.quantize`) and records its measured accuracy drop there.
 
 Parity: after writing, the file is loaded back (``torch.jit.load`` / ONNX Runtime) and run on a
 fixed batch of 2 inputs other than the tracing input; each output's relative error
-max|exported − eager| / max|eager| must be within 1e-4 (TorchScript) or 1e-3 (ONNX Runtime).
+max|exported − eager| / max|eager| must be within 1e-4 (every fp32 format). An INT8 model is
+judged by its evaluation on the validation split instead.
 """
 
 from __future__ import annotations
@@ -26,14 +31,13 @@ import torch
 
 from harvest.engine.durable import durable_path
 from harvest.errors import HarvestError
+from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, quiet_torchscript, write_program_format
 from harvest.export.metadata import META_FILE, build_metadata, dumps
 from harvest.export.wrappers import LogitsExport, example_input, srrnet_export_module
 
 TASKS = ("srrnet", "grasp", "slip")
-FORMATS = ("torchscript", "onnx")
-SUFFIX = {"torchscript": ".torchscript", "onnx": ".onnx"}
-TOLERANCE = {"torchscript": 1e-4, "onnx": 1e-3}
-ONNX_OPSET = 17  # LSTM, HardSwish and the resize/concat ops all exist; ONNX Runtime >= 1.10 runs it
+TOLERANCE = {fmt: 1e-4 for fmt in FORMATS}  # relative, fp32 file vs eager
+ONNX_OPSET = 17  # legacy exporter: LSTM, HardSwish and the resize/concat ops all exist; ORT >= 1.10 runs it
 EXTRA_HINT = "pip install 'harvestflex[export]'"
 
 
@@ -42,9 +46,11 @@ class ExportResult:
     """What :func:`export_model` wrote and how close it is to the eager model.
 
     Attributes:
-        path: the written file. fmt: ``torchscript`` | ``onnx``. task: ``srrnet`` | ``grasp`` | ``slip``.
-        metadata: the ``meta.json`` payload. max_rel_error: output name → relative error on the check input.
-        tolerance: the bound ``max_rel_error`` must respect. seconds: export + check wall time.
+        path: the written file. fmt: ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``.
+        task: ``srrnet`` | ``grasp`` | ``slip``. metadata: the ``meta.json`` payload.
+        max_rel_error: output name → relative error on the check input (of the fp32 graph an INT8
+        model was quantized from). tolerance: the bound ``max_rel_error`` must respect.
+        seconds: export + check wall time. quantization: the INT8 record (``meta["quantization"]``) or None.
     """
 
     path: Path
@@ -54,6 +60,7 @@ class ExportResult:
     max_rel_error: dict[str, float] = field(default_factory=dict)
     tolerance: float = 0.0
     seconds: float = 0.0
+    quantization: dict | None = None
 
     @property
     def parity_ok(self) -> bool:
@@ -135,10 +142,10 @@ def relative_error(exported: np.ndarray, eager: np.ndarray) -> float:
 def write_torchscript(module: torch.nn.Module, example: torch.Tensor, meta_text: str, path: Path) -> None:
     """Trace (or, when ``module.script`` is set, script) ``module`` and save it with ``meta.json``
     as an extra file (atomic)."""
-    with warnings.catch_warnings():
-        # the deprecation notice of torch.jit and the tracer's notes on shapes frozen at export
-        # (the anchor grid is deliberately fixed to the input size) are not the user's concern
-        warnings.simplefilter("ignore")
+    with quiet_torchscript(), warnings.catch_warnings():
+        # the tracer's notes on shapes frozen at export (the anchor grid is deliberately fixed to
+        # the input size) are not the user's concern
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
         with torch.no_grad():
             if getattr(module, "script", False):
                 traced = torch.jit.script(module)
@@ -173,8 +180,7 @@ def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict]:
     import json
 
     extra = {META_FILE: ""}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # torch.jit's deprecation notice
+    with quiet_torchscript():
         module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
     return module.eval(), json.loads(extra[META_FILE])
 
@@ -206,8 +212,9 @@ def _as_list(out) -> list[np.ndarray]:
 
 
 def run_exported(handle, fmt: str, x: torch.Tensor) -> list[np.ndarray]:
-    """Run a loaded TorchScript module or ONNX Runtime session on ``x``; outputs as numpy arrays."""
-    if fmt == "torchscript":
+    """Run a loaded module (TorchScript, ExportedProgram, AOTInductor) or ONNX Runtime session on ``x``;
+    outputs as numpy arrays."""
+    if fmt != "onnx":
         with torch.no_grad():
             return _as_list(handle(x))
     name = handle.get_inputs()[0].name
@@ -218,8 +225,9 @@ def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor)
     """Relative error per output of the file at ``path`` against ``module`` on input ``x``."""
     with torch.no_grad():
         eager = _as_list(module(x))
-    handle = load_torchscript(path)[0] if fmt == "torchscript" else load_onnx(path)[0]
-    exported = run_exported(handle, fmt, x)
+    from harvest.export.formats import load_exported_file
+
+    exported = load_exported_file(path).numpy(x)
     if len(exported) != len(eager):
         raise RuntimeError(f"{path} returns {len(exported)} outputs, the eager model {len(eager)}")
     if hasattr(module, "align_rows"):  # end-to-end SRR-Net: match detections by (anchor, class) first
@@ -227,29 +235,46 @@ def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor)
     return {name: relative_error(a, b) for name, a, b in zip(module.output_names, exported, eager)}
 
 
+def _check_options(task: str, fmt: str, onnx_exporter: str | None, int8: bool, data) -> None:
+    if fmt not in FORMATS:
+        raise HarvestError(f"unknown --format '{fmt}'; valid: {', '.join(FORMATS)}")
+    if onnx_exporter is not None and (fmt != "onnx" or onnx_exporter not in ONNX_EXPORTERS):
+        raise HarvestError(f"--onnx-exporter '{onnx_exporter}' needs --format onnx and one of "
+                           f"{', '.join(ONNX_EXPORTERS)}")
+    if int8:
+        from harvest.export.quantize import check_int8_options
+
+        check_int8_options(task, fmt, data)
+    if fmt == "onnx":
+        _require_onnx()  # fail before the (slow) model build when the extra is missing
+
+
 def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | None = None,
-                 imgsz: int | None = None) -> ExportResult:
+                 imgsz: int | None = None, onnx_exporter: str | None = None, int8: bool = False,
+                 data: str | Path | None = None, calib: int = 100, log=None) -> ExportResult:
     """Export the checkpoint ``weights`` of ``task`` to ``fmt`` and check it against the eager model.
 
     Args:
         task: ``srrnet`` | ``grasp`` | ``slip``. weights: a harvest checkpoint (``best.pt``).
-        fmt: ``torchscript`` | ``onnx``. out: output file (default: ``weights`` with suffix
-            ``.torchscript`` / ``.onnx``). imgsz: square input side (default: the run's
-            ``train.imgsz``); not for slip.
+        fmt: ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``. out: output file (default:
+            ``weights`` with suffix ``.torchscript`` / ``.pt2`` / ``.aoti.pt2`` / ``.onnx``, or
+            ``.int8.onnx`` with ``int8``). imgsz: square input side (default: the run's
+            ``train.imgsz``); not for slip. onnx_exporter: ``dynamo`` (default) | ``legacy``.
+        int8: ONNX only: static INT8 quantization calibrated on ``calib`` training images of
+            ``data`` and evaluated on its val split (:func:`harvest.export.quantize.quantize_export`).
+        log: progress messages (callable taking a str), e.g. ``typer.echo``; None: quiet.
 
     Raises:
-        HarvestError: bad checkpoint, wrong task, bad imgsz, unknown format, ONNX extra missing,
-            or an output folder that cannot be written.
+        HarvestError: bad checkpoint, wrong task, bad imgsz, unknown format or option, ONNX extra
+            missing, or an output folder that cannot be written.
     """
     start = time.perf_counter()
-    if fmt not in FORMATS:
-        raise HarvestError(f"unknown --format '{fmt}'; valid: {', '.join(FORMATS)}")
-    if fmt == "onnx":
-        _require_onnx()  # fail before the (slow) model build when the extra is missing
+    _check_options(task, fmt, onnx_exporter, int8, data)
     module, ckpt, imgsz, window = prepare(task, weights, imgsz)
-    path = Path(out) if out is not None else Path(weights).with_suffix(SUFFIX[fmt])
+    suffix = ".int8.onnx" if int8 else SUFFIX[fmt]
+    path = Path(out) if out is not None else Path(weights).with_suffix(suffix)
     if path.is_dir():
-        raise HarvestError("--out is a folder; give a file name, e.g. model" + SUFFIX[fmt], path)
+        raise HarvestError("--out is a folder; give a file name, e.g. model" + suffix, path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -262,26 +287,48 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
                           end2end=getattr(module, "end2end", False))
-    try:
-        if fmt == "torchscript":
-            write_torchscript(module, example, dumps(meta), path)
-        else:
-            write_onnx(module, example, meta, path)
-    except OSError as exc:
-        raise HarvestError(f"cannot write the exported file ({exc.strerror}); choose another --out", path) from None
+    if int8:
+        from harvest.export.quantize import quantize_export
+
+        errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
+                                         onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
+        return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record)
+    write_file(fmt, module, task, imgsz, window, meta, path, onnx_exporter or "dynamo")
     errors = check_parity(module, path, fmt, _example(task, imgsz, window, batch=2, seed=1))
     return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start)
+
+
+def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, window: int, meta: dict,
+               path: Path, onnx_exporter: str = "dynamo") -> None:
+    """Write ``module`` as ``fmt`` to ``path`` (TorchScript traced on a batch of 1, the
+    ``torch.export`` formats on a batch of 2, so their batch stays free)."""
+    try:
+        if fmt == "torchscript":
+            write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
+        elif fmt == "onnx" and onnx_exporter == "legacy":
+            write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
+        else:
+            write_program_format(fmt, module, _example(task, imgsz, window, batch=2, seed=0), meta, path)
+    except OSError as exc:
+        raise HarvestError(f"cannot write the exported file ({exc.strerror}); choose another --out", path) from None
 
 
 def summary_lines(result: ExportResult) -> list[str]:
     """What ``harvest export`` prints: the file, its input and outputs, and the parity check."""
     meta = result.metadata
     size_mb = result.path.stat().st_size / 1e6
-    lines = [f"wrote {result.path} ({result.fmt}, {size_mb:.1f} MB, {result.seconds:.1f} s)",
-             f"input  {meta['input']['name']} {meta['input']['shape']} (batch free); metadata in '{META_FILE}'"]
+    kind = result.fmt + (" int8" if result.quantization else "")
+    batch = f"batch fixed to {meta['input']['fixed_batch']}" if "fixed_batch" in meta["input"] else "batch free"
+    lines = [f"wrote {result.path} ({kind}, {size_mb:.1f} MB, {result.seconds:.1f} s)",
+             f"input  {meta['input']['name']} {meta['input']['shape']} ({batch}); metadata in '{META_FILE}'"]
     lines += [f"output {o['name']} {o['shape']}: {o['meaning']}" for o in meta["outputs"]]
     worst = max(result.max_rel_error.values()) if result.max_rel_error else 0.0
     verdict = "ok" if result.parity_ok else "EXCEEDS the tolerance"
-    lines.append(f"parity vs eager on a fixed batch of 2: max relative error {worst:.2e} "
+    graph = "fp32 graph before quantization: " if result.quantization else ""
+    lines.append(f"{graph}parity vs eager on a fixed batch of 2: max relative error {worst:.2e} "
                  f"(tolerance {result.tolerance:.0e}) {verdict}")
+    if result.quantization:
+        from harvest.export.quantize import evaluation_lines
+
+        lines += evaluation_lines(result.quantization)
     return lines

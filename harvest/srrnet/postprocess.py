@@ -201,7 +201,9 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
 
     Args:
         outputs: the model's dict (``box_logits``, ``cls_logits``[, ``mask_coeffs``, ``protos``][, ``ripeness``]);
-            an unfused end-to-end model's ``o2o_*`` outputs are used when present (:func:`one_to_one`).
+            an unfused end-to-end model's ``o2o_*`` outputs are used when present (:func:`one_to_one`);
+            or an exported file's per-anchor outputs, already decoded: ``boxes`` (B, A, 4) xyxy input
+            pixels and ``scores`` (B, A, C) probabilities instead of the two logits.
         input_size: (H_in, W_in) of the network input.
         letterboxes: per image, how it was letterboxed; None → the input is the original image.
         conf, iou, max_det: confidence threshold, NMS IoU, detections kept per image.
@@ -213,9 +215,12 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
             carry ``o2o_*`` keys or direct box distances (reg_max 1, the YOLO26 family).
     """
     if end2end is None:
-        end2end = "o2o_box_logits" in outputs or outputs["box_logits"].shape[-1] == 4
+        end2end = "o2o_box_logits" in outputs or ("box_logits" in outputs and outputs["box_logits"].shape[-1] == 4)
     outputs = one_to_one(outputs)
-    boxes, scores = decode(outputs, input_size, reg_max, strides)
+    if "boxes" in outputs:  # an exported model's decoded layout (harvest.export.wrappers.SRRNetExport)
+        boxes, scores = outputs["boxes"].float(), outputs["scores"].float()
+    else:
+        boxes, scores = decode(outputs, input_size, reg_max, strides)
     if end2end:
         top_score, top_cls, top_anchor = topk_select(scores, max_det)
     batch = boxes.shape[0]

@@ -1,4 +1,7 @@
-"""Export: parity with the eager models, metadata, free batch dimension, errors."""
+"""Export: parity with the eager models, metadata, free batch dimension, errors.
+
+TorchScript, ExportedProgram and ONNX (dynamo and legacy exporters) for all three models here; the
+AOTInductor package (a C++ compile per model) in test_formats.py."""
 
 import json
 import sys
@@ -9,20 +12,27 @@ import torch
 
 from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
 from harvest.errors import HarvestError
-from harvest.export.export import (TOLERANCE, export_model, load_onnx, load_torchscript, prepare,
-                                   relative_error, run_exported)
+from harvest.export.export import export_model, load_onnx, load_torchscript, prepare, relative_error
+from harvest.export.formats import load_exported_file
 from harvest.export.wrappers import example_input
 from harvest.srrnet.postprocess import decode
 
 TASKS = ("srrnet", "grasp", "slip")
-FORMATS = ("torchscript", "onnx")
+FORMATS = ("torchscript", "exported", "onnx", "onnx-legacy")
+
+
+def _export(task, ckpt, fmt, out, **kwargs):
+    """``export_model`` with ``onnx-legacy`` meaning ONNX through the TorchScript-based exporter."""
+    if fmt == "onnx-legacy":
+        return export_model(task, ckpt, "onnx", out=out, onnx_exporter="legacy", **kwargs)
+    return export_model(task, ckpt, fmt, out=out, **kwargs)
 
 
 @pytest.fixture(scope="module")
 def exported(checkpoints, tmp_path_factory):
     """{(task, fmt): ExportResult}, each file exported once for the module."""
     root = tmp_path_factory.mktemp("exported")
-    return {(task, fmt): export_model(task, checkpoints[task], fmt, out=root / f"{task}.{fmt}")
+    return {(task, fmt): _export(task, checkpoints[task], fmt, root / f"{task}.{fmt}")
             for task in TASKS for fmt in FORMATS}
 
 
@@ -45,25 +55,26 @@ def test_exported_outputs_match_eager_model(exported, checkpoints, task, fmt):
     assert result.path.is_file() and result.parity_ok, result.max_rel_error
     # independent check on a third input, against the plain (unfused, unwrapped) eager model
     x = example_input(task, 64, batch=2, seed=7)
-    handle = load_torchscript(result.path)[0] if fmt == "torchscript" else load_onnx(result.path)[0]
-    got = run_exported(handle, fmt, x)
+    loaded = load_exported_file(result.path)
+    assert loaded.kind == fmt.split("-")[0]  # recognised by content: every file is named .<fmt> here
+    got = loaded.numpy(x)
     want = _eager_reference(task, checkpoints[task], x)
     assert len(got) == len(want)
     for name, a, b in zip(result.metadata["outputs"], got, want):
         assert a.shape == b.shape, name
-        assert relative_error(a, b) <= TOLERANCE[fmt], (name["name"], relative_error(a, b))
+        assert relative_error(a, b) <= 1e-4, (name["name"], relative_error(a, b))
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_batch_dimension_is_free(exported, fmt):
     result = exported[("srrnet", fmt)]
-    handle = load_torchscript(result.path)[0] if fmt == "torchscript" else load_onnx(result.path)[0]
+    loaded = load_exported_file(result.path)
     x = example_input("srrnet", 64, batch=3, seed=3)
-    whole = run_exported(handle, fmt, x)
-    single = run_exported(handle, fmt, x[1:2])
+    whole = loaded.numpy(x)
+    single = loaded.numpy(x[1:2])
     assert whole[0].shape[0] == 3
     for a, b in zip(whole, single):
-        assert relative_error(a[1:2], b) <= TOLERANCE[fmt]
+        assert relative_error(a[1:2], b) <= 1e-4
 
 
 def test_srrnet_metadata_carries_what_a_consumer_needs(exported):
@@ -80,11 +91,13 @@ def test_srrnet_metadata_carries_what_a_consumer_needs(exported):
                       "protos": [1, 32, 16, 16], "ripeness": [1, anchors, 1]}
 
 
-def test_onnx_and_torchscript_carry_the_same_metadata(exported):
+def test_every_format_carries_the_same_metadata(exported):
     for task in TASKS:
         from_ts = load_torchscript(exported[(task, "torchscript")].path)[1]
         from_onnx = load_onnx(exported[(task, "onnx")].path)[1]
         assert from_ts == from_onnx == json.loads(json.dumps(exported[(task, "onnx")].metadata))
+        for fmt in ("exported", "onnx-legacy"):
+            assert load_exported_file(exported[(task, fmt)].path).meta == from_ts
 
 
 def test_slip_metadata_has_the_standardisation(exported, checkpoints):
@@ -151,7 +164,7 @@ def test_wrong_task_checkpoint_is_refused(checkpoints):
 
 
 def test_unknown_format_and_folder_out_are_user_errors(checkpoints, tmp_path):
-    with pytest.raises(HarvestError, match="unknown --format 'tflite'; valid: torchscript, onnx"):
+    with pytest.raises(HarvestError, match="unknown --format 'tflite'; valid: torchscript, exported, aoti, onnx"):
         export_model("slip", checkpoints["slip"], "tflite")
     with pytest.raises(HarvestError, match="--out is a folder"):
         export_model("slip", checkpoints["slip"], "torchscript", out=tmp_path)

@@ -1,0 +1,305 @@
+"""The file formats of ``harvest export`` and one loader that recognises any of them by its content.
+
+| format        | file         | loads with (no harvest import)                       | ``meta.json`` lives in            |
+|---------------|--------------|------------------------------------------------------|-----------------------------------|
+| ``torchscript`` | ``.torchscript`` | ``torch.jit.load`` (deprecated by torch 2.14)     | a TorchScript extra file          |
+| ``exported``  | ``.pt2``       | ``torch.export.load(path).module()``                 | an extra file of the archive      |
+| ``aoti``      | ``.aoti.pt2``  | ``torch._inductor.aoti_load_package(path)``          | the package metadata (``get_metadata()``) |
+| ``onnx``      | ``.onnx``      | ``onnxruntime.InferenceSession``                     | ``metadata_props``                |
+
+``exported`` is a ``torch.export`` ExportedProgram, the format PyTorch keeps after TorchScript.
+``aoti`` is the same program compiled ahead of time by AOTInductor into a shared library for the
+CPU it was exported on (C++ kernels built with the machine's gcc; the wrapper loads it without
+Python compilation). Both are traced with a free batch dimension (``torch.export.Dim``) where the
+model allows it; the input's spatial size is fixed, as the anchor grid is.
+
+The AOTInductor kernels are generated for the torch thread count at export time (inductor writes
+``#pragma omp parallel num_threads(N)`` with that N): export on the robot's thread budget
+(``torch.set_num_threads`` / ``--threads``); ``meta.json`` records it as ``compiled_threads``.
+
+:func:`file_kind` tells the formats apart by their bytes, not their names: a TorchScript archive
+holds ``code/``, an ExportedProgram archive ``models/model.json``, an AOTInductor package
+``data/aotinductor/``, a harvest checkpoint ``data.pkl``, an ONNX file is a protobuf (not a zip)
+whose first field is the IR version. :func:`load_exported_file` returns any exported file as one
+callable (torch tensor in, tuple of torch tensors out) with its metadata.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import warnings
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import torch
+
+from harvest.engine.durable import durable_file, durable_path
+from harvest.errors import HarvestError
+from harvest.export.metadata import META_FILE, dumps
+
+FORMATS = ("torchscript", "exported", "aoti", "onnx")
+SUFFIX = {"torchscript": ".torchscript", "exported": ".pt2", "aoti": ".aoti.pt2", "onnx": ".onnx"}
+ONNX_EXPORTERS = ("dynamo", "legacy")  # torch.onnx.export(dynamo=True) | the TorchScript-based exporter
+DYNAMO_OPSET = 18  # the dynamo exporter's own minimum; ONNX Runtime >= 1.14 runs it
+MAX_BATCH = 1024   # upper bound of the exported batch dimension (any bound works; torch.export wants one)
+KINDS = ("checkpoint", *FORMATS)
+
+# torch 2.14 warns on every torch.jit.load/save/trace/script: "`torch.jit.load` is deprecated. Please
+# switch to `torch.export`". We keep TorchScript as a format the user asked for, so our own calls
+# filter exactly that notice (nothing else): see the README on what the deprecation means.
+_JIT_DEPRECATION = r"`torch\.jit\.\w+` is deprecated"
+
+
+@contextlib.contextmanager
+def quiet_torchscript() -> Iterator[None]:
+    """Suppress torch's TorchScript deprecation notice (only that FutureWarning) inside the block."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_JIT_DEPRECATION, category=FutureWarning)
+        yield
+
+
+# ------------------------------------------------------------------------------------------ kind
+
+def file_kind(path: str | Path) -> str:
+    """``checkpoint`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx`` | ``unknown``, from the
+    file's content (see the module docstring)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+    except (zipfile.BadZipFile, OSError):
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(2)
+        except OSError:
+            return "unknown"
+        # ONNX ModelProto: field 1 (ir_version, varint) first, written as tag byte 0x08
+        return "onnx" if head[:1] == b"\x08" and len(head) == 2 else "unknown"
+    if any("/code/" in n for n in names):
+        return "torchscript"
+    if any("/data/aotinductor/" in n for n in names):
+        return "aoti"
+    if any(n.endswith("/models/model.json") for n in names):
+        return "exported"
+    if any(n.endswith("data.pkl") for n in names):
+        return "checkpoint"
+    return "unknown"
+
+
+# ---------------------------------------------------------------------------------------- writing
+
+@contextlib.contextmanager
+def _quiet_export() -> Iterator[None]:
+    """torch.export's notes that are not the user's concern: nn.LSTM assigns its flat weight list
+    during tracing (harmless: the weights are parameters), and archive notes on tensor groups."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"The tensor attributes .* were assigned during export")
+        warnings.filterwarnings("ignore", message=r"No complete tensor found in the group")
+        yield
+
+
+def export_program(module: torch.nn.Module, example: torch.Tensor):
+    """``torch.export`` of ``module`` with a free batch dimension where the model allows it.
+
+    Args:
+        module: the eval-mode export module. example: an input with batch ≥ 2 (torch.export
+            specialises a batch of 1 to a constant).
+
+    Returns:
+        (ExportedProgram, dynamic): ``dynamic`` False when the batch had to be fixed to ``example``'s.
+    """
+    batch = torch.export.Dim("batch", min=1, max=MAX_BATCH)
+    with _quiet_export(), torch.no_grad():
+        try:
+            return torch.export.export(module, (example,), dynamic_shapes=({0: batch},), strict=False), True
+        except torch._dynamo.exc.UserError:  # the model specialises the batch (a constraint violation)
+            return torch.export.export(module, (example,), strict=False), False
+
+
+def write_exported(program, meta_text: str, path: Path) -> None:
+    """``torch.export.save`` of ``program`` with ``meta.json`` as an extra file (durable)."""
+    with _quiet_export(), durable_file(path) as fh:
+        torch.export.save(program, fh, extra_files={META_FILE: meta_text})
+
+
+def write_aoti(program, meta_text: str, path: Path) -> None:
+    """AOTInductor package of ``program`` for this CPU with ``meta.json`` in its metadata (durable).
+
+    Raises:
+        HarvestError: the C++ toolchain failed (no compiler, or a compile error).
+    """
+    configs = {"aot_inductor.metadata": {META_FILE: meta_text}}
+    try:
+        with _quiet_export(), durable_file(path) as fh:
+            torch._inductor.aoti_compile_and_package(program, package_path=fh, inductor_configs=configs)
+    except (OSError, RuntimeError) as exc:
+        if isinstance(exc, OSError) and exc.filename is not None and Path(exc.filename) == path:
+            raise
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"AOTInductor could not compile the model ({first[:200]}); it needs a C++ compiler "
+                           "(gcc or clang) on PATH — or export with --format exported", path) from None
+
+
+def write_onnx_dynamo(program, input_name: str, output_names: list[str], meta: dict, path: Path) -> None:
+    """ONNX through the dynamo exporter (``torch.onnx.export(..., dynamo=True)``, onnxscript) from
+    an ExportedProgram (its dynamic batch carries over), ``meta.json`` in ``metadata_props`` (durable).
+
+    Raises:
+        HarvestError: onnx, onnxruntime or onnxscript missing.
+    """
+    from harvest.export.export import EXTRA_HINT, _require_onnx
+
+    onnx, _ = _require_onnx()
+    try:
+        import onnxscript  # noqa: F401
+    except ImportError:
+        raise HarvestError(f"the dynamo ONNX exporter needs onnxscript: {EXTRA_HINT} "
+                           "(or --onnx-exporter legacy)") from None
+    with _quiet_export(), warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", DeprecationWarning)  # onnxscript's notes on its own API
+        onnx_program = torch.onnx.export(program, (), None, dynamo=True, opset_version=DYNAMO_OPSET,
+                                         input_names=[input_name], output_names=output_names,
+                                         verbose=False, optimize=True)
+    proto = onnx_program.model_proto
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = META_FILE, dumps(meta)
+    proto.producer_name = "harvest"
+    onnx.checker.check_model(proto)
+    with durable_path(path) as tmp:
+        onnx.save(proto, str(tmp))
+
+
+# ---------------------------------------------------------------------------------------- loading
+
+def _tuple(out) -> tuple:
+    return tuple(out) if isinstance(out, (tuple, list)) else (out,)
+
+
+class OnnxRunner:
+    """An ONNX Runtime session as a torch callable: (B, ...) float32 tensor → tuple of tensors."""
+
+    def __init__(self, session):
+        self.session = session
+        self.input_name = session.get_inputs()[0].name
+
+    def eval(self) -> "OnnxRunner":
+        return self
+
+    def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        feed = {self.input_name: np.ascontiguousarray(x.detach().cpu().numpy(), dtype=np.float32)}
+        return tuple(torch.from_numpy(np.asarray(a)) for a in self.session.run(None, feed))
+
+
+class ProgramRunner:
+    """An ExportedProgram's module or an AOTInductor model as a callable returning a tuple.
+
+    ``eval()`` is a no-op: both are inference graphs already (an exported module refuses ``eval()``)."""
+
+    def __init__(self, module: Callable):
+        self.module = module
+
+    def eval(self) -> "ProgramRunner":
+        return self
+
+    def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return _tuple(self.module(x))
+
+
+@dataclass
+class ExportedFile:
+    """An exported model loaded for inference on the CPU.
+
+    Attributes:
+        kind: ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``. module: torch tensor in → tuple
+        of torch tensors out (named by ``meta["outputs"]``). meta: the ``meta.json`` payload. path.
+    """
+
+    kind: str
+    module: Any
+    meta: dict
+    path: Path
+
+    def eval(self) -> "ExportedFile":
+        return self
+
+    def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        with torch.no_grad():
+            return _tuple(self.module(x))
+
+    def numpy(self, x: torch.Tensor) -> list[np.ndarray]:
+        return [t.numpy() for t in self(x)]
+
+
+def load_exported_program(path: str | Path) -> tuple[ProgramRunner, dict]:
+    """(runner, metadata) of a ``.pt2`` ExportedProgram (``torch.export.load``)."""
+    extra = {META_FILE: ""}
+    with _quiet_export():
+        program = torch.export.load(str(path), extra_files=extra)
+    return ProgramRunner(program.module()), json.loads(extra[META_FILE])
+
+
+def load_aoti(path: str | Path) -> tuple[ProgramRunner, dict]:
+    """(runner, metadata) of an AOTInductor package (``torch._inductor.aoti_load_package``)."""
+    model = torch._inductor.aoti_load_package(str(path))
+    return ProgramRunner(model), json.loads(model.get_metadata()[META_FILE])
+
+
+def load_exported_file(path: str | Path, threads: int | None = None, allow_spinning: bool | None = None) -> ExportedFile:
+    """Any file written by ``harvest export``, recognised by its content (:func:`file_kind`).
+
+    Args:
+        threads, allow_spinning: ONNX Runtime session options (see :func:`harvest.export.export.load_onnx`).
+
+    Raises:
+        HarvestError: not an exported file (a checkpoint, or something else), or no readable
+            ``meta.json``.
+    """
+    from harvest.export.export import load_onnx, load_torchscript
+
+    path = Path(path)
+    kind = file_kind(path)
+    if kind not in FORMATS:
+        what = "a training checkpoint" if kind == "checkpoint" else "not a file harvest export writes"
+        raise HarvestError(f"this is {what} ({kind}); expected a TorchScript, ExportedProgram (.pt2), "
+                           "AOTInductor (.aoti.pt2) or ONNX file from 'harvest export'", path)
+    loaders = {"torchscript": load_torchscript, "exported": load_exported_program, "aoti": load_aoti,
+               "onnx": lambda p: load_onnx(p, threads=threads, allow_spinning=allow_spinning)}
+    try:
+        handle, meta = loaders[kind](path)
+    except json.JSONDecodeError as exc:
+        raise HarvestError(f"this {kind} file has no readable meta.json ({exc.msg}); it was not written by "
+                           "'harvest export' — re-export it", path) from None
+    except (RuntimeError, KeyError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"cannot load this {kind} file ({first[:200]}); re-export it with 'harvest export'",
+                           path) from None
+    if not isinstance(meta, dict):
+        raise HarvestError(f"this {kind} file's meta.json is a {type(meta).__name__}, not an object; "
+                           "re-export it with 'harvest export'", path)
+    module = OnnxRunner(handle) if kind == "onnx" else handle
+    return ExportedFile(kind, module, meta, path)
+
+
+def write_program_format(fmt: str, module: torch.nn.Module, example: torch.Tensor, meta: dict, path: Path) -> None:
+    """Write ``fmt`` (``exported`` | ``aoti`` | ``onnx`` through dynamo) from one ``torch.export`` trace.
+
+    Args:
+        example: a batch of ≥ 2 inputs to trace with. meta: the ``meta.json`` payload; gains
+            ``input.fixed_batch`` when the batch could not be left free and, for ``aoti``,
+            ``compiled_threads``.
+    """
+    program, dynamic = export_program(module, example)
+    if not dynamic:
+        meta["input"]["fixed_batch"] = int(example.shape[0])
+    if fmt == "exported":
+        write_exported(program, dumps(meta), path)
+    elif fmt == "aoti":
+        meta["compiled_threads"] = int(torch.get_num_threads())
+        write_aoti(program, dumps(meta), path)
+    elif fmt == "onnx":
+        write_onnx_dynamo(program, meta["input"]["name"], list(module.output_names), meta, path)
+    else:
+        raise ValueError(f"not a torch.export-based format: {fmt}")
