@@ -2,6 +2,7 @@
 contract, YOLO26's parameter counts against ultralytics 8.4.190, one-to-one vs one-to-many heads, fusion."""
 
 import copy
+import json
 
 import pytest
 import torch
@@ -146,3 +147,33 @@ def test_fused_model_returns_the_one_to_one_outputs(variant):
     if variant != "det":
         assert head.proto.semantic is None
     assert count_parameters(inference_form(model)) < count_parameters(model)
+
+
+def test_info_cli_shows_both_counts_and_gflops_for_yolo26(tmp_path):
+    from typer.testing import CliRunner
+
+    from harvest.cli import app
+
+    out = tmp_path / "info.json"
+    result = CliRunner().invoke(app, ["info", "srrnet", "--arch", "yolo26", "--model", "n", "--variant", "seg",
+                                      "--nc", "2", "--imgsz", "64", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert (data["model"], data["arch"], data["params"], data["params_fused"]) == \
+        ("srrnet26_n", "yolo26", 3_053_510, 2_689_274)
+    assert 0 < data["gflops"] <= data["gflops_thop"] and "Head26[seg]" in result.output
+    bad = CliRunner().invoke(app, ["info", "srrnet", "--arch", "yolo12"])
+    assert bad.exit_code == 2 and "unknown SRR-Net architecture 'yolo12'" in bad.output
+
+
+def test_arch_config_key_selects_the_family():
+    from harvest.engine.config import load_config
+    from harvest.srrnet.model import model_spec
+
+    cfg = load_config("srrnet", ["model.arch=yolo26", "model.scale=s"])
+    name, kwargs = model_spec(cfg["model"], 2)
+    assert name == "srrnet26_s" and kwargs["reg_max"] == 1  # the config's reg_max 16 is YOLO11's
+    assert model_spec(load_config("srrnet", [])["model"], 2) == (
+        "srrnet_n", {"num_classes": 2, "variant": "srr", "reg_max": 16, "num_masks": 32, "ripeness_max": 1.1})
+    demo = load_config("demo", ["quick.srrnet.arch=yolo26"])
+    assert demo["quick"]["srrnet"]["arch"] == "yolo26" and demo["paper"]["srrnet"]["arch"] == "yolo11"
