@@ -12,6 +12,16 @@ same input:
 - ONNX Runtime: the exported file in an ``InferenceSession`` (CPU, ``--threads`` intra-op threads).
 
 Prints median ms per candidate and the ratio to eager (below 1 = faster than eager).
+
+SRR-Net's ONNX file is also timed against named baselines in ONNX Runtime (issue 16), where
+ultralytics is importable (run with the Python of a venv that has it; the toolkit never imports
+it): yolo11n-seg and yolo26n-seg built from their YAML with 2 classes and random weights, exported
+with ultralytics' own exporter at its defaults (``model.export(format="onnx", imgsz=S)``: opset it
+picks, no onnxslim, external NMS — per-anchor decoded boxes, like ours), in the same session
+options as SRR-Net's (:func:`ort_session`), interleaved with it. The SRR-Net file from the legacy
+(TorchScript-based) exporter is listed too. Last lines: ``ratio ort srrnet-n / yolo11n-seg: X.XX``,
+``... / yolo26n-seg``, and ``ratio ort srrnet-n / eager srrnet-n``. ``--results DIR`` writes the
+table and ratios to ``DIR/export_latency.json`` / ``.md`` with the machine, load and commit.
 """
 
 from __future__ import annotations
@@ -23,8 +33,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (add_omp_wait_option, apply_omp_wait, machine_lines, make_random_checkpoint, markdown_table,  # noqa: E402
-                    measure_interleaved, set_threads)
+from common import (add_omp_wait_option, apply_omp_wait, load_average, machine_lines, make_random_checkpoint,  # noqa: E402
+                    markdown_table, measure_interleaved, set_threads, write_result)
+
+ORT_BASELINES = ("yolo11n-seg", "yolo26n-seg")  # ultralytics YAMLs, exported with ultralytics' exporter
+ORT_OURS = "onnxruntime"  # SRR-Net's candidate name in ONNX Runtime (the default exporter)
 
 
 def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, formats: list[str],
@@ -47,6 +60,125 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
     return out
 
 
+def ort_session(path: Path, threads: int, spinning: bool):
+    """An ONNX Runtime CPU session with the options of :func:`harvest.export.export.load_onnx`
+    (``threads`` intra-op threads, 1 inter-op thread, spinning as given, ONNX Runtime's default
+    graph optimisation level ORT_ENABLE_ALL), for any ONNX file — ours and the baselines alike."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads, options.inter_op_num_threads = int(threads), 1
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def ultralytics_onnx_exports(folder: Path, imgsz: int) -> tuple[dict[str, Path], str | None]:
+    """{name: ONNX path} of the :data:`ORT_BASELINES`, exported by ultralytics itself, and a note
+    (why there are none) — ({}, note) when ultralytics is not importable or its export fails."""
+    import contextlib
+    import os
+
+    os.environ.setdefault("YOLO_OFFLINE", "1")  # no downloads, no hub checks
+    try:
+        from ultralytics import YOLO
+        from ultralytics.nn.tasks import SegmentationModel
+    except ImportError:
+        return {}, ("no ONNX Runtime baselines: ultralytics is not importable here; pass "
+                    "--ultralytics-python /path/to/venv/bin/python (a venv that has it)")
+    paths = {}
+    for name in ORT_BASELINES:
+        try:
+            yolo = YOLO(f"{name}.yaml", task="segment")
+            args = yolo.model.args
+            # the YAML's architecture with 2 classes, like SRR-Net on FaultData (random weights)
+            yolo.model = SegmentationModel(f"{name}.yaml", nc=2, verbose=False)
+            yolo.model.args, yolo.model.task = args, "segment"
+            with contextlib.chdir(folder):  # ultralytics writes the file beside the (YAML) model
+                out = yolo.export(format="onnx", imgsz=imgsz, simplify=False, device="cpu", verbose=False)
+            paths[name] = Path(folder, out)
+        except Exception as exc:  # a baseline that cannot be built is reported, not fatal
+            return paths, f"ultralytics could not export {name}: {type(exc).__name__}: {exc}"
+    return paths, None
+
+
+class CpuClock:
+    """Wraps candidates to add up their process CPU time (all threads): on a loaded machine the
+    wall time includes waiting for a core, the CPU time only the work (and the threads' wake-ups)."""
+
+    def __init__(self):
+        import time
+
+        self._now = time.process_time
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def wrap(self, name: str, fn):
+        def timed():
+            start = self._now()
+            out = fn()
+            self.seconds[name] = self.seconds.get(name, 0.0) + self._now() - start
+            self.calls[name] = self.calls.get(name, 0) + 1
+            return out
+
+        return timed
+
+    def mean_ms(self, name: str) -> float | None:
+        return 1000.0 * self.seconds[name] / self.calls[name] if self.calls.get(name) else None
+
+
+def baseline_exports_in(python: str, folder: Path, imgsz: int) -> tuple[dict[str, Path], str | None]:
+    """:func:`ultralytics_onnx_exports` run by another interpreter (a venv with ultralytics): this
+    script with ``--export-baselines``, which prints the result as one JSON line."""
+    import json
+    import subprocess
+
+    cmd = [python, str(Path(__file__).resolve()), "--export-baselines", str(folder), "--imgsz", str(imgsz)]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+        result = json.loads(done.stdout.strip().splitlines()[-1])
+    except (OSError, subprocess.SubprocessError, ValueError, IndexError) as exc:
+        return {}, f"{python} could not export the ultralytics baselines ({type(exc).__name__}: {exc})"
+    return {name: Path(path) for name, path in result["paths"].items()}, result["note"]
+
+
+def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, spinning: bool,
+                          ultralytics_python: str | None = None) -> tuple[dict, list[str]]:
+    """The ONNX Runtime candidates timed beside SRR-Net's: its file from the legacy exporter, and
+    the ultralytics baselines in the same session options (name → callable), plus notes. The
+    baselines are exported in this process, or by ``ultralytics_python`` when given."""
+    from harvest.export.export import export_model
+    from harvest.export.wrappers import example_input
+
+    x = example_input("srrnet", imgsz, batch=1, seed=0).numpy()
+    out, notes = {}, []
+    legacy = export_model("srrnet", ckpt, "onnx", out=folder / "srrnet_legacy.onnx", onnx_exporter="legacy")
+    session = ort_session(legacy.path, threads, spinning)
+    out[f"{ORT_OURS} (legacy exporter)"] = lambda: session.run(None, {"images": x})
+    if ultralytics_python:
+        paths, note = baseline_exports_in(ultralytics_python, folder, imgsz)
+    else:
+        paths, note = ultralytics_onnx_exports(folder, imgsz)
+    if note:
+        notes.append(note)
+    for name, path in paths.items():
+        base = ort_session(path, threads, spinning)
+        feed = {base.get_inputs()[0].name: x}
+        out[f"{name} onnxruntime"] = lambda base=base, feed=feed: base.run(None, feed)
+    return out, notes
+
+
+def ort_ratio_lines(timings: dict) -> tuple[list[str], dict[str, float]]:
+    """``ratio ort srrnet-n / <baseline>: X.XX`` per baseline timed, and ``... / eager srrnet-n``."""
+    if ORT_OURS not in timings:
+        return [], {}
+    ours = timings[ORT_OURS].median_ms
+    ratios = {f"ort srrnet-n / {name}": ours / timings[f"{name} onnxruntime"].median_ms
+              for name in ORT_BASELINES if f"{name} onnxruntime" in timings}
+    ratios["ort srrnet-n / eager srrnet-n"] = ours / timings["eager"].median_ms
+    return [f"ratio {key}: {value:.2f}" for key, value in ratios.items()], ratios
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2, help="torch and ONNX Runtime intra-op threads")
@@ -56,8 +188,19 @@ def main(argv=None) -> None:
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
     parser.add_argument("--models", default="srrnet,grasp,slip", help="comma-separated subset")
     parser.add_argument("--quick", action="store_true", help="SRR-Net at 320, grasp at 128, 5 rounds")
+    parser.add_argument("--results", default=None, help="folder for export_latency.json/.md (e.g. docs/results)")
+    parser.add_argument("--no-baselines", action="store_true", help="skip the ultralytics ONNX Runtime baselines")
+    parser.add_argument("--ultralytics-python", default=None,
+                        help="Python of a venv with ultralytics that exports the baselines (default: this one)")
+    parser.add_argument("--export-baselines", default=None, help=argparse.SUPPRESS)  # internal: see baseline_exports_in
     add_omp_wait_option(parser)
     args = parser.parse_args(argv)
+    if args.export_baselines:
+        import json
+
+        paths, note = ultralytics_onnx_exports(Path(args.export_baselines), args.imgsz)
+        print(json.dumps({"paths": {k: str(v) for k, v in paths.items()}, "note": note}))
+        return
     if args.quick:
         args.imgsz, args.grasp_imgsz, args.rounds, args.warmup = 320, 128, 5, 2
 
@@ -79,19 +222,49 @@ def main(argv=None) -> None:
     for line in machine_lines(args.threads):
         print(line + "  ")
     print(f"\nmedian of {args.rounds} interleaved rounds; ratio = candidate / eager\n")
-    rows = []
+    rows, notes, ratio_lines, ratios = [], [], [], {}
+    load_before = load_average()
     with tempfile.TemporaryDirectory() as tmp, torch.inference_mode():
         for task in [m.strip() for m in args.models.split(",") if m.strip()]:
+            spinning = args.omp_wait != "passive"
             with torch.inference_mode(False):  # exporting traces outside inference mode
-                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats,
-                                     spinning=args.omp_wait != "passive")
-            timings = measure_interleaved(fns, rounds=args.rounds, warmup=args.warmup)
+                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats, spinning=spinning)
+                if task == "srrnet" and "onnx" in formats and not args.no_baselines:
+                    extra, task_notes = srrnet_ort_candidates(Path(tmp) / "srrnet.pt", Path(tmp), sizes[task],
+                                                              args.threads, spinning, args.ultralytics_python)
+                    fns.update(extra)
+                    notes += task_notes
+            clock = CpuClock()
+            timings = measure_interleaved({n: clock.wrap(n, f) for n, f in fns.items()}, rounds=args.rounds,
+                                          warmup=args.warmup)
             base = timings["eager"].median_ms
             for name, timing in timings.items():
                 rows.append([labels[task], name, f"{timing.median_ms:.2f}", timing.spread(),
-                             f"{timing.median_ms / base:.2f}"])
-    print(markdown_table(["model", "runtime", "median ms", "p10-p90 ms", "ratio vs eager"], rows))
-    print(f"\nload average after the run: {machine_lines()[0].split('load average (1/5/15 min) ')[1]}")
+                             f"{clock.mean_ms(name):.2f}", f"{timing.median_ms / base:.2f}"])
+            if task == "srrnet":
+                ratio_lines, ratios = ort_ratio_lines(timings)
+    columns = ["model", "runtime", "median ms", "p10-p90 ms", "CPU ms/call (all threads)", "ratio vs eager"]
+    table = markdown_table(columns, rows)
+    load_after = load_average()
+    print(table)
+    for note in notes:
+        print(f"\n({note})")
+    print(f"\nload average after the run: {load_after}")
+    for line in ratio_lines:
+        print(line)
+    if args.results:
+        inputs = (f"Inputs: batch 1, SRR-Net-n srr at {args.imgsz} px (2 classes, random weights), "
+                  f"{args.threads} threads, OMP wait {args.omp_wait}, {args.rounds} interleaved rounds; "
+                  f"load average (1/5/15 min) {load_before} before, {load_after} after. Computed: every "
+                  "other column (median and p10-p90 wall ms over rounds, mean process CPU ms per call, "
+                  "ratio = median / eager median of the same model) and the ratio lines.")
+        markdown = "\n\n".join([inputs, table, *[f"({n})" for n in notes], "\n".join(ratio_lines)])
+        data = {"rows": [dict(zip(columns, row)) for row in rows], "ratios": ratios, "notes": notes,
+                "load_average_before": load_before, "load_average_after": load_after,
+                "settings": {"imgsz": args.imgsz, "grasp_imgsz": args.grasp_imgsz, "threads": args.threads,
+                             "rounds": args.rounds, "omp_wait": args.omp_wait}}
+        for path in write_result(args.results, "export_latency", data, markdown, threads=args.threads):
+            print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,49 @@
+"""benchmarks/export_latency.py: SRR-Net in ONNX Runtime against the ultralytics ONNX baselines
+(issue 16), with and without ultralytics; results written with the machine line."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+ENV = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO))
+ULTRALYTICS_PYTHON = os.environ.get("HARVEST_ULTRALYTICS_PYTHON", "/work/ulvenv/bin/python")
+TINY = ["benchmarks/export_latency.py", "--models", "srrnet", "--imgsz", "64", "--rounds", "1", "--warmup", "1",
+        "--threads", "1"]
+
+
+def _run(*args, timeout=900):
+    proc = subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=REPO, env=ENV,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+def _runtimes(out: str) -> list[str]:
+    return [line.split("|")[2].strip() for line in out.splitlines() if line.startswith("| srrnet-n srr 64 |")]
+
+
+def test_without_ultralytics_the_baselines_are_skipped_with_a_note(tmp_path):
+    # this interpreter (the toolkit's venv) has no ultralytics: the export subprocess says so
+    out = _run(*TINY, "--ultralytics-python", sys.executable, "--results", str(tmp_path))
+    assert _runtimes(out) == ["eager", "torchscript", "onnxruntime", "onnxruntime (legacy exporter)"]
+    assert "no ONNX Runtime baselines: ultralytics is not importable" in out
+    assert out.strip().splitlines()[-3].startswith("ratio ort srrnet-n / eager srrnet-n: ")
+    record = json.loads((tmp_path / "export_latency.json").read_text())
+    assert record["provenance"]["cpu"] and record["provenance"]["load_average"] is not None
+    assert set(record["results"]["ratios"]) == {"ort srrnet-n / eager srrnet-n"}
+    assert "| srrnet-n srr 64 | onnxruntime |" in (tmp_path / "export_latency.md").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path(ULTRALYTICS_PYTHON).exists(), reason="no ultralytics venv")
+def test_ultralytics_onnx_baselines_are_timed_beside_ours(tmp_path):
+    out = _run(*TINY, "--ultralytics-python", ULTRALYTICS_PYTHON, "--results", str(tmp_path))
+    assert {"yolo11n-seg onnxruntime", "yolo26n-seg onnxruntime"} <= set(_runtimes(out))
+    assert "ratio ort srrnet-n / yolo11n-seg: " in out and "ratio ort srrnet-n / yolo26n-seg: " in out
+    ratios = json.loads((tmp_path / "export_latency.json").read_text())["results"]["ratios"]
+    assert ratios["ort srrnet-n / yolo11n-seg"] > 0
