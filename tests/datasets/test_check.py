@@ -1,7 +1,5 @@
 """`harvest data check`: every problem kind planted once with its exact message; files never change."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -122,7 +120,6 @@ def test_snap_detected_from_names(tmp_path):
     assert report.kind == "snap" and report.ok
 
 
-@pytest.mark.skipif(importlib.util.find_spec("harvest.datasets.grasp") is None, reason="grasp loader not written yet")
 def test_grasp_dispatch(tmp_path):
     root = tmp_path / "grasp"
     for split in ("train", "val"):
@@ -136,7 +133,6 @@ def test_grasp_dispatch(tmp_path):
     assert runner.invoke(app, ["data", "check", str(root), "--kind", "grasp", "--strict"]).exit_code == 2
 
 
-@pytest.mark.skipif(importlib.util.find_spec("harvest.datasets.slip") is None, reason="slip loader not written yet")
 def test_slip_dispatch(tmp_path):
     csv = tmp_path / "slip.csv"
     header = "sequence,frame,strawberry_area,gripper_area,background_area,w,h,x,y,label\n"

@@ -1,6 +1,4 @@
-"""YoloSegDataset + collate on tiny drawn data (and on the synthetic generator's output when present)."""
-
-import importlib.util
+"""YoloSegDataset + collate on tiny drawn data and on the synthetic generator's output."""
 
 import numpy as np
 import pytest
@@ -87,14 +85,6 @@ def test_no_usable_image_is_harvest_error(tmp_path):
         YoloSegDataset(data, "val", verbose=False)
 
 
-def _synth_available() -> bool:
-    if importlib.util.find_spec("harvest.datasets.synth") is None:
-        return False
-    import harvest.datasets.synth as synth
-    return hasattr(synth, "generate")
-
-
-@pytest.mark.skipif(not _synth_available(), reason="harvest.datasets.synth.generate not written yet")
 def test_loader_and_check_on_synthetic_fault_data(tmp_path):
     from harvest.datasets.check import check_dataset
     from harvest.datasets.synth import generate
