@@ -162,9 +162,11 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
                        batch=int(batch or vcfg.get("batch", 16)), workers=workers,
                        ripe_threshold=float(post.get("ripe_threshold", 0.8)))
     seconds = results["all"].pop("seconds")
+    selection = (f"top-{int(vcfg.get('max_det', 300))} of the one-to-one scores, no NMS"
+                 if getattr(model, "end2end", False) else
+                 f"NMS IoU {float(vcfg.get('iou', 0.7)):g} {'multi-label' if multi else 'single-label'}")
     notes = [f"{Path(weights).name} ({ckpt['model']}, variant {ckpt['model_kwargs'].get('variant')}), "
-             f"imgsz {size}, conf {threshold:g}, NMS IoU {float(vcfg.get('iou', 0.7)):g} "
-             f"{'multi-label' if multi else 'single-label'}, {seconds:.1f}s",
+             f"imgsz {size}, conf {threshold:g}, {selection}, {seconds:.1f}s",
              f"fitness (0.1·mAP50 + 0.9·mAP50-95, box + mask) {fitness(results):.4f}",
              "AP: COCO 101-point interpolation, IoU 0.50:0.05:0.95, greedy matching by score"]
     if dataset.skipped:

@@ -118,3 +118,4 @@ def test_eval_cli_with_an_end_to_end_checkpoint(e2e_ckpt, tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     data = json.loads((tmp_path / "eval.json").read_text())
     assert "strawberry" in json.dumps(data) and "srrnet26_n" in result.stdout
+    assert "top-300 of the one-to-one scores, no NMS" in result.stdout
