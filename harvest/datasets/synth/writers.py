@@ -22,11 +22,13 @@ from harvest.datasets.synth.episodes import (FEATURES, STATE_NAMES, episode_feat
                                              features_from_masks, render_snap_episode, simulate_episode)
 from harvest.datasets.synth.fault import HAND_RIPENESS, render_fault_image
 from harvest.datasets.synth.micro import GRASP_CLASSES, render_grasp_frame
+from harvest.engine.csvrows import csv_text
 
 # the paper's class totals in GraspData (389 ripe, 346 empty, 388 unripe): --train/--val are split
 # over the classes in this ratio
 GRASP_RATIO = (389, 346, 388)
-SLIP_HEADER = "sequence,frame," + ",".join(FEATURES) + ",label"
+SLIP_COLUMNS = ("sequence", "frame", *FEATURES, "label")
+STATES_COLUMNS = ("sequence", "frame", "split", "image", "state")
 
 
 def _progress(total: int, desc: str):
@@ -114,16 +116,15 @@ def write_grasp(out_dir: Path, counts: dict[str, int], size: tuple[int, int], se
     return summary
 
 
-def _feature_row(sequence: int, frame: int, features: np.ndarray, label: int) -> str:
-    return f"{sequence},{frame}," + ",".join(f"{v:.6f}" for v in features) + f",{label}"
+def _feature_row(sequence: int, frame: int, features: np.ndarray, label: int) -> list:
+    return [sequence, frame, *(f"{v:.6f}" for v in features), label]
 
 
 def write_snap(out_dir: Path, counts: dict[str, int], size: tuple[int, int], seed: int) -> dict:
     """Render SnapData-like sequences until each split has ``counts[split]`` frames (the last
     sequence of a split is cut short to fit). Returns the summary."""
     summary = {"splits": {}, "files": 0}
-    states_lines = ["sequence,frame,split,image,state"]
-    slip_lines = [SLIP_HEADER]
+    states_rows, slip_rows = [], []
     bar = _progress(sum(counts.values()), "synth snap")
     sequence = 0
     for split in SPLITS:
@@ -147,8 +148,8 @@ def write_snap(out_dir: Path, counts: dict[str, int], size: tuple[int, int], see
                 write_jpeg(img_dir / f"{name}.jpg", image)
                 (lbl_dir / f"{name}.txt").write_text("".join(r + "\n" for r in rows))
                 state = int(episode.states[f])
-                states_lines.append(f"{sequence},{f},{split},images/{split}/{name}.jpg,{state}")
-                slip_lines.append(_feature_row(sequence, f, features_from_masks(fruit, background), state))
+                states_rows.append([sequence, f, split, f"images/{split}/{name}.jpg", state])
+                slip_rows.append(_feature_row(sequence, f, features_from_masks(fruit, background), state))
                 states[STATE_NAMES[state]] += 1
                 written += 1
                 _tick(bar)
@@ -158,8 +159,8 @@ def write_snap(out_dir: Path, counts: dict[str, int], size: tuple[int, int], see
                                     "strawberry": instances["strawberry"], "background": instances["background"]}
         summary["files"] += 2 * written
     _close(bar)
-    (out_dir / "states.csv").write_text("\n".join(states_lines) + "\n")
-    (out_dir / "slip.csv").write_text("\n".join(slip_lines) + "\n")
+    (out_dir / "states.csv").write_text(csv_text(STATES_COLUMNS, states_rows))
+    (out_dir / "slip.csv").write_text(csv_text(SLIP_COLUMNS, slip_rows))
     _data_yaml(out_dir, ("strawberry", "background"))
     summary["files"] += 3
     return summary
@@ -173,7 +174,7 @@ def write_slip(out_dir: Path, counts: dict[str, int], size: tuple[int, int], see
     """
     from harvest.datasets.synth.episodes import window_labels
 
-    lines = [SLIP_HEADER]
+    rows = []
     frames, windows = Counter(), Counter()
     sequence = 0
     bar = _progress(sum(counts.values()), "synth slip")
@@ -182,13 +183,13 @@ def write_slip(out_dir: Path, counts: dict[str, int], size: tuple[int, int], see
             episode = simulate_episode(image_rng(seed, "slip", split, local))
             features = episode_features(episode, size)
             for f, (row, state) in enumerate(zip(features, episode.states)):
-                lines.append(_feature_row(sequence, f, row, int(state)))
+                rows.append(_feature_row(sequence, f, row, int(state)))
                 frames[STATE_NAMES[int(state)]] += 1
             windows.update(STATE_NAMES[int(s)] for s in window_labels(episode.states))
             sequence += 1
             _tick(bar)
     _close(bar)
-    (out_dir / "slip.csv").write_text("\n".join(lines) + "\n")
+    (out_dir / "slip.csv").write_text(csv_text(SLIP_COLUMNS, rows))
     return {"splits": {"all": {"sequences": sequence, "frames": sum(frames.values()),
                                **{f"frames_{s}": frames[s] for s in STATE_NAMES},
                                **{f"windows_{s}": windows[s] for s in STATE_NAMES}}},
