@@ -90,8 +90,13 @@ class CocoImportReport:
 
 
 def _load_json(path: Path) -> dict:
-    if not path.is_file():
+    from harvest.datasets.images import not_a_regular_file
+
+    if not path.exists():
         raise HarvestError("COCO annotation file not found", path)
+    refused = not_a_regular_file(path)  # a link to /dev/zero would be read forever
+    if refused:
+        raise HarvestError(refused, path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:

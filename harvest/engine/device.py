@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import sys
 
 import torch
 
@@ -15,7 +14,7 @@ def select_device(spec: str | None = "cpu") -> torch.device:
 
     Args:
         spec: ``"auto"`` (the first GPU when CUDA is available, else the CPU; the choice is printed
-            to stderr, as ultralytics users expect), ``"cpu"``, ``"cuda"`` (device 0), ``"cuda:N"``,
+            on stdout, as ultralytics users expect), ``"cpu"``, ``"cuda"`` (device 0), ``"cuda:N"``,
             a bare index ``"N"``, or None/"" (cpu).
 
     Raises:
@@ -28,7 +27,7 @@ def select_device(spec: str | None = "cpu") -> torch.device:
     if text == "auto":
         chosen = torch.device("cuda", 0) if torch.cuda.is_available() else torch.device("cpu")
         what = torch.cuda.get_device_name(0) if chosen.type == "cuda" else "no CUDA GPU found"
-        print(f"device: auto -> {chosen} ({what})", file=sys.stderr)
+        print(f"device: auto -> {chosen} ({what})")  # stdout: stderr stays for warnings and the error line
         return chosen
     if text.isdigit():
         text = f"cuda:{text}"
