@@ -1,4 +1,5 @@
-"""The grasp classifier: torchvision MobileNetV3-Small with 3 outputs (SPEC §4).
+"""The grasp classifier: torchvision MobileNetV3-Small with 3 outputs (SPEC §4; Howard et al. 2019,
+"Searching for MobileNetV3", ICCV).
 
     model = build_model("grasp_mobilenet_v3_small", num_classes=3)   # 1,520,931 parameters
     logits = model(x)        # x: (N, 3, S, S) float32 ImageNet-normalised → (N, 3) logits

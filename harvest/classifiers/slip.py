@@ -1,5 +1,6 @@
-"""The slip classifier (SPEC §5): the paper's LSTM over the last 5 frames' features, and its
-per-frame adapter for the runtime.
+"""The slip classifier (SPEC §5): the paper's LSTM (Hochreiter & Schmidhuber 1997, "Long Short-Term
+Memory", Neural Computation) over the last 5 frames' features, and its per-frame adapter for the
+runtime.
 
 Network (152,003 parameters)::
 

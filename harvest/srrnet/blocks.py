@@ -92,7 +92,8 @@ class Bottleneck(nn.Module):
 
 
 class C3k(nn.Module):
-    """CSP block with two branches; one runs ``n`` k×k bottlenecks, then both are merged by a 1×1 conv."""
+    """CSP block with two branches; one runs ``n`` k×k bottlenecks, then both are merged by a 1×1 conv
+    (cross-stage partial connections: Wang et al. 2020, "CSPNet", CVPR Workshops)."""
 
     def __init__(self, c_in: int, c_out: int, n: int = 2, shortcut: bool = True, e: float = 0.5, k: int = 3):
         super().__init__()
@@ -108,7 +109,9 @@ class C3k(nn.Module):
 
 class C3k2(nn.Module):
     """YOLO11's CSP block: split a 1×1 conv's output in two halves, chain ``n`` inner blocks on the
-    second half, keep every intermediate, and merge all with a 1×1 conv (a "C2f" layout).
+    second half, keep every intermediate, and merge all with a 1×1 conv (a "C2f" layout: CSPNet's
+    split, Wang et al. 2020, with ELAN's aggregation of every intermediate output, Wang, Liao &
+    Yeh 2022, "Designing Network Design Strategies Through Gradient Path Analysis").
 
     Args:
         c_in, c_out: channels. n: inner blocks. c3k: inner blocks are :class:`C3k` (else
@@ -140,7 +143,9 @@ class C3k2(nn.Module):
 
 class SPPF(nn.Module):
     """Spatial pyramid pooling, fast: ``n`` chained k×k max-pools (receptive fields k, 2k−1, 3k−2 for
-    n = 3), all stages concatenated and merged by a 1×1 conv.
+    n = 3), all stages concatenated and merged by a 1×1 conv: the pooling pyramid of He et al. 2015
+    ("Spatial Pyramid Pooling in Deep Convolutional Networks for Visual Recognition", TPAMI) at
+    stride 1, the larger windows computed as repeated small ones.
 
     Args:
         c_in, c_out: channels. k: pooling kernel. n: chained pools.
@@ -289,7 +294,8 @@ class Upsample2x(nn.ConvTranspose2d):
 
 
 class Proto(nn.Module):
-    """Mask prototypes: 3×3 conv, 2× transposed-conv upsampling, 3×3 conv, 1×1 conv to ``num_masks``.
+    """Mask prototypes: 3×3 conv, 2× transposed-conv upsampling, 3×3 conv, 1×1 conv to ``num_masks``
+    (prototype masks combined by per-instance coefficients: Bolya et al. 2019, "YOLACT", ICCV).
 
     :meth:`fuse` (inference) folds the BatchNorms and replaces upsampling + 3×3 conv + 1×1 conv by
     the exact sub-pixel form :class:`SubPixelTail`, computed at the low resolution.
