@@ -26,9 +26,11 @@ def _randomise_batchnorm(model: torch.nn.Module, gen: torch.Generator) -> None:
             module.bias.data.copy_(torch.randn(n, generator=gen) * 0.1)
 
 
-def make_checkpoint(path, task: str, model_kwargs: dict | None = None, config: dict | None = None, extra=None):
+def make_checkpoint(path, task: str, model_kwargs: dict | None = None, config: dict | None = None, extra=None,
+                    names: list | None = None):
     """Write a checkpoint of ``task`` (random weights, seeded) to ``path`` and return the path."""
-    name, kwargs, names = MODELS[task]
+    name, kwargs, default_names = MODELS[task]
+    names = names or default_names
     kwargs = dict(kwargs, **(model_kwargs or {}))
     torch.manual_seed(0)
     model = build_model(name, **kwargs)
