@@ -494,6 +494,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--ulvenv", default="/work/ulvenv", help="venv with ultralytics installed")
     parser.add_argument("--set", action="append", default=[], help="extra key=value for every harvest training")
     parser.add_argument("--force", action="store_true", help="retrain runs that already have a score.json")
+    parser.add_argument("--report-only", action="store_true",
+                        help="train nothing: aggregate the runs of --work that are already scored")
     parser.add_argument("--no-data", action="store_true", help="reuse WORK/fault instead of generating it")
     parser.add_argument("--name", default=None, help="artifact name (default compare_ultralytics_<family>)")
     parser.add_argument("--results", default=None, help="folder for <name>.json/.md (docs/results)")
@@ -506,9 +508,15 @@ def main(argv: list[str] | None = None) -> None:
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     work = Path(args.work).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    if not (args.no_data and (work / "fault").exists()):
-        make_data(work, args)
-    results = run_matrix(work, names, seeds, args)
+    if args.report_only:
+        results = [json.loads(p.read_text()) for name in names for seed in seeds
+                   if (p := run_dir(work, name, seed) / "score.json").exists()]
+        seeds = sorted({r["seed"] for r in results})
+        names = [n for n in names if any(r["config"] == n for r in results)]
+    else:
+        if not (args.no_data and (work / "fault").exists()):
+            make_data(work, args)
+        results = run_matrix(work, names, seeds, args)
     setup = {k: getattr(args, k) for k in ("train", "val", "size", "imgsz", "epochs", "batch", "data_seed",
                                             "threads", "jobs")}
     setup.update({"seeds": seeds, "configs": names, "harvest_overrides": list(args.set)})
