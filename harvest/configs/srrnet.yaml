@@ -21,6 +21,7 @@ loss:
   beta: 6.0           # assigner: exponent of the overlap in the alignment metric
   overlap: ciou       # ciou | iou: the assigner's overlap; CIoU clamped at 0 is what ultralytics ranks anchors by
   min_box_side: null  # px; GT sides below it are widened for the assigner's candidate choice (0: off). null: by family, 16 for yolo26 (ultralytics 8.4), 0 for the paper's yolo11
+  mask_assign: null   # seg/srr: the assigner's overlap = mean of box CIoU and predicted-mask IoU (true/false). null: by family, on for yolo26 (ultralytics 8.4's YOLO26-seg), off for yolo11
   topk_o2o: 7         # yolo26 one-to-one branch: assigner candidates per GT (YOLO26's E2E loss)
   topk2_o2o: 1        # yolo26 one-to-one branch: positives kept per GT after conflicts (1: one anchor per object, no NMS)
   o2m_start: 0.8      # yolo26 ProgLoss: one-to-many weight in the first epoch (one-to-one gets 1 - it)

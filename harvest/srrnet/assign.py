@@ -7,7 +7,8 @@ clamped at 0 by default, as ultralytics 8.x computes it, or plain IoU). The top-
 GT become positives. An anchor claimed by several GTs goes to the GT it overlaps most among *all*
 GTs whose boxes contain it (also one whose own top-k did not pick it), as ultralytics 8.4 resolves
 it. An optional second stage keeps only the ``topk2`` best positives per GT (YOLO26's one-to-one
-branch: top-k 7, then 1). Class targets are t normalised per GT so that the best anchor of each GT
+branch: top-k 7, then 1). For YOLO26-seg the overlap can also average in the predicted masks' IoU
+(:func:`mask_overlaps`). Class targets are t normalised per GT so that the best anchor of each GT
 gets that GT's best overlap (soft labels that rank anchors by quality).
 
 One deliberate difference from ultralytics: a candidate whose metric is 0 (overlap clamped to 0,
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 
 import torch
 
-from harvest.srrnet.ops import box_ciou, box_iou_pairwise
+from harvest.srrnet.ops import box_ciou, box_iou_pairwise, crop_mask
 
 OVERLAPS = ("ciou", "iou")
 
@@ -48,6 +49,52 @@ class Assignment:
     labels: torch.Tensor
     boxes: torch.Tensor
     scores: torch.Tensor
+
+
+@dataclass
+class MaskInputs:
+    """What the mask-aware overlap needs (YOLO26-seg's assigner), all detached.
+
+    Attributes:
+        coeffs: (B, A, nm) predicted mask coefficients. protos: (B, nm, h, w) prototypes.
+        gt_masks: (B, M, h, w) bool GT masks at the prototype resolution (padding slots empty).
+        scale: prototype pixels per input pixel (h / H_in), to bring the predicted boxes to the prototypes.
+    """
+
+    coeffs: torch.Tensor
+    protos: torch.Tensor
+    gt_masks: torch.Tensor
+    scale: float
+
+
+def mask_overlaps(box_metric: torch.Tensor, candidates: torch.Tensor, k: int, pred_boxes: torch.Tensor,
+                  masks: MaskInputs) -> torch.Tensor:
+    """Mask IoU of the predicted instance masks with the GT masks, for each GT's ``k`` best candidates.
+
+    As ultralytics 8.4 scores YOLO26-seg anchors: per GT the ``k`` candidates of highest box metric
+    (ties among zero metrics in ``torch.topk``'s order) get the IoU between the GT mask and the
+    anchor's binarised mask (coefficients · prototypes > 0, cropped to its predicted box, as at
+    inference); every other pair gets 0. Union clamped at 1 pixel.
+
+    Args: box_metric, candidates (B, M, A); pred_boxes (B, A, 4) xyxy input pixels. Returns (B, M, A).
+    """
+    b, m, a = candidates.shape
+    out = torch.zeros(candidates.shape, dtype=pred_boxes.dtype, device=pred_boxes.device)
+    ranked = box_metric.masked_fill(~candidates, -1.0).topk(min(k, a), dim=-1).indices  # (B, M, k)
+    chosen = torch.zeros_like(candidates).scatter_(-1, ranked, True) & candidates
+    _, h, w = masks.gt_masks.shape[1:]
+    for i in range(b):
+        g_idx, a_idx = chosen[i].nonzero(as_tuple=True)
+        if g_idx.numel() == 0:
+            continue
+        anchors, inverse = a_idx.unique(return_inverse=True)  # each anchor's mask assembled once
+        logits = masks.coeffs[i, anchors].float() @ masks.protos[i].float().flatten(1)  # (U, h·w)
+        pred = crop_mask((logits > 0).float().view(-1, h, w), pred_boxes[i, anchors] * masks.scale).flatten(1)
+        gt = masks.gt_masks[i].flatten(1).float()  # (M, h·w)
+        inter = gt @ pred.T  # (M, U)
+        union = gt.sum(1, keepdim=True) + pred.sum(1)[None] - inter
+        out[i, g_idx, a_idx] = (inter / union.clamp(min=1.0))[g_idx, inverse].to(out.dtype)
+    return out
 
 
 def widen_small_boxes(boxes: torch.Tensor, min_side: float) -> torch.Tensor:
@@ -122,8 +169,8 @@ def pair_overlaps(gt_boxes: torch.Tensor, pred_boxes: torch.Tensor, candidates: 
 def task_aligned_assign(pred_scores: torch.Tensor, pred_boxes: torch.Tensor, points: torch.Tensor,
                         gt_labels: torch.Tensor, gt_boxes: torch.Tensor, gt_valid: torch.Tensor,
                         topk: int = 10, alpha: float = 0.5, beta: float = 6.0, eps: float = 1e-9,
-                        topk2: int | None = None, min_box_side: float = 0.0, overlap: str = "ciou"
-                        ) -> Assignment:
+                        topk2: int | None = None, min_box_side: float = 0.0, overlap: str = "ciou",
+                        masks: MaskInputs | None = None) -> Assignment:
     """Assign anchors to GTs.
 
     Args:
@@ -139,6 +186,9 @@ def task_aligned_assign(pred_scores: torch.Tensor, pred_boxes: torch.Tensor, poi
             choosing candidates (0: off). The metric still uses the real GT box.
         overlap: ``ciou`` (default, clamped at 0) or ``iou``: the u in the metric, the conflict
             resolution and the target normalisation.
+        masks: when given, u is the mean of that box overlap and the mask IoU of each GT's
+            ``3·topk`` best candidates (:func:`mask_overlaps`; YOLO26-seg's assigner), so positives,
+            conflicts and soft targets favour anchors with accurate masks.
     Returns:
         An :class:`Assignment`.
     """
@@ -156,6 +206,9 @@ def task_aligned_assign(pred_scores: torch.Tensor, pred_boxes: torch.Tensor, poi
     overlaps = pair_overlaps(gt_boxes, pred_boxes, candidates, overlap)
     # score of each GT's class at every anchor: gather along C → (B, M, A)
     class_scores = pred_scores.permute(0, 2, 1).gather(1, gt_labels[:, :, None].expand(b, m, a))
+    if masks is not None:
+        box_metric = class_scores.pow(alpha) * overlaps.pow(beta) * candidates
+        overlaps = (overlaps + mask_overlaps(box_metric, candidates, 3 * topk, pred_boxes, masks)) / 2
     metric = class_scores.pow(alpha) * overlaps.pow(beta) * candidates
 
     mask_pos = topk_mask(metric, topk, candidates)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from harvest.srrnet.assign import Assignment, task_aligned_assign
+from harvest.srrnet.assign import Assignment, MaskInputs, task_aligned_assign
 from harvest.srrnet.ops import bbox2dist, box_ciou, crop_mask, dfl_expectation, dfl_loss, dist2bbox, make_anchors
 
 DEFAULT_GAINS = {"box": 7.5, "cls": 0.5, "dfl": 1.5, "l1": 1.5, "mask": 7.5, "ripeness": 5.0, "semantic": 7.5}
@@ -33,14 +33,24 @@ DEFAULT_GAINS = {"box": 7.5, "cls": 0.5, "dfl": 1.5, "l1": 1.5, "mask": 7.5, "ri
 # null — ultralytics 8.4 floors sides at its second stride (16 px). Per family: the YOLO26 profile
 # follows 8.4; the paper's YOLO11 profile keeps the assigner of the ultralytics it was trained with.
 FAMILY_MIN_BOX_SIDE = {"yolo11": 0.0, "yolo26": 16.0}
+# loss.mask_assign null: ultralytics 8.4 scores anchors by box and mask overlap for YOLO26-seg only
+FAMILY_MASK_ASSIGN = {"yolo11": False, "yolo26": True}
+
+
+def _family(cfg: dict) -> str:
+    return str(cfg.get("model", {}).get("arch", "yolo11"))
 
 
 def min_box_side(cfg: dict) -> float:
     """The assigner's small-box floor in px: ``loss.min_box_side``, or the family's default when null."""
     value = cfg["loss"].get("min_box_side")
-    if value is None:
-        return FAMILY_MIN_BOX_SIDE.get(str(cfg.get("model", {}).get("arch", "yolo11")), 0.0)
-    return float(value)
+    return FAMILY_MIN_BOX_SIDE.get(_family(cfg), 0.0) if value is None else float(value)
+
+
+def mask_assign(cfg: dict) -> bool:
+    """Whether seg/srr assignment averages in the predicted masks' IoU: ``loss.mask_assign``, or the family's default."""
+    value = cfg["loss"].get("mask_assign")
+    return FAMILY_MASK_ASSIGN.get(_family(cfg), False) if value is None else bool(value)
 
 
 @dataclass
@@ -87,6 +97,8 @@ class SRRLoss:
         no_ripeness_classes: class ids whose ripeness is never learnt (e.g. ``hand``), on top of NaN labels.
         min_box_side, overlap: the assigner's small-box floor (px, 0: off) and overlap (``ciou`` | ``iou``),
             see :func:`~harvest.srrnet.assign.task_aligned_assign`.
+        mask_assign: seg/srr: the assigner's overlap also averages in the predicted masks' IoU with
+            the GT masks (YOLO26-seg, :func:`~harvest.srrnet.assign.mask_overlaps`).
 
     Call: ``loss(outputs, targets, image_size=None)`` with the model's output dict, the targets dict and
     the network input size (H, W) in pixels (default: ``targets["images"].shape[-2:]``)
@@ -96,11 +108,13 @@ class SRRLoss:
 
     def __init__(self, num_classes: int, variant: str = "srr", gains: dict | None = None, reg_max: int = 16,
                  strides: tuple[int, ...] = (8, 16, 32), topk: int = 10, alpha: float = 0.5, beta: float = 6.0,
-                 no_ripeness_classes: tuple[int, ...] = (), min_box_side: float = 0.0, overlap: str = "ciou"):
+                 no_ripeness_classes: tuple[int, ...] = (), min_box_side: float = 0.0, overlap: str = "ciou",
+                 mask_assign: bool = False):
         self.num_classes, self.variant, self.reg_max, self.strides = num_classes, variant, reg_max, strides
         self.gains = {**DEFAULT_GAINS, **(gains or {})}
         self.topk, self.alpha, self.beta = topk, alpha, beta
         self.min_box_side, self.overlap = float(min_box_side), overlap
+        self.mask_assign = bool(mask_assign) and variant in ("seg", "srr")
         self.no_ripeness_classes = tuple(no_ripeness_classes)
 
     @classmethod
@@ -111,7 +125,8 @@ class SRRLoss:
         return cls(num_classes, variant, gains, reg_max=int(model_cfg.get("reg_max", 16)),
                    topk=int(loss_cfg.get("topk", 10)), alpha=float(loss_cfg.get("alpha", 0.5)),
                    beta=float(loss_cfg.get("beta", 6.0)), no_ripeness_classes=no_ripeness_classes,
-                   min_box_side=min_box_side(cfg), overlap=str(loss_cfg.get("overlap", "ciou")))
+                   min_box_side=min_box_side(cfg), overlap=str(loss_cfg.get("overlap", "ciou")),
+                   mask_assign=mask_assign(cfg))
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None
                  ) -> dict[str, torch.Tensor]:
@@ -150,10 +165,13 @@ class SRRLoss:
             pred_boxes = dist2bbox(dfl_expectation(box_logits, self.reg_max), points)  # (B, A, 4) grid units
         else:  # reg_max 1 (YOLO26): the head regresses the distances themselves
             pred_boxes = dist2bbox(box_logits, points)
+        protos = outputs.get("protos") if protos is None else protos
+        masks = self._mask_inputs(outputs[prefix + "mask_coeffs"], protos, targets, gt, image_size) \
+            if self.mask_assign else None
         assignment = task_aligned_assign(cls_logits.detach().sigmoid(), (pred_boxes.detach() * stride),
                                          points * stride, gt.labels, gt.boxes, gt.valid,
                                          self.topk if topk is None else topk, self.alpha, self.beta, topk2=topk2,
-                                         min_box_side=self.min_box_side, overlap=self.overlap)
+                                         min_box_side=self.min_box_side, overlap=self.overlap, masks=masks)
         score_sum = assignment.scores.sum().clamp(min=1.0)
 
         parts = {"cls": F.binary_cross_entropy_with_logits(cls_logits, assignment.scores.to(cls_logits.dtype),
@@ -164,7 +182,6 @@ class SRRLoss:
             parts["box"], parts["l1"] = self._box_loss_direct(box_logits, pred_boxes, points, stride, assignment,
                                                               score_sum, image_size)
         if self.variant in ("seg", "srr"):
-            protos = outputs["protos"] if protos is None else protos
             parts["mask"] = self._mask_loss(outputs[prefix + "mask_coeffs"].float(), protos.float(), targets,
                                             gt, assignment, image_size)
         if self.variant == "srr":
@@ -184,6 +201,16 @@ class SRRLoss:
         target_dist = bbox2dist(points, target_grid, self.reg_max - 1 - 0.01)[fg]  # (P, 4)
         dfl = (dfl_loss(box_logits[fg].view(-1, 4, self.reg_max), target_dist) * weight).sum() / score_sum
         return box, dfl
+
+    @staticmethod
+    def _mask_inputs(coeffs, protos, targets, gt: PaddedTargets, image_size) -> MaskInputs:
+        """The assigner's mask inputs: detached coefficients and prototypes, and the GT masks
+        binarised at the prototype resolution in (B, M_max, h, w) slots."""
+        _, _, ph, pw = protos.shape
+        flat = _resize_masks(targets["masks"], (ph, pw)).to(protos.device) > 0.5  # (M, ph, pw)
+        padded = flat[gt.index] & gt.valid[:, :, None, None] if flat.shape[0] else \
+            torch.zeros(*gt.valid.shape, ph, pw, dtype=torch.bool, device=protos.device)
+        return MaskInputs(coeffs.detach().float(), protos.detach().float(), padded, ph / image_size[0])
 
     def _box_loss_direct(self, distances, pred_boxes, points, stride, assignment: Assignment, score_sum,
                          image_size):

@@ -67,6 +67,8 @@ def validate_config(cfg: dict) -> None:
     side = cfg["loss"].get("min_box_side")
     if side is not None and (isinstance(side, bool) or not isinstance(side, (int, float)) or side < 0):
         raise HarvestError(f"loss.min_box_side must be null or a number of pixels >= 0, got {side!r}", "--set")
+    if cfg["loss"].get("mask_assign") not in (None, True, False):
+        raise HarvestError(f"loss.mask_assign must be null, true or false, got {cfg['loss']['mask_assign']!r}", "--set")
     from harvest.srrnet.assign import OVERLAPS
 
     if cfg["loss"]["overlap"] not in OVERLAPS:

@@ -2,8 +2,8 @@
 
 import torch
 
-from harvest.srrnet.assign import (anchors_in_boxes, pair_overlaps, resolve_multiple, task_aligned_assign, topk_mask,
-                                    widen_small_boxes)
+from harvest.srrnet.assign import (MaskInputs, anchors_in_boxes, mask_overlaps, pair_overlaps, resolve_multiple,
+                                    task_aligned_assign, topk_mask, widen_small_boxes)
 
 
 def _grid(n=8, step=1.0):
@@ -219,3 +219,43 @@ def test_small_box_floor_gives_tiny_gts_candidates():
     # the metric still uses the real box: its target is the real CIoU (1 here), not that of the widened box
     a = task_aligned_assign(*args, min_box_side=2.0)
     torch.testing.assert_close(a.boxes[0, 0], tiny[0, 0])
+
+
+def _left_right_masks():
+    """One prototype, +1 on the left half of an 8×8 grid and −1 on the right: coefficient +1 draws
+    the left half, −1 the right half. The GT's mask is the left half."""
+    protos = torch.ones(1, 1, 8, 8)
+    protos[..., 4:] = -1.0
+    gt_masks = torch.zeros(1, 1, 8, 8, dtype=torch.bool)
+    gt_masks[..., :4] = True
+    return protos, gt_masks
+
+
+def test_mask_overlaps_by_hand():
+    protos, gt_masks = _left_right_masks()
+    candidates = torch.ones(1, 1, 3, dtype=torch.bool)
+    metric = torch.tensor([[[0.5, 0.4, 0.3]]])
+    coeffs = torch.tensor([[[1.0], [-1.0], [1.0]]])
+    boxes = torch.tensor([[[0.0, 0.0, 8.0, 8.0], [0.0, 0.0, 8.0, 8.0], [0.0, 0.0, 2.0, 8.0]]])
+    masks = MaskInputs(coeffs, protos, gt_masks, scale=1.0)
+    # left half = the GT mask: 1; right half: 0; left half cropped to the box [0, 2]: 16 / 32
+    torch.testing.assert_close(mask_overlaps(metric, candidates, 3, boxes, masks)[0, 0], torch.tensor([1.0, 0.0, 0.5]))
+    # only each GT's k best candidates by box metric are scored
+    torch.testing.assert_close(mask_overlaps(metric, candidates, 1, boxes, masks)[0, 0], torch.tensor([1.0, 0.0, 0.0]))
+
+
+def test_mask_aware_assignment_prefers_the_accurate_mask():
+    """Two anchors predict the GT box exactly; anchor 1 is far more confident but draws the wrong half.
+    Box overlap alone picks anchor 1; averaged with the mask IoU (1 vs 0) anchor 0's overlap is 1 and
+    anchor 1's 0.5, so t = s^0.5·u^6 picks anchor 0 (0.3 > 0.95^0.5 / 64)."""
+    protos, gt_masks = _left_right_masks()
+    gt = torch.tensor([[[0.0, 0.0, 4.0, 8.0]]])
+    points = torch.tensor([[1.5, 3.5], [2.5, 4.5]])
+    pred = gt[0, 0].expand(1, 2, 4).clone()
+    scores = torch.tensor([[[0.09], [0.95]]])
+    args = (scores, pred, points, torch.tensor([[0]]), gt, torch.tensor([[True]]))
+    assert _positives(task_aligned_assign(*args, topk=1)) == [1]
+    masks = MaskInputs(torch.tensor([[[1.0], [-1.0]]]), protos, gt_masks, scale=1.0)
+    a = task_aligned_assign(*args, topk=1, masks=masks)
+    assert _positives(a) == [0]
+    torch.testing.assert_close(a.scores[0, 0, 0], torch.tensor(1.0))  # its combined overlap (1 + 1) / 2

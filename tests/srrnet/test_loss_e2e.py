@@ -74,13 +74,30 @@ def _targets():
     ("seg", {"box", "cls", "l1", "mask", "semantic"}),
     ("det", {"box", "cls", "l1"}),
 ])
-def test_parts_present_finite_and_summing_to_the_total(variant, parts):
-    loss = E2ELoss(SRRLoss(2, variant, reg_max=1, no_ripeness_classes=(1,)), epochs=10)
+@pytest.mark.parametrize("mask_assign", [False, True], ids=["box-assign", "mask-assign"])
+def test_parts_present_finite_and_summing_to_the_total(variant, parts, mask_assign):
+    loss = E2ELoss(SRRLoss(2, variant, reg_max=1, no_ripeness_classes=(1,), mask_assign=mask_assign), epochs=10)
     out = loss(_outputs(), _targets(), epoch=3)
     assert set(out) == {"loss"} | parts | {"o2o", "o2m_weight"}
     assert all(bool(torch.isfinite(v)) for v in out.values())
     assert float(out["loss"].detach()) == pytest.approx(2 * sum(float(out[k]) for k in parts), rel=1e-5)
     assert float(out["o2m_weight"]) == pytest.approx(one_to_many_weight(3, 10))
+
+
+def test_family_defaults_from_the_config():
+    from harvest.engine.config import default_config
+
+    cfg = default_config("srrnet")
+    yolo11 = SRRLoss.from_config(cfg, 2, "seg")
+    assert (yolo11.min_box_side, yolo11.mask_assign, yolo11.overlap, yolo11.reg_max) == (0.0, False, "ciou", 16)
+    cfg["model"]["arch"] = "yolo26"
+    e2e = E2ELoss.from_config(cfg, 2, "seg")
+    assert (e2e.base.min_box_side, e2e.base.mask_assign, e2e.base.reg_max) == (16.0, True, 1)
+    assert (e2e.topk_o2o, e2e.topk2_o2o, e2e.o2m_start, e2e.o2m_end, e2e.epochs) == (7, 1, 0.8, 0.1, 100)
+    assert not E2ELoss.from_config(cfg, 2, "det").base.mask_assign  # no masks to score
+    cfg["loss"]["min_box_side"], cfg["loss"]["mask_assign"] = 0, False  # explicit values win
+    e2e = E2ELoss.from_config(cfg, 2, "seg")
+    assert (e2e.base.min_box_side, e2e.base.mask_assign) == (0.0, False)
 
 
 def test_one_to_one_branch_does_not_train_the_prototypes():
