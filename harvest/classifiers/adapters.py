@@ -23,6 +23,11 @@ INT8 ONNX) are accepted; the file's kind is read from its content, not from its 
 the export (:class:`harvest.export.wrappers.SRRNetExport`), so all kinds share one post-processing
 path; an exported file's module takes and returns torch tensors whatever runs it (ONNX Runtime
 included, :class:`harvest.export.formats.OnnxRunner`).
+
+Precision: ``load_grasp`` and ``load_snap_features`` take ``dtype`` / ``half``
+(:func:`harvest.engine.precision.resolve_precision`: bf16 on the CPU, fp16 on CUDA) for an eager
+checkpoint; the forward pass runs under autocast and the outputs are post-processed in float32.
+An exported file runs in the precision it was exported in (asking it for another is an error).
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import torch
 from harvest.datasets.grasp import IMAGENET_MEAN, IMAGENET_STD
 from harvest.datasets.synth.episodes import features_from_masks
 from harvest.datasets.transforms import letterbox_params
+from harvest.engine.precision import FP32, Precision, resolve_precision, to_float
 from harvest.errors import HarvestError
 from harvest.srrnet.postprocess import Letterbox, assemble_masks, nms
 
@@ -152,6 +158,15 @@ def load_model(path: str | Path, task: str) -> LoadedModel:
     return _load_exported(path, task, kind) if kind in FORMATS else _load_eager(path, task)
 
 
+def _precision(loaded: "LoadedModel", dtype: Optional[str], half: bool) -> Precision:
+    """The forward pass's precision for ``loaded``: only an eager checkpoint can change it."""
+    precision = resolve_precision(dtype, half, "cpu")
+    if precision.name != "fp32" and loaded.kind != "eager":
+        raise HarvestError(f"--dtype/--half apply to a checkpoint (best.pt); this {loaded.kind} file runs in the "
+                           "precision it was exported in — pass the checkpoint instead", loaded.path)
+    return precision
+
+
 def _first(out):
     """A model's logits whether it returns a tensor (eager) or a 1-tuple (exported)."""
     return out[0] if isinstance(out, (tuple, list)) else out
@@ -168,11 +183,13 @@ class GraspClassifier:
 
     ``__call__(image)``: (H, W, 3) uint8 RGB → (3,) float32 probabilities (0 ripe held, 1 empty,
     2 unripe held), the same preprocessing as training (``harvest.datasets.grasp.preprocess``).
+    ``precision``: the forward pass's :class:`~harvest.engine.precision.Precision` (default fp32).
     """
 
     def __init__(self, model, imgsz: int, mean: Sequence[float] = IMAGENET_MEAN,
-                 std: Sequence[float] = IMAGENET_STD):
+                 std: Sequence[float] = IMAGENET_STD, precision: Precision = FP32):
         self.model = model.eval() if hasattr(model, "eval") else model
+        self.precision = precision
         self.imgsz = int(imgsz)
         self.resized = np.empty((self.imgsz, self.imgsz, 3), np.uint8)
         self._chw = torch.from_numpy(self.resized).permute(2, 0, 1)  # a view: no copy per frame
@@ -196,16 +213,18 @@ class GraspClassifier:
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         self.preprocess(image)
-        with torch.inference_mode():
+        with torch.inference_mode(), self.precision.autocast():
             logits = _first(self.model(self.input))
+        with torch.inference_mode():
             self.probs[:] = torch.softmax(logits[0].float(), dim=-1).numpy()
         return self.probs
 
 
-def load_grasp(path: str | Path) -> GraspClassifier:
-    """A :class:`GraspClassifier` from a grasp checkpoint or any exported file (TorchScript, .pt2, .aoti.pt2, ONNX)."""
+def load_grasp(path: str | Path, dtype: Optional[str] = None, half: bool = False) -> GraspClassifier:
+    """A :class:`GraspClassifier` from a grasp checkpoint or any exported file (TorchScript, .pt2, .aoti.pt2, ONNX);
+    ``dtype`` / ``half``: the precision of a checkpoint's forward pass."""
     loaded = load_model(path, "grasp")
-    return GraspClassifier(loaded.module, loaded.imgsz)
+    return GraspClassifier(loaded.module, loaded.imgsz, precision=_precision(loaded, dtype, half))
 
 
 # ------------------------------------------------------------------------------------------- slip
@@ -244,6 +263,7 @@ class SnapFeatures:
         imgsz: S. names: class names; must include ``strawberry`` and ``background``.
         conf, iou, max_det: detection threshold, NMS IoU, detections kept.
         end2end: the model is an end-to-end (YOLO26-family) export: keep score > conf, no NMS.
+        precision: the forward pass's :class:`~harvest.engine.precision.Precision` (default fp32).
 
     ``__call__(image)``: (H, W, 3) uint8 RGB → (7,) float64 features: strawberry, gripper and
     background pixel shares (sum 1; strawberry = union of its masks, background = union of the
@@ -254,7 +274,7 @@ class SnapFeatures:
     """
 
     def __init__(self, model, imgsz: int, names: Sequence[str], conf: float = 0.25, iou: float = 0.7,
-                 max_det: int = 100, end2end: bool = False):
+                 max_det: int = 100, end2end: bool = False, precision: Precision = FP32):
         lowered = [str(n).lower() for n in names]
         if "strawberry" not in lowered or "background" not in lowered:
             raise HarvestError(f"this SRR-Net's classes are {list(names)}; slip features need a model "
@@ -265,6 +285,7 @@ class SnapFeatures:
         self.strawberry, self.background = lowered.index("strawberry"), lowered.index("background")
         self.conf, self.iou, self.max_det = float(conf), float(iou), int(max_det)
         self.end2end = bool(end2end)
+        self.precision = precision
         self.canvas = np.full((self.imgsz, self.imgsz, 3), PAD_VALUE, np.uint8)
         self._chw = torch.from_numpy(self.canvas).permute(2, 0, 1)
         self.input = torch.empty(1, 3, self.imgsz, self.imgsz)
@@ -326,19 +347,23 @@ class SnapFeatures:
     def __call__(self, image: np.ndarray) -> np.ndarray:
         self.preprocess(image)
         with torch.inference_mode():
-            outputs = self.model(self.input)
-            fruit, back = self.masks(outputs)
+            with self.precision.autocast():
+                outputs = self.model(self.input)
+            fruit, back = self.masks(to_float(outputs))
         self.features[:] = features_from_masks(fruit, back)
         return self.features
 
 
-def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Optional[int] = None) -> SnapFeatures:
+def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Optional[int] = None,
+                       dtype: Optional[str] = None, half: bool = False) -> SnapFeatures:
     """A :class:`SnapFeatures` from a SnapData SRR-Net checkpoint or any exported file.
 
     ``conf`` defaults to the model's ``postprocess.conf`` (0.25); ``imgsz`` to its training size
-    (an eager checkpoint only: an exported file is fixed to the size it was traced at).
+    (an eager checkpoint only: an exported file is fixed to the size it was traced at);
+    ``dtype`` / ``half``: the precision of a checkpoint's forward pass (bf16 on the CPU).
     """
     loaded = load_model(path, "srrnet")
+    precision = _precision(loaded, dtype, half)
     size = loaded.imgsz
     module = loaded.module
     if imgsz is not None and int(imgsz) != size:
@@ -353,7 +378,7 @@ def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Op
     if conf is not None and not 0.0 <= float(conf) <= 1.0:
         raise HarvestError(f"--conf {conf} must be a score in [0, 1], e.g. 0.25")
     return SnapFeatures(module, size, loaded.names, conf=loaded.info["conf"] if conf is None else conf,
-                        iou=loaded.info["iou"], end2end=loaded.info.get("end2end", False))
+                        iou=loaded.info["iou"], end2end=loaded.info.get("end2end", False), precision=precision)
 
 
 class SlipPath:

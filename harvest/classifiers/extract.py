@@ -178,7 +178,8 @@ def _progress(frames: list[FrameRef]):
 
 
 def extract_slip_features(weights: str | Path, source: str | Path, out: str | Path, imgsz: Optional[int] = None,
-                          conf: Optional[float] = None, truth: str | Path | None = None):
+                          conf: Optional[float] = None, truth: str | Path | None = None, dtype: Optional[str] = None,
+                          half: bool = False):
     """Run the snap SRR-Net over every frame of ``source``, write SlipData to ``out``, return a Table.
 
     Args:
@@ -187,6 +188,7 @@ def extract_slip_features(weights: str | Path, source: str | Path, out: str | Pa
         imgsz, conf: network input side (default: training size) and detection threshold (0.25).
         truth: SlipData CSV of ground-truth features of the same frames (default: ``slip.csv`` in
             ``source`` when it exists and is not ``out``).
+        dtype, half: the SRR-Net forward pass's precision (bf16 on the CPU; a checkpoint only).
     """
     from harvest.classifiers.adapters import load_snap_features
     from harvest.engine.tables import Table, atomic_write_text
@@ -200,7 +202,7 @@ def extract_slip_features(weights: str | Path, source: str | Path, out: str | Pa
         truth = default if default.is_file() and default.resolve() != out.resolve() else None
     elif not Path(truth).is_file():
         raise HarvestError("ground-truth SlipData CSV not found; check --truth", truth)
-    extractor = load_snap_features(weights, conf=conf, imgsz=imgsz)
+    extractor = load_snap_features(weights, conf=conf, imgsz=imgsz, dtype=dtype, half=half)
     features = np.zeros((len(frames), len(FEATURES)), np.float64)
     detections = 0
     start = time.perf_counter()
@@ -221,7 +223,7 @@ def extract_slip_features(weights: str | Path, source: str | Path, out: str | Pa
             rows.append([name, features[:, k].mean(), None, None])
     notes = [f"wrote {out}: {len(frames)} frames of {sequences} sequences, {labelled} with a state label",
              f"{seconds / len(frames) * 1000:.1f} ms per frame (SRR-Net imgsz {extractor.imgsz}, conf "
-             f"{extractor.conf:g}), {detections / len(frames):.2f} detections per frame",
+             f"{extractor.conf:g}, {extractor.precision.name}), {detections / len(frames):.2f} detections per frame",
              f"{int((features[:, 0] == 0).sum())} frames without a detected strawberry (box features 0)"]
     if labelled < len(frames):
         notes.append(f"{len(frames) - labelled} frames have no state: their label cell is empty; fill it "

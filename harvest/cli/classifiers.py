@@ -7,7 +7,8 @@ from typing import List, Optional
 
 import typer
 
-from harvest.cli.common import OutOption, SetOption, emit, eval_app, extract_app, info_app, reproduce_app, train_app
+from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, emit, eval_app, extract_app, info_app,
+                                reproduce_app, train_app)
 from harvest.errors import HarvestError
 
 # -- slip (classifiers/slip.py, train_slip.py, eval_slip.py) --
@@ -80,6 +81,8 @@ def extract_slip_features_cmd(
     truth: Optional[Path] = typer.Option(None, "--truth", help="Ground-truth SlipData CSV of the same frames "
                                                                "(default: slip.csv in --source, if any)."),
     table_out: Optional[Path] = typer.Option(None, "--report", help="Also write the report table (.json/.csv/.md)."),
+    half: bool = HalfOption,
+    dtype: Optional[str] = DtypeOption,
 ) -> None:
     """Per frame: SRR-Net masks -> the 7 SlipData features; write SlipData, compare with ground truth."""
     from harvest.classifiers.extract import extract_slip_features
@@ -87,7 +90,8 @@ def extract_slip_features_cmd(
 
     if table_out is not None:
         check_out_path(table_out)
-    emit(extract_slip_features(weights, source, out, imgsz=imgsz, conf=conf, truth=truth), table_out)
+    emit(extract_slip_features(weights, source, out, imgsz=imgsz, conf=conf, truth=truth, dtype=dtype, half=half),
+         table_out)
 
 
 # -- grasp (classifiers/grasp.py, train_grasp.py, eval_grasp.py) --

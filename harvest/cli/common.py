@@ -105,6 +105,11 @@ def emit(tables, out: Optional[Path]) -> None:
 
 OutOption = typer.Option(None, "--out", help="Also write the table(s) to FILE (.json, .csv or .md).")
 SetOption = typer.Option(None, "--set", help="Override a config key: --set a.b=value (repeatable).")
+# inference precision (harvest/engine/precision.py): autocast for the forward pass, post-processing in fp32
+HalfOption = typer.Option(False, "--half", help="Half precision: bf16 on the CPU (needs avx512_bf16/AMX, else "
+                                                "fp32 with a warning), fp16 on a CUDA GPU.")
+DtypeOption = typer.Option(None, "--dtype", help="Forward-pass precision: fp32 (default), bf16 (CPU or GPU) or "
+                                                 "fp16 (GPU).")
 
 GraspWeightsOption = typer.Option(None, "--grasp-weights", help="Grasp model (best.pt or .torchscript): "
                                   "decide on synthetic deflating frames instead of the configured confusion.")

@@ -7,7 +7,8 @@ from typing import List, Optional
 
 import typer
 
-from harvest.cli.common import OutOption, SetOption, emit, eval_app, info_app, predict_app, reproduce_app, train_app
+from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, emit, eval_app, info_app, predict_app,
+                                reproduce_app, train_app)
 from harvest.errors import HarvestError
 
 # -- train / eval / predict srrnet, reproduce perception (srrnet/train.py, val.py, predict.py, reproduce.py) --
@@ -70,6 +71,8 @@ def eval_srrnet_cmd(
                                                help="NMS: a box per anchor and class above --conf (multi-label, "
                                                     "YOLO val) or one per anchor (ultralytics predict). "
                                                     "Default: the run's val.multi_label."),
+    half: bool = HalfOption,
+    dtype: Optional[str] = DtypeOption,
     out: Optional[Path] = OutOption,
 ) -> None:
     """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
@@ -79,7 +82,8 @@ def eval_srrnet_cmd(
     if out is not None:
         check_out_path(out)
     _echo_root(data)
-    emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device, multi_label=multi_label), out)
+    emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device, multi_label=multi_label,
+                         dtype=dtype, half=half), out)
 
 
 @predict_app.command("srrnet")
@@ -92,11 +96,14 @@ def predict_srrnet_cmd(
     save_coco: bool = typer.Option(False, "--save-coco", help="Also write predictions.json (COCO results, "
                                                               "scoreable by 'harvest eval detections')."),
     device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
+    half: bool = HalfOption,
+    dtype: Optional[str] = DtypeOption,
 ) -> None:
     """Annotated images/video plus one JSON per image (boxes, polygons, scores, classes, ripeness, ripe)."""
     from harvest.srrnet.predict import predict_srrnet
 
-    summary = predict_srrnet(weights, source, out=out, conf=conf, imgsz=imgsz, save_coco=save_coco, device=device)
+    summary = predict_srrnet(weights, source, out=out, conf=conf, imgsz=imgsz, save_coco=save_coco, device=device,
+                             dtype=dtype, half=half)
     typer.echo(summary.to_text())
 
 

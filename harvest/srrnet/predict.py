@@ -46,25 +46,30 @@ class Predictor:
         model: an SRRNet (or any module with its output dict) in eval mode.
         names: class names by id. imgsz: square input side (multiple of 32).
         conf, iou, max_det: post-processing. ripe_threshold: ripeness ≥ this is ripe.
-        device: where the model runs.
+        device: where the model runs. precision: the forward pass's
+            :class:`~harvest.engine.precision.Precision` (autocast; post-processing in float32).
     """
 
     def __init__(self, model: torch.nn.Module, names: Sequence[str], imgsz: int, conf: float = 0.25,
                  iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
-                 device: torch.device = torch.device("cpu")):
+                 device: torch.device = torch.device("cpu"), precision=None):
+        from harvest.engine.precision import FP32
         from harvest.srrnet.val import no_ripeness_classes
 
         self.model, self.names, self.imgsz = model.eval(), list(names), int(imgsz)
         self.conf, self.iou, self.max_det, self.ripe_threshold = conf, iou, max_det, ripe_threshold
         self.device = device
+        self.precision = precision or FP32
         self.no_ripeness = no_ripeness_classes(self.names)
 
     @classmethod
     def from_checkpoint(cls, weights: str | Path, imgsz: int | None = None, conf: float | None = None,
-                        device: str = "cpu") -> "Predictor":
-        """Load ``weights`` (EMA weights, BatchNorm fused); defaults from the run's config."""
+                        device: str = "cpu", dtype: str | None = None, half: bool = False) -> "Predictor":
+        """Load ``weights`` (EMA weights, BatchNorm fused); defaults from the run's config.
+        ``dtype`` / ``half``: see :func:`harvest.engine.precision.resolve_precision`."""
         from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
         from harvest.engine.device import select_device
+        from harvest.engine.precision import resolve_precision
         from harvest.srrnet.val import check_imgsz
 
         ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
@@ -76,9 +81,10 @@ class Predictor:
         if not 0.0 <= threshold < 1.0:
             raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
         dev = select_device(device)
+        precision = resolve_precision(dtype, half, dev)
         model = build_from_checkpoint(ckpt, weights).fuse().to(dev)
         return cls(model, ckpt["names"], size, threshold, float(post.get("iou", 0.7)),
-                   int(post.get("max_det", 300)), float(post.get("ripe_threshold", 0.8)), dev)
+                   int(post.get("max_det", 300)), float(post.get("ripe_threshold", 0.8)), dev, precision)
 
     def prepare(self, image: np.ndarray):
         """(H, W, 3) uint8 RGB → ((1, 3, S, S) float input, Letterbox) — the validation letterbox."""
@@ -95,8 +101,11 @@ class Predictor:
     def __call__(self, image: np.ndarray):
         from harvest.srrnet.postprocess import postprocess
 
+        from harvest.engine.precision import to_float
+
         tensor, box = self.prepare(image)
-        outputs = self.model(tensor.to(self.device))
+        with self.precision.autocast():
+            outputs = to_float(self.model(tensor.to(self.device)))
         return postprocess(outputs, tuple(tensor.shape[-2:]), [box], conf=self.conf, iou=self.iou,
                            max_det=self.max_det, ripe_threshold=self.ripe_threshold,
                            no_ripeness_classes=self.no_ripeness, end2end=getattr(self.model, "end2end", None))[0]
@@ -212,8 +221,9 @@ def _unique_stems(paths: Sequence[Path]) -> None:
 
 def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | None = None,
                    conf: float | None = None, imgsz: int | None = None, save_coco: bool = False,
-                   device: str = "cpu") -> PredictSummary:
+                   device: str = "cpu", dtype: str | None = None, half: bool = False) -> PredictSummary:
     """Predict every image / video frame of ``source``; see the module docstring for the outputs.
+    ``dtype`` / ``half``: the forward pass's precision (bf16 on the CPU, fp16 on CUDA).
 
     Unreadable images inside a folder are skipped with a warning; a single unreadable image is an error.
     """
@@ -222,7 +232,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     from harvest.srrnet.coco import detections_to_coco, write_coco_results
 
     source = Path(source)
-    predictor = Predictor.from_checkpoint(weights, imgsz=imgsz, conf=conf, device=device)
+    predictor = Predictor.from_checkpoint(weights, imgsz=imgsz, conf=conf, device=device, dtype=dtype, half=half)
     images, videos = _sources(source)
     _unique_stems(images + videos)
     out_dir = new_run_dir("predict", out=out)

@@ -80,7 +80,7 @@ def metrics_row(results: dict) -> dict[str, float]:
 @torch.no_grad()
 def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: float = 0.001, iou: float = 0.7,
              max_det: int = 300, multi_label: bool = True, batch: int = 16, max_images: int = 0,
-             workers: int = 0, ripe_threshold: float = 0.8) -> dict:
+             workers: int = 0, ripe_threshold: float = 0.8, precision=None) -> dict:
     """Score ``model`` on a letterboxing :class:`~harvest.datasets.seg_dataset.YoloSegDataset`.
 
     Args:
@@ -88,13 +88,15 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
         dataset: built with ``augment=False`` (items carry their letterbox parameters).
         conf, iou, max_det, multi_label: post-processing for mAP (low conf, as YOLO validates).
         batch: images per forward pass. max_images: score only the first N images (0: all).
-        workers: DataLoader worker processes.
+        workers: DataLoader worker processes. precision: the forward pass's
+            :class:`~harvest.engine.precision.Precision` (None: fp32); post-processing runs in fp32.
 
     Returns:
         :meth:`DetectionEvaluator.compute` results (per class name and "all"), plus
         ``"all"["seconds"]``, the wall time.
     """
     from harvest.datasets.seg_dataset import collate
+    from harvest.engine.precision import FP32, to_float
     from harvest.srrnet.metrics import DetectionEvaluator
     from harvest.srrnet.postprocess import letterboxes_from_batch, postprocess
 
@@ -112,7 +114,8 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
     index = 0
     for batch_items in loader:
         images = batch_items["images"].to(device)
-        outputs = model(images)
+        with (precision or FP32).autocast():
+            outputs = to_float(model(images))
         detections = postprocess(outputs, tuple(images.shape[-2:]), letterboxes_from_batch(batch_items), conf=conf,
                                  iou=iou, max_det=max_det, ripe_threshold=ripe_threshold,
                                  multi_label=multi_label, no_ripeness_classes=skip,
@@ -128,12 +131,14 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
 
 def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", imgsz: int | None = None,
                     conf: float | None = None, device: str = "cpu", batch: int | None = None,
-                    workers: int = 0, multi_label: bool | None = None):
+                    workers: int = 0, multi_label: bool | None = None, dtype: str | None = None,
+                    half: bool = False):
     """``harvest eval srrnet``: a checkpoint on a whole split → the per-class metrics :class:`Table`.
 
     ``imgsz`` defaults to the training size stored in the checkpoint, ``conf`` to ``val.conf``
     (0.001), ``multi_label`` (NMS keeps one box per anchor and class above ``conf``; False: one per
     anchor, as ultralytics' predict does) to ``val.multi_label``. The checkpoint's classes must match the dataset's names (order included).
+    ``dtype`` / ``half``: the forward pass's precision (:func:`harvest.engine.precision.resolve_precision`).
 
     Raises:
         HarvestError: bad checkpoint, dataset, split or size; class names that differ.
@@ -141,6 +146,7 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     from harvest.datasets.seg_dataset import YoloSegDataset
     from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
     from harvest.engine.device import select_device
+    from harvest.engine.precision import resolve_precision
     from harvest.srrnet.evaluate_detections import detections_table
 
     ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
@@ -152,6 +158,7 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     if not 0.0 <= threshold < 1.0:
         raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
     dev = select_device(device)
+    precision = resolve_precision(dtype, half, dev)
     dataset = YoloSegDataset(data, split, size, augment=False)
     check_names(ckpt, dataset.names, weights, dataset.spec.yaml_path)
     model = build_from_checkpoint(ckpt, weights).to(dev)
@@ -160,13 +167,13 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     results = validate(model, dataset, dev, conf=threshold, iou=float(vcfg.get("iou", 0.7)),
                        max_det=int(vcfg.get("max_det", 300)), multi_label=multi,
                        batch=int(batch or vcfg.get("batch", 16)), workers=workers,
-                       ripe_threshold=float(post.get("ripe_threshold", 0.8)))
+                       ripe_threshold=float(post.get("ripe_threshold", 0.8)), precision=precision)
     seconds = results["all"].pop("seconds")
     selection = (f"top-{int(vcfg.get('max_det', 300))} of the one-to-one scores, no NMS"
                  if getattr(model, "end2end", False) else
                  f"NMS IoU {float(vcfg.get('iou', 0.7)):g} {'multi-label' if multi else 'single-label'}")
     notes = [f"{Path(weights).name} ({ckpt['model']}, variant {ckpt['model_kwargs'].get('variant')}), "
-             f"imgsz {size}, conf {threshold:g}, {selection}, {seconds:.1f}s",
+             f"imgsz {size}, conf {threshold:g}, {selection}, {precision.name}, {seconds:.1f}s",
              f"fitness (0.1·mAP50 + 0.9·mAP50-95, box + mask) {fitness(results):.4f}",
              "AP: COCO 101-point interpolation, IoU 0.50:0.05:0.95, greedy matching by score"]
     if dataset.skipped:
