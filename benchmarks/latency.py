@@ -32,7 +32,10 @@
    Without ``--weights`` the networks are untrained, so the confidence threshold is set per frame
    such that ``--candidates`` anchors pass it (for YOLO11 they enter NMS; a realistic load: an
    untrained net at conf 0.25 would yield no detection and skip the mask work); both keep at most
-   ``--max-det`` detections, so both assemble about as many masks.
+   ``--max-det`` detections, so both assemble about as many masks — but of different sizes: an
+   untrained head's boxes follow its init (DFL bins equal: ~15 strides wide; YOLO26's bias: 4
+   strides), and mask time follows box area. So the selection (decode + NMS | decode + top-k) is
+   also timed on its own, outside the total.
 
 The toolkit never imports ultralytics; this script does, optionally. Figures are medians over
 interleaved rounds; the machine's load average is printed with them.
@@ -82,6 +85,59 @@ def build_yolo(nc: int | None, device: str, half: bool, yaml: str = "yolo11n-seg
     count = params(model)
     model = model.fuse(verbose=False).eval().to(device)
     return (model.half() if half else model), count
+
+
+def bf16_timings(models: dict, x, rounds: int, warmup: int) -> dict:
+    """{"<name> fp32" | "<name> bf16": Timing} of fused eval ``models`` (name → module) on ``x``, all
+    timed interleaved: bf16 is ``torch.autocast("cpu", torch.bfloat16)`` around the same module (as
+    ``harvest predict --half`` runs it), so the two differ in precision only."""
+    import torch
+
+    def run(module, bf16: bool):
+        def call():
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                return module(x)
+        return call
+
+    candidates = {f"{name} {kind}": run(module, kind == "bf16") for name, module in models.items()
+                  for kind in ("fp32", "bf16")}
+    with torch.inference_mode():
+        return measure_interleaved(candidates, rounds=rounds, warmup=warmup)
+
+
+def bf16_section(args) -> tuple[list[str], dict]:
+    """``--half`` / ``--dtype bf16`` on the CPU: the CPU's bf16 flags, SRR-Net-n (and YOLO11n-seg
+    where ultralytics is importable) fp32 vs bf16 at ``--imgsz``, and ``ratio bf16 / fp32 srrnet-n``.
+    Returns the printed lines and their data (flags, rows, ratios); no timing without native bf16."""
+    import torch
+
+    from harvest.engine.precision import bf16_flags_line, cpu_bf16_support, resolve_precision
+
+    report = cpu_bf16_support()
+    lines = [f"\nbf16 on the CPU (autocast), {args.imgsz} px, median of {args.rounds} interleaved rounds",
+             bf16_flags_line(report)]
+    data = {"cpu_bf16": report, "rows": [], "ratios": {}}
+    precision = resolve_precision("bf16", device="cpu", warn=False)
+    if precision.fallback:
+        lines.append(f"(no bf16 timing: {precision.fallback})")
+        return lines, data
+    models = {"srrnet-n": build_srrnet("n", "cpu", False)[0]}
+    yolo = build_yolo(2, "cpu", False)
+    if yolo is not None:
+        models[BASELINE] = yolo[0]
+    x = torch.rand(1, 3, args.imgsz, args.imgsz, generator=torch.Generator().manual_seed(0))
+    timings = bf16_timings(models, x, args.rounds, args.warmup)
+    columns = ["model", "precision", "median ms", "p10-p90 ms", "ratio bf16 / fp32"]
+    for name in models:
+        fp32, bf16 = timings[f"{name} fp32"], timings[f"{name} bf16"]
+        data["ratios"][f"bf16 / fp32 {name}"] = bf16.median_ms / fp32.median_ms
+        for kind, t in (("fp32", fp32), ("bf16", bf16)):
+            data["rows"].append([name, kind, f"{t.median_ms:.1f}", t.spread(),
+                                 f"{bf16.median_ms / fp32.median_ms:.2f}" if kind == "bf16" else "1.00"])
+    lines += ["", markdown_table(columns, data["rows"]), ""]
+    lines += [f"ratio {key}: {value:.2f}" for key, value in data["ratios"].items()]
+    data["columns"] = columns
+    return lines, data
 
 
 def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
@@ -178,15 +234,19 @@ def end_to_end(args, device: str, sync) -> dict[str, list[list]]:
     import numpy as np
     import torch
 
-    from harvest.srrnet.postprocess import postprocess
+    from harvest.srrnet.postprocess import decode, nms, postprocess, topk_select
 
     pipelines = _pipelines(args, device)
     w, h = args.frame
     frame = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
     names = list(pipelines)
+    e2e = {label: bool(pipelines[label][0].model.end2end) for label in names}
     stages = {label: {"letterbox + to tensor (Predictor.prepare)": [], "model": [],
-                      ("postprocess (top-k, masks)" if pipelines[label][0].model.end2end
-                       else "postprocess (NMS, masks)"): [], "total": []} for label in names}
+                      "postprocess (top-k, masks)" if e2e[label] else "postprocess (NMS, masks)": [], "total": [],
+                      # timed again on its own: what NMS-free selection saves, apart from the masks
+                      # (whose cost follows the boxes' area, which an untrained head sets by its init)
+                      "of which decode + top-k" if e2e[label] else "of which decode + NMS": []}
+              for label in names}
     detections = {label: [] for label in names}
     jitter: dict[str, torch.Tensor] = {}
     with torch.inference_mode():
@@ -216,8 +276,16 @@ def end_to_end(args, device: str, sync) -> dict[str, list[list]]:
                                    no_ripeness_classes=predictor.no_ripeness, end2end=model.end2end)
                 sync()
                 t3 = time.perf_counter()
+                boxes, scores = decode(raw, (args.imgsz, args.imgsz))
+                if e2e[label]:
+                    top = topk_select(scores, predictor.max_det)
+                    _ = top[2][0][top[0][0] > frame_conf]
+                else:
+                    nms(boxes[0], scores[0], frame_conf, predictor.iou, predictor.max_det)
+                sync()
+                t4 = time.perf_counter()
                 if i >= args.warmup:
-                    for key, seconds in zip(stages[label], (t1 - t0, t2 - t1, t3 - t2, t3 - t0)):
+                    for key, seconds in zip(stages[label], (t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3)):
                         stages[label][key].append(seconds * 1000.0)
                     detections[label].append(len(dets[0]))
     tables = {}
@@ -256,7 +324,9 @@ def main(argv=None) -> None:
     parser.add_argument("--rounds", type=int, default=15, help="timed rounds per candidate (median reported)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
     parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N")
-    parser.add_argument("--half", action="store_true", help="fp16 weights and input (GPU)")
+    parser.add_argument("--half", action="store_true", help="fp16 weights and input (GPU); on the CPU: --dtype bf16")
+    parser.add_argument("--dtype", choices=("fp32", "bf16"), default="fp32",
+                        help="bf16 on the CPU: also time SRR-Net-n under bf16 autocast against fp32 (interleaved)")
     parser.add_argument("--torchscript", action="store_true", help="also time traced+frozen SRR-Net n")
     parser.add_argument("--frame", type=parse_frame, default=(640, 480), help="end-to-end frame WxH (camera)")
     parser.add_argument("--weights", default=None, help="trained SRR-Net checkpoint for end-to-end")
@@ -278,6 +348,10 @@ def main(argv=None) -> None:
     set_threads(args.threads)
     device = args.device
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
+    # on the CPU, --half means bf16 (autocast, as predict/eval run it): its own interleaved table,
+    # the forward table stays fp32
+    bf16_cpu = not device.startswith("cuda") and (args.half or args.dtype == "bf16")
+    args.half = args.half and not bf16_cpu
     print("# SRR-Net latency (batch 1, eval, Conv-BN fused)\n")
     for line in machine_lines(args.threads, device):
         print(line + "  ")
@@ -298,6 +372,16 @@ def main(argv=None) -> None:
             print(head)
             print(table)
             report += [head, table]
+    if bf16_cpu:
+        bf16_lines, bf16_data = bf16_section(args)
+        print("\n".join(bf16_lines))
+        if args.results:
+            from common import write_result
+
+            write_result(args.results, "latency_bf16", bf16_data, "\n".join(
+                ["Inputs: --imgsz, --rounds, --threads; SRR-Net-n srr and YOLO11n-seg (nc 2) with random weights, "
+                 "fused, batch 1. Computed: medians over interleaved rounds and their ratios.", *bf16_lines]),
+                threads=args.threads)
     load_after = machine_lines()[0].split('load average (1/5/15 min) ')[1]
     print(f"\nload average after the run: {load_after}")
     ratios = family_ratios(timings, args.imgsz)
@@ -314,8 +398,7 @@ def main(argv=None) -> None:
         note = ("Inputs: the command line above (models, sizes, rounds, threads, frame, candidates, max_det). "
                 "Computed: every ms, FPS and ratio column (medians of interleaved rounds, load as printed).")
         paths = write_result(args.results, "latency", data, "\n".join(
-            [f"command: `{' '.join(['python', 'benchmarks/latency.py'] + list(argv if argv is not None else sys.argv[1:]))}`",
-             "", note, "", *report, "", f"load average after the run: {load_after}", "",
+            [note, "", *report, "", f"load average after the run: {load_after}", "",
              *(f"- {line}" for line in ratios.values())]), threads=args.threads, device=device)
         print(f"wrote {paths[0]} and {paths[1]}")
     if (BASELINE, args.imgsz) in timings and ("srrnet-n", args.imgsz) in timings:
