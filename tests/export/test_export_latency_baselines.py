@@ -47,3 +47,19 @@ def test_ultralytics_onnx_baselines_are_timed_beside_ours(tmp_path):
     assert "ratio ort srrnet-n / yolo11n-seg: " in out and "ratio ort srrnet-n / yolo26n-seg: " in out
     ratios = json.loads((tmp_path / "export_latency.json").read_text())["results"]["ratios"]
     assert ratios["ort srrnet-n / yolo11n-seg"] > 0
+
+
+def test_latency_half_on_the_cpu_times_bf16_against_fp32(tmp_path):
+    out = _run("benchmarks/latency.py", "--sizes", "64", "--imgsz", "64", "--models", "n", "--rounds", "1",
+               "--warmup", "1", "--threads", "1", "--no-e2e", "--half", "--results", str(tmp_path))
+    assert "cpu bf16: avx512_bf16 " in out and "native bf16: " in out
+    record = json.loads((tmp_path / "latency_bf16.json").read_text())["results"]
+    if record["cpu_bf16"]["native_bf16"]:
+        assert "| srrnet-n | bf16 |" in out and "ratio bf16 / fp32 srrnet-n: " in out
+        assert record["ratios"]["bf16 / fp32 srrnet-n"] > 0
+    else:
+        assert "(no bf16 timing: this CPU has no bf16 arithmetic" in out
+    # the forward table stays fp32 and the CLI contract's last line is unchanged
+    assert "(fp16)" not in out
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("ratio srrnet-n / yolo11n-seg: ") or "no yolo11n-seg baseline" in last
