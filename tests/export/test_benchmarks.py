@@ -40,6 +40,14 @@ def test_latency_prints_table_and_end_to_end_stages(tmp_path):
         assert "no yolo11n-seg baseline" in last
 
 
+def test_params26_prints_counts_and_writes_the_artifact(tmp_path):
+    out = _run("benchmarks/params26.py", "--scales", "n", "--results", str(tmp_path))
+    assert "| srrnet26_n | seg | 3,053,510 | 2,689,274 |" in out
+    assert "| srrnet26_n | srr |" in out and (tmp_path / "params26.md").exists()
+    rows = json.loads((tmp_path / "params26.json").read_text())["results"]
+    assert [r["variant"] for r in rows] == ["det", "seg", "srr"]
+
+
 def test_export_latency_reports_ratios_to_eager():
     out = _run("benchmarks/export_latency.py", "--models", "slip", "--rounds", "2", "--warmup", "1", "--threads", "1")
     rows = [line for line in out.splitlines() if line.startswith("| slip lstm 5x7 |")]
