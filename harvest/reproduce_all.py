@@ -143,9 +143,7 @@ def _success_rate(inputs: ReproduceInputs, trials: int, seed: int, overrides: Se
     if inputs.grasp_weights is not None or inputs.slip_weights is not None:
         weights = ModelWeights(inputs.grasp_weights, inputs.slip_weights,
                                inputs.snap_weights if snap_in_loop and inputs.slip_weights is not None else None)
-        real = success_rate_table(trials, seed, overrides, weights=weights)
-        real.title += " — decisions by the trained models"
-        tables.append(real)
+        tables.append(success_rate_table(trials, seed, overrides, weights=weights))
     return tables
 
 

@@ -195,9 +195,33 @@ SUCCESS = (
 )
 
 
+# which monitors decide each scenario's outcome (the grasp check runs before every snap-off)
+DECIDED_BY = {"empty_grasp": ("grasp",), "misgrasp": ("grasp",), "normal": ("grasp", "slip"),
+              "slipping": ("grasp", "slip"), "slipped": ("grasp", "slip")}
+CALIBRATED = "calibrated to the paper's counts — not a result"
+
+
+def row_kind(name: str, weights: Optional[ModelWeights]) -> str:
+    """What a simulated success rate is: computed from trained models' decisions, or an input echoed
+    back (the confusion rows of configs/harvestflex.yaml were tuned to land on the paper's counts)."""
+    given = {"grasp": weights is not None and weights.grasp is not None,
+             "slip": weights is not None and weights.slip is not None}
+    needed = DECIDED_BY[name]
+    if all(given[m] for m in needed):
+        chain = "rendered frames → SRR-Net features → LSTM" if weights.snap is not None else "ground-truth features → LSTM"
+        return "computed: trained models" + (f" (slip: {chain})" if "slip" in needed else "")
+    if any(given[m] for m in needed):
+        return "partly computed: " + ", ".join(f"{m} {'model' if given[m] else 'calibrated rows'}" for m in needed)
+    return CALIBRATED
+
+
 def success_rate_table(trials: int, seed: int, overrides: Sequence[str] = (),
                        weights: Optional[ModelWeights] = None) -> Table:
-    """Simulated field success per scenario beside the paper's counts (``weights``: real models)."""
+    """Simulated field success per scenario beside the paper's counts (``weights``: real models).
+
+    Without models every rate is an input echoed back: the simulated monitors decide with the
+    confusion rows of configs/harvestflex.yaml, which were tuned so the rates land on the paper's
+    counts. The table says so per row (column ``simulated is``) and in its title."""
     _check_count(trials, "--trials")
     sim, controller = _settings(overrides)
     grasp_frame, slip_frame = frame_functions(weights, sim) if weights is not None else (None, None)
@@ -210,19 +234,24 @@ def success_rate_table(trials: int, seed: int, overrides: Sequence[str] = (),
         p_ok, p_fail = paper[name]["success"], paper[name]["failure"]
         p_n = p_ok + p_fail
         rate, p_rate = ok / trials, p_ok / p_n
+        kind = row_kind(name, weights)
         rows.append([name, criterion, f"{p_ok}/{p_n}", 100 * p_rate, f"{ok}/{trials}", 100 * rate,
-                     f"{rate * p_n:.1f}/{p_n}"])
-        data[name] = {"criterion": criterion,
+                     f"{rate * p_n:.1f}/{p_n}", kind])
+        data[name] = {"criterion": criterion, "kind": kind,
                       "measured": {"success": ok, "failure": trials - ok, "rate": rate},
                       "paper": {"success": p_ok, "failure": p_fail, "rate": p_rate}}
-    notes = ["simulated with the per-frame confusion rows of configs/harvestflex.yaml, which were set so "
-             "the expected rates land near the paper's; change them with --set confusion.grasp.empty=[...]"]
+    notes = ["paper columns: inputs (the paper's field counts); simulated columns: see 'simulated is'",
+             "without a model the simulated monitors decide with the per-frame confusion rows of "
+             "configs/harvestflex.yaml, which were tuned so the rates land near the paper's: those rows reproduce "
+             "the paper by construction (identity rows give 100 %); change them with --set confusion.grasp.empty=[...]"]
     if weights is not None and weights.any:
-        notes = weights.describe() + ["decisions without a model given use the confusion rows of "
-                                      "configs/harvestflex.yaml"]
-    return Table(title=f"Robot response success in repeated trials ({trials} simulated per scenario, seed {seed})",
+        notes += weights.describe()
+    calibrated = all(row[-1] == CALIBRATED for row in rows)
+    title = (f"Robot response success in repeated trials ({trials} simulated per scenario, seed {seed})"
+             + (f" — {CALIBRATED}" if calibrated else " — decisions by the trained models"))
+    return Table(title=title,
                  columns=["scenario", "success means", "paper", "paper %", "simulated", "simulated %",
-                          "simulated at paper's n"],
+                          "simulated at paper's n", "simulated is"],
                  rows=rows, data=data, digits=1, notes=notes)
 
 

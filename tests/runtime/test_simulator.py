@@ -98,7 +98,33 @@ def test_tables_have_paper_beside_simulated():
     assert "measured on the robot" in " ".join(ct.notes)
 
 
-def test_success_rate_lands_near_the_paper():
-    table = success_rate_table(150, seed=0)
-    for name, entry in table.data.items():
-        assert abs(entry["measured"]["rate"] - entry["paper"]["rate"]) < 0.12, name
+def test_success_rate_follows_the_per_frame_accuracy():
+    """Behaviour, not calibration: the empty-grasp abort rate rises with the monitor's per-frame
+    accuracy on empty grippers, from 0 (never says empty) to 1 (always does)."""
+    rates = []
+    for p_empty in (0.0, 0.3, 0.6, 1.0):
+        row = f"confusion.grasp.empty=[{1 - p_empty:.2f}, {p_empty:.2f}, 0.0]"
+        rates.append(success_rate_table(120, seed=0, overrides=[row]).data["empty_grasp"]["measured"]["rate"])
+    assert rates[0] == 0.0 and rates[-1] == 1.0
+    assert rates == sorted(rates) and rates[1] < rates[2], rates
+
+
+def test_success_rate_without_models_says_it_is_calibrated():
+    table = success_rate_table(20, seed=0)
+    assert "not a result" in table.title
+    assert {entry["kind"] for entry in table.data.values()} == {"calibrated to the paper's counts — not a result"}
+    assert "not a result" in table.to_markdown()
+
+
+def test_row_kind_names_what_decided_each_scenario():
+    from pathlib import Path
+
+    from harvest.runtime.models import ModelWeights
+    from harvest.runtime.reproduce_cycles import CALIBRATED, row_kind
+
+    grasp_only = ModelWeights(grasp=Path("g.pt"))
+    assert row_kind("empty_grasp", grasp_only).startswith("computed")
+    assert row_kind("normal", grasp_only) == "partly computed: grasp model, slip calibrated rows"
+    chain = ModelWeights(grasp=Path("g.pt"), slip=Path("s.pt"), snap=Path("n.pt"))
+    assert "rendered frames" in row_kind("slipped", chain)
+    assert row_kind("slipped", None) == CALIBRATED
