@@ -17,6 +17,12 @@ QUANTITIES = (
     ("physical_before", "physical error before (measured)", "dx_physical", "dy_physical"),
     ("physical_after", "physical error after (measured)", "ex_after", "ey_after"),
 )
+# What each statistic is computed from: only the compensated points exercise the compensation rule;
+# the visual error is a subtraction of the inputs; the physical errors are the paper's hand
+# measurements, of which we only recompute the mean/SD.
+SOURCES = {"visual_before": "inputs: xs - xe, ys - ye",
+           "physical_before": "the paper's measured column, statistics recomputed",
+           "physical_after": "the paper's measured column, statistics recomputed"}
 
 
 def _same(measured: float, paper: float) -> bool:
@@ -96,7 +102,7 @@ def compensation_tables(trigger: str = "any", tolerance_mm: float = 10.0, kx: fl
             p_sd = paper[key]["SD"][axis_i] if packaged else None
             ok = None if p_mae is None else (_same(mae, p_mae) and _same(sd, p_sd))
             all_equal = all_equal and ok is not False
-            stats_rows.append([label_q, axis, n, mae, p_mae, sd, p_sd, ok])
+            stats_rows.append([label_q, axis, SOURCES[key], n, mae, p_mae, sd, p_sd, ok])
             entry["MAE"]["measured"].append(mae)
             entry["SD"]["measured"].append(sd)
             entry["MAE"]["paper"].append(p_mae)
@@ -106,16 +112,22 @@ def compensation_tables(trigger: str = "any", tolerance_mm: float = 10.0, kx: fl
     notes = ["MAE = mean |e| over the trials with a value; SD = sample SD (ddof = 1) of the signed values",
              "physical errors are the paper's hand measurements (before: at the uncompensated point; after: at "
              "the compensated point), so only the visual error depends on --tolerance/--trigger"]
+    points_ok = sum(1 for r in records if r["match"])
+    stats_ok = 2 * sum(1 for row in stats_rows if row[-1])  # each row holds an MAE and an SD
     if packaged:
-        notes.append(f"compensated trials: {compensated} (paper {paper['compensated_trials']}); "
-                     f"points matching the paper: {sum(1 for r in records if r['match'])}/{len(records)}")
+        notes.append(f"compensation rule: {points_ok}/{len(records)} points equal the paper's ({compensated} "
+                     f"compensated, paper {paper['compensated_trials']}) — the only figures the rule computes")
+        notes.append(f"statistics recomputed: {stats_ok}/{2 * len(stats_rows)} equal the paper's (4 of input "
+                     "differences, 8 of the paper's own measured columns: a check of the arithmetic, not of the rule)")
     stats = Table(title="Table 2: error statistics (mm)",
-                  columns=["quantity", "axis", "n", "MAE", "paper MAE", "SD", "paper SD", "match"],
+                  columns=["quantity", "axis", "computed from", "n", "MAE", "paper MAE", "SD", "paper SD", "match"],
                   rows=stats_rows, notes=notes)
     data = {"settings": {"tolerance_mm": tolerance_mm, "kx": kx, "ky": ky, "trigger": trigger, "trials": label},
             "trials": records, **stats_data,
             "compensated_trials": {"measured": compensated, "paper": paper["compensated_trials"] if packaged else None},
-            "all_points_match": all(r["match"] is not False for r in records), "all_stats_match": all_equal}
+            "all_points_match": all(r["match"] is not False for r in records), "all_stats_match": all_equal,
+            "rule_points_matching": points_ok, "stats_matching": stats_ok,
+            "sources": SOURCES}
     per_trial.data = data
     stats.data = {k: stats_data[k] for k in stats_data}
     return [per_trial, stats]
