@@ -171,12 +171,16 @@ def cycle_time_table(records: Sequence[CycleRecord], seed: int) -> Table:
                                                         for s in (*STAGES, "total")]])
         rows.append([label, "paper", "-", *[_cell(paper.get(s)) if not (s == "total" and paper.get(s) is None)
                                              else "-" for s in (*STAGES, "total")]])
-        data[key] = {"label": label, "n": len(group),
+        data[key] = {"label": label, "n": len(group), "inputs": "stage distributions", "computed": "path, aborted stages, totals",
                      "measured": {s: list(v) if v else None for s, v in measured.items()},
                      "paper": {s: list(v) if v else None for s, v in paper.items()}}
     return Table(title=f"Harvesting time per stage, s (mean ± SD; {len(records)} simulated cycles, seed {seed})",
                  columns=["path", "source", "n", *STAGES, "total"], rows=rows, data=data,
-                 notes=["the paper's totals were measured on the robot; ours are simulated: stage times drawn from "
+                 notes=["inputs echoed back: each simulated stage time that runs to completion is drawn from the paper's "
+                        "distribution of that stage (configs/harvestflex.yaml); computed: which stages each path runs, "
+                        "the aborted deflating/snap-off times (until the monitors' two-frame rule fires), the "
+                        "compensation stage (signal wait + re-approach) and the totals",
+                        "the paper's totals were measured on the robot; ours are simulated: stage times drawn from "
                         "the paper's distributions (configs/harvestflex.yaml), so simulated totals land near the "
                         "sums of the stage means, not on the measured totals",
                         "simulated compensation = waiting for the target+gripper signal (every cycle, log-normal, "
