@@ -1,6 +1,8 @@
-"""Run an exported SRR-Net TorchScript file with torch + torchvision only (harvest not needed).
+"""Run an exported SRR-Net with torch + torchvision only (harvest not needed).
 
-    python export_consumer.py best.torchscript image.jpg [CONF]
+    python export_consumer.py best.pt2 image.jpg [CONF]          # torch.export ExportedProgram
+    python export_consumer.py best.aoti.pt2 image.jpg [CONF]     # AOTInductor package (this CPU)
+    python export_consumer.py best.torchscript image.jpg [CONF]  # TorchScript (deprecated by torch)
 
 Prints a JSON list of detections in original-image pixels: class, score, box xyxy, ripeness
 (null for classes without ripeness, e.g. hand), ripe, mask_area (pixels). Both SRR-Net families:
@@ -16,10 +18,21 @@ from torchvision.io import read_image
 from torchvision.ops import batched_nms
 
 
-def detect(model_path, image_path, conf=None):
+def load(model_path):
+    """(model, meta) of a file from `harvest export --format exported|aoti|torchscript`, by its name."""
+    if model_path.endswith(".aoti.pt2"):  # compiled ahead of time: no Python graph, metadata in the package
+        model = torch._inductor.aoti_load_package(model_path)
+        return model, json.loads(model.get_metadata()["meta.json"])
     extra = {"meta.json": ""}
-    model = torch.jit.load(model_path, map_location="cpu", _extra_files=extra).eval()
-    meta = json.loads(extra["meta.json"])
+    if model_path.endswith(".pt2"):
+        model = torch.export.load(model_path, extra_files=extra).module()
+    else:
+        model = torch.jit.load(model_path, map_location="cpu", _extra_files=extra).eval()
+    return model, json.loads(extra["meta.json"])
+
+
+def detect(model_path, image_path, conf=None):
+    model, meta = load(model_path)
     post, size = meta["postprocess"], meta["input"]["shape"][-1]
     conf = post["conf"] if conf is None else conf
     image = read_image(image_path)[:3].float() / 255  # (3, H, W) RGB in [0, 1]

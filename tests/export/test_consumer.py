@@ -13,6 +13,7 @@ import torch
 
 from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
 from harvest.export.export import export_model
+from harvest.export.formats import SUFFIX
 from harvest.srrnet.postprocess import Letterbox, postprocess
 
 REPO = Path(__file__).resolve().parents[2]
@@ -37,17 +38,26 @@ runpy.run_path(sys.argv[0], run_name="__main__")
 """
 
 
+# every format with its consumer; aoti compiles C++ (a minute or more), so it runs in the slow suite
+FORMATS = ["torchscript", "exported", pytest.param("aoti", marks=pytest.mark.slow), "onnx"]
+
+
 @pytest.fixture(scope="module")
 def srrnet_files(checkpoints, tmp_path_factory):
-    """{fmt: exported SRR-Net file}."""
+    """{fmt: exported SRR-Net file}, each exported on first use."""
     root = tmp_path_factory.mktemp("consumer")
-    return {fmt: export_model("srrnet", checkpoints["srrnet"], fmt, out=root / f"srrnet.{fmt}").path
-            for fmt in ("torchscript", "onnx")}
+
+    class Files(dict):
+        def __missing__(self, fmt):
+            self[fmt] = export_model("srrnet", checkpoints["srrnet"], fmt, out=root / f"srrnet{SUFFIX[fmt]}").path
+            return self[fmt]
+
+    return Files()
 
 
 def _write_image(image: np.ndarray, folder: Path, fmt: str) -> Path:
     """The frame as the consumer of ``fmt`` reads it: a PNG (torch) or a .npy RGB array (onnx)."""
-    if fmt == "torchscript":
+    if fmt != "onnx":
         path = folder / "frame.png"
         cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     else:
@@ -58,14 +68,14 @@ def _write_image(image: np.ndarray, folder: Path, fmt: str) -> Path:
 
 def _run_consumer(fmt: str, model: Path, image: Path, conf: float, cwd: Path) -> list[dict]:
     # torch consumer: harvest blocked; ONNX consumer: harvest, torch and torchvision blocked
-    blocked, script = ("harvest", CONSUMER) if fmt == "torchscript" else ("harvest,torch,torchvision", CONSUMER_ONNX)
+    blocked, script = ("harvest", CONSUMER) if fmt != "onnx" else ("harvest,torch,torchvision", CONSUMER_ONNX)
     proc = subprocess.run([sys.executable, "-I", "-c", HARNESS, blocked, str(script), str(model), str(image),
                            str(conf)], capture_output=True, text=True, cwd=cwd, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+@pytest.mark.parametrize("fmt", FORMATS)
 def test_consumer_example_matches_harvest_postprocess(srrnet_files, checkpoints, tmp_path, fmt):
     # a 32 x 64 image fits a 64 x 64 input at scale 1 with 16 px of grey above and below: the
     # consumer's letterbox then reproduces harvest's input exactly, so detections must agree
@@ -100,7 +110,7 @@ def test_consumer_example_matches_harvest_postprocess(srrnet_files, checkpoints,
         assert abs(det["mask_area"] - int(mask.sum())) <= max(2, 0.02 * mask.sum())
 
 
-@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+@pytest.mark.parametrize("fmt", FORMATS)
 def test_consumer_letterboxes_a_larger_image(srrnet_files, tmp_path, fmt):
     image = np.random.default_rng(1).integers(0, 256, (90, 160, 3), dtype=np.uint8)
     path = _write_image(image, tmp_path, fmt)
