@@ -63,3 +63,34 @@ def test_latency_half_on_the_cpu_times_bf16_against_fp32(tmp_path):
     assert "(fp16)" not in out
     last = out.strip().splitlines()[-1]
     assert last.startswith("ratio srrnet-n / yolo11n-seg: ") or "no yolo11n-seg baseline" in last
+
+
+def test_bf16_cpu_reports_accuracy_drops_and_the_latency_ratio(tmp_path):
+    """benchmarks/bf16_cpu.py on a tiny checkpoint and data set (imgsz 64): both precisions scored,
+    the drops and the ratio written with the CPU's flags (or the fallback note without bf16)."""
+    import torch
+
+    from harvest.datasets.synth import generate
+    from harvest.engine.checkpoint import FORMAT, FORMAT_VERSION, save_checkpoint
+    from harvest.engine.config import load_config
+    from harvest.engine.registry import build_model
+
+    data = tmp_path / "fault"
+    generate("fault", data, train=2, val=2, size="96x64", seed=1)
+    torch.manual_seed(0)
+    model = build_model("srrnet_n", num_classes=2, variant="srr")
+    weights = save_checkpoint({"format": FORMAT, "format_version": FORMAT_VERSION, "task": "srrnet",
+                               "model": "srrnet_n", "model_kwargs": {"num_classes": 2, "variant": "srr"},
+                               "names": ["strawberry", "hand"], "state_dict": model.state_dict(), "ema": None,
+                               "epoch": 0, "config": load_config("srrnet", ["train.imgsz=64"]), "extra": {}},
+                              tmp_path / "w.pt")
+    out = _run("benchmarks/bf16_cpu.py", "--weights", str(weights), "--data", str(data), "--latency-imgsz", "64",
+               "--rounds", "1", "--warmup", "1", "--threads", "1", "--note", "untrained", "--results", str(tmp_path))
+    assert "cpu bf16: avx512_bf16 " in out
+    record = json.loads((tmp_path / "bf16_cpu.json").read_text())["results"]
+    if record["cpu_bf16"]["native_bf16"]:
+        assert "| fp32 |" in out and "| bf16 |" in out and "ratio bf16 / fp32: " in out
+        assert set(record["drops"]) == {"box_mAP50_95", "mask_mAP50_95", "ripeness_MAE"}
+        assert "imgsz 64" in record["budget"] and "(untrained)" in out
+    else:
+        assert "no bf16 measurement" in out
