@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Optional
 
 from harvest.engine.config import load_config
+from harvest.engine.provenance import provenance, provenance_line
 from harvest.engine.tables import Table, atomic_write_text, fmt
 from harvest.errors import HarvestError
 from harvest.reproduce_all import ReproduceInputs, reproduce_all
@@ -130,8 +131,10 @@ def run_demo(out: str | Path | None = None, profile: str = "quick", overrides: I
     atomic_write_text(tables_dir / "slip_features.md", features.to_markdown())
     plots = _collect_plots(root, runs, tables_dir)
     summary = _summary(root, profile, stages.seconds, fault, snap, grasp, slip, tables, plots)
-    atomic_write_text(root / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
-    atomic_write_text(root / "summary.md", summary_table(summary).to_markdown())
+    record = provenance()
+    atomic_write_text(root / "summary.json", json.dumps({**summary, "provenance": record}, indent=2, default=str)
+                      + "\n")
+    atomic_write_text(root / "summary.md", provenance_line(record) + "\n\n" + summary_table(summary).to_markdown())
     for name, items in tables.items():
         for table in items:
             log("\n" + table.to_terminal())
@@ -173,6 +176,11 @@ def _summary(root, profile, seconds, fault, snap, grasp, slip, tables, plots) ->
         "slip macro-F1 (val)": slip.get("best_fitness"),
         "slip F1 slipping (val)": _metric(slip_data, "measured", "1", "F1"),
     }
+    # the headline field success: the simulated harvest deciding with the trained models
+    for table in tables.get("success_rate", []):
+        if "trained models" in table.title:
+            for name, entry in table.data.items():
+                figures[f"field success with the trained models: {name} (%)"] = 100 * entry["measured"]["rate"]
     files = {name: [str(root / "tables" / f"{name}{ext}") for ext in (".json", ".md")] for name in tables}
     return {"profile": profile, "folder": str(root), "figures": figures,
             "stage_seconds": {k: round(v, 1) for k, v in seconds.items()},

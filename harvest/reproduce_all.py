@@ -128,7 +128,7 @@ def reproduce_all(inputs: ReproduceInputs, out_dir: str | Path | None = None, *,
         results[name] = tables
         if out_dir is not None:
             for suffix in (".json", ".md"):
-                write_tables(tables, Path(out_dir) / f"{name}{suffix}")
+                write_tables(tables, Path(out_dir) / f"{name}{suffix}", provenance=True)
         log(f"reproduce {name}: {len(tables)} table(s) in {time.perf_counter() - start:.1f}s")
     return results
 

@@ -15,11 +15,11 @@ runner = CliRunner()
 
 TINY = [
     "quick.fault.train=16", "quick.fault.val=8", "quick.fault.size=128x96",
-    "quick.srrnet.imgsz=64", "quick.srrnet.epochs=1", "quick.srrnet.snap_epochs=1", "quick.srrnet.snap_imgsz=64",
+    "quick.srrnet.imgsz=64", "quick.srrnet.epochs=6", "quick.srrnet.snap_epochs=1", "quick.srrnet.snap_imgsz=64",
     "quick.snap.train=40", "quick.snap.val=20", "quick.snap.size=64x48",
     "quick.grasp.train=30", "quick.grasp.val=15", "quick.grasp.size=64x48",
-    "quick.grasp_train.imgsz=64", "quick.grasp_train.epochs=1",
-    "quick.slip.train=30", "quick.slip.val=10", "quick.slip_train.epochs=2",
+    "quick.grasp_train.imgsz=64", "quick.grasp_train.epochs=6",
+    "quick.slip.train=30", "quick.slip.val=10", "quick.slip_train.epochs=6",
     "quick.simulate.cycles=30", "quick.simulate.trials=2",
 ]
 
@@ -74,3 +74,11 @@ def test_demo_end_to_end_on_tiny_data(tmp_path):
     assert all(Path(weights).is_file() for weights in summary["weights"].values())
     assert (out / "data" / "slip_extracted.csv").is_file()
     assert summary["plots"], "the demo draws plots"
+    # figures, not only files: every model learned something (constant predictors score below these)
+    figures = summary["figures"]
+    assert figures["FaultData box mAP50-95 (all)"] > 0, figures
+    assert figures["grasp accuracy (val)"] > 0.34, figures
+    assert figures["slip macro-F1 (val)"] > 0.34, figures
+    field = [k for k in figures if k.startswith("field success with the trained models")]
+    assert len(field) == 5 and all(0 <= figures[k] <= 100 for k in field), figures
+    assert summary["provenance"]["git_sha"] is None or len(summary["provenance"]["git_sha"]) == 40

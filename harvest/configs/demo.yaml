@@ -47,7 +47,7 @@ quick:
   simulate:
     cycles: 300                # simulated cycles for the cycle-time table (confusion-matrix classifiers)
     trials: 40                 # trials per scenario for the success-rate table on the trained models
-    snap_in_loop: false        # true: the slip decision reads SRR-Net features of rendered frames (slower)
+    snap_in_loop: true         # the slip decision runs the whole chain: rendered snap-off frames → SnapData SRR-Net → 7 features → LSTM (false: ground-truth features, faster)
 
 paper:
   seed: 0                                            # as in quick

@@ -98,23 +98,36 @@ def check_out_path(path: str | Path) -> Path:
     return path
 
 
-def write_tables(tables: Table | Sequence[Table], path: str | Path) -> Path:
+def write_tables(tables: Table | Sequence[Table], path: str | Path, provenance: bool = False) -> Path:
     """Write one or several tables to ``path``; the extension picks JSON, CSV or Markdown.
 
     Several tables go to one JSON object keyed by title, one Markdown file with a section each,
-    or one CSV with a blank line between tables.
+    or one CSV with a blank line between tables. ``provenance``: also record the machine, load,
+    versions and commit (:mod:`harvest.engine.provenance`) — a ``"provenance"`` key in JSON, a
+    first line in Markdown — for files that back published figures.
     """
     path = check_out_path(path)
     tables = [tables] if isinstance(tables, Table) else list(tables)
     suffix = path.suffix.lower()
+    record = None
+    if provenance:
+        from harvest.engine.provenance import provenance as make_record
+
+        record = make_record()
     if suffix == ".json":
-        if len(tables) == 1:
-            text = tables[0].to_json()
-        else:
-            text = json.dumps({t.title: json.loads(t.to_json()) for t in tables}, indent=2) + "\n"
+        payload = json.loads(tables[0].to_json()) if len(tables) == 1 else \
+            {t.title: json.loads(t.to_json()) for t in tables}
+        if record is not None:
+            payload = {**payload, "provenance": record} if isinstance(payload, dict) else \
+                {"rows": payload, "provenance": record}
+        text = json.dumps(payload, indent=2, default=_json_default) + "\n"
     elif suffix == ".csv":
         text = "\n".join(t.to_csv() for t in tables)
     else:
         text = "\n".join(t.to_markdown() for t in tables)
+        if record is not None:
+            from harvest.engine.provenance import provenance_line
+
+            text = provenance_line(record) + "\n\n" + text
     atomic_write_text(path, text)
     return path
