@@ -21,7 +21,11 @@ picks, no onnxslim, external NMS — per-anchor decoded boxes, like ours), in th
 options as SRR-Net's (:func:`ort_session`), interleaved with it. The SRR-Net file from the legacy
 (TorchScript-based) exporter is listed too. Last lines: ``ratio ort srrnet-n / yolo11n-seg: X.XX``,
 ``... / yolo26n-seg``, and ``ratio ort srrnet-n / eager srrnet-n``. ``--results DIR`` writes the
-table and ratios to ``DIR/export_latency.json`` / ``.md`` with the machine, load and commit.
+table and ratios to ``DIR/export_latency.json`` / ``.md`` (``--name``) with the machine, load and commit.
+
+``--formats`` adds the formats of issue 13 (``exported``, ``aoti``, ``onnx-int8``; see
+``benchmarks/export_formats.py``), with the lines ``ratio <task> aoti / eager``, ``exported / eager``,
+``onnx-int8 / onnx-fp32``, and with ``--srrnet-weights`` the INT8 accuracy drop of a trained SRR-Net.
 """
 
 from __future__ import annotations
@@ -41,12 +45,14 @@ ORT_OURS = "onnxruntime"  # SRR-Net's candidate name in ONNX Runtime (the defaul
 
 
 def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, formats: list[str],
-                   spinning: bool) -> dict:
-    """name → zero-argument callable for one task (eager + each exported format)."""
+                   spinning: bool, weights: Path | None = None, calib_data: Path | None = None,
+                   calib: int = 100) -> dict:
+    """name → zero-argument callable for one task (eager + each exported format); ``weights``
+    (default: fresh random ones) and the INT8 calibration data for the formats of export_formats.py."""
     from harvest.export.export import export_model, load_onnx, load_torchscript, prepare
     from harvest.export.wrappers import example_input
 
-    ckpt = make_random_checkpoint(folder / f"{task}.pt", task, imgsz)
+    ckpt = weights or make_random_checkpoint(folder / f"{task}.pt", task, imgsz)
     module = prepare(task, ckpt, imgsz)[0]
     x = example_input(task, imgsz or 0, batch=1, seed=0)
     out = {"eager": lambda: module(x)}
@@ -57,6 +63,12 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
         session = load_onnx(export_model(task, ckpt, "onnx").path, threads=threads, allow_spinning=spinning)[0]
         feed = {session.get_inputs()[0].name: x.numpy()}
         out["onnxruntime"] = lambda: session.run(None, feed)
+    from export_formats import format_candidates
+
+    more, _, notes = format_candidates(task, ckpt, imgsz, folder, threads, formats, spinning, calib_data, calib, x)
+    out.update(more)
+    for note in notes:
+        print(f"({note})")
     return out
 
 
@@ -193,6 +205,14 @@ def main(argv=None) -> None:
     parser.add_argument("--ultralytics-python", default=None,
                         help="Python of a venv with ultralytics that exports the baselines (default: this one)")
     parser.add_argument("--export-baselines", default=None, help=argparse.SUPPRESS)  # internal: see baseline_exports_in
+    parser.add_argument("--formats", default="torchscript,onnx",
+                        help="comma-separated: torchscript, onnx, exported, aoti, onnx-int8 (export_formats.py)")
+    parser.add_argument("--name", default="export_latency", help="file name of the --results files")
+    parser.add_argument("--srrnet-weights", default=None, help="time this SRR-Net checkpoint (and measure its INT8 "
+                        "accuracy drop on --fault-data) instead of random weights")
+    parser.add_argument("--fault-data", default=None, help="FaultData: SRR-Net INT8 calibration (train) and scoring (val)")
+    parser.add_argument("--grasp-data", default=None, help="GraspData: grasp INT8 calibration images (train split)")
+    parser.add_argument("--calib", type=int, default=100, help="INT8 calibration images")
     add_omp_wait_option(parser)
     args = parser.parse_args(argv)
     if args.export_baselines:
@@ -208,13 +228,12 @@ def main(argv=None) -> None:
     import torch
 
     set_threads(args.threads)
-    formats = ["torchscript"]
+    formats = [f.strip() for f in args.formats.split(",") if f.strip()]
     try:
         import onnxruntime  # noqa: F401
-
-        formats.append("onnx")
     except ImportError:
         print("(onnxruntime not installed: pip install 'harvestflex[export]' for the ONNX column)")
+        formats = [f for f in formats if not f.startswith("onnx")]
     sizes = {"srrnet": args.imgsz, "grasp": args.grasp_imgsz, "slip": None}
     labels = {"srrnet": f"srrnet-n srr {args.imgsz}", "grasp": f"grasp mobilenet_v3_small {args.grasp_imgsz}",
               "slip": "slip lstm 5x7"}
@@ -228,7 +247,10 @@ def main(argv=None) -> None:
         for task in [m.strip() for m in args.models.split(",") if m.strip()]:
             spinning = args.omp_wait != "passive"
             with torch.inference_mode(False):  # exporting traces outside inference mode
-                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats, spinning=spinning)
+                calib_data = {"srrnet": args.fault_data, "grasp": args.grasp_data}.get(task)
+                weights = Path(args.srrnet_weights) if task == "srrnet" and args.srrnet_weights else None
+                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats, spinning, weights,
+                                     Path(calib_data) if calib_data else None, args.calib)
                 if task == "srrnet" and "onnx" in formats and not args.no_baselines:
                     extra, task_notes = srrnet_ort_candidates(Path(tmp) / "srrnet.pt", Path(tmp), sizes[task],
                                                               args.threads, spinning, args.ultralytics_python)
@@ -242,7 +264,20 @@ def main(argv=None) -> None:
                 rows.append([labels[task], name, f"{timing.median_ms:.2f}", timing.spread(),
                              f"{clock.mean_ms(name):.2f}", f"{timing.median_ms / base:.2f}"])
             if task == "srrnet":
-                ratio_lines, ratios = ort_ratio_lines(timings)
+                ort_lines, ort_ratios = ort_ratio_lines(timings)
+                ratio_lines, ratios = ratio_lines + ort_lines, {**ratios, **ort_ratios}
+            from export_formats import format_ratios
+
+            for key, value in format_ratios(timings).items():
+                ratios[f"{task} {key}"] = value
+                ratio_lines.append(f"ratio {task} {key}: {value:.2f}")
+        int8_record, int8_md = None, ""
+        if args.srrnet_weights and args.fault_data:
+            from export_formats import int8_accuracy, int8_lines
+
+            with torch.inference_mode(False):
+                int8_record = int8_accuracy(Path(args.srrnet_weights), Path(args.fault_data), Path(tmp), args.calib)
+            int8_md = "\n".join(int8_lines(int8_record))
     columns = ["model", "runtime", "median ms", "p10-p90 ms", "CPU ms/call (all threads)", "ratio vs eager"]
     table = markdown_table(columns, rows)
     load_after = load_average()
@@ -252,18 +287,23 @@ def main(argv=None) -> None:
     print(f"\nload average after the run: {load_after}")
     for line in ratio_lines:
         print(line)
+    if int8_md:
+        print("\n" + int8_md)
     if args.results:
         inputs = (f"Inputs: batch 1, SRR-Net-n srr at {args.imgsz} px (2 classes, random weights), "
                   f"{args.threads} threads, OMP wait {args.omp_wait}, {args.rounds} interleaved rounds; "
                   f"load average (1/5/15 min) {load_before} before, {load_after} after. Computed: every "
                   "other column (median and p10-p90 wall ms over rounds, mean process CPU ms per call, "
                   "ratio = median / eager median of the same model) and the ratio lines.")
-        markdown = "\n\n".join([inputs, table, *[f"({n})" for n in notes], "\n".join(ratio_lines)])
+        markdown = "\n\n".join([inputs, table, *[f"({n})" for n in notes], "\n".join(ratio_lines),
+                                *([int8_md] if int8_md else [])])
         data = {"rows": [dict(zip(columns, row)) for row in rows], "ratios": ratios, "notes": notes,
+                "formats": formats, "int8_accuracy": int8_record,
                 "load_average_before": load_before, "load_average_after": load_after,
                 "settings": {"imgsz": args.imgsz, "grasp_imgsz": args.grasp_imgsz, "threads": args.threads,
-                             "rounds": args.rounds, "omp_wait": args.omp_wait}}
-        for path in write_result(args.results, "export_latency", data, markdown, threads=args.threads):
+                             "rounds": args.rounds, "omp_wait": args.omp_wait,
+                             "srrnet_weights": args.srrnet_weights, "calib": args.calib}}
+        for path in write_result(args.results, args.name, data, markdown, threads=args.threads):
             print(f"wrote {path}")
 
 
