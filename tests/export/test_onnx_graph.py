@@ -30,12 +30,41 @@ def test_srrnet_onnx_graph_has_no_scatter_and_one_phase_interleave(checkpoints, 
     softmax_axes = [a.i for n in onnx.load(str(result.path)).graph.node if n.op_type == "Softmax"
                     for a in n.attribute if a.name == "axis"]
     assert softmax_axes and all(axis in (-1, 3) for axis in softmax_axes), softmax_axes  # (B, A, 4, 16)
-    if exporter == "legacy":
-        assert ops.count("DepthToSpace") == 1
-    # the phase interleave and at most the per-level flattening of the head's 4 outputs × 3 levels
+    # the phase interleave is one DepthToSpace (legacy: emitted; dynamo: rewritten), no 6-D Transpose
+    assert ops.count("DepthToSpace") == 1
     transposes_6d = [n for n in onnx.load(str(result.path)).graph.node if n.op_type == "Transpose"
                      and len(next(a.ints for a in n.attribute if a.name == "perm")) == 6]
-    assert len(transposes_6d) == (0 if exporter == "legacy" else 1)
+    assert not transposes_6d
+
+
+def test_fuse_depth_to_space_rewrites_only_the_dcr_chain():
+    """The rewrite turns reshape → DCR permute → reshape into one DepthToSpace with equal outputs,
+    and leaves a permutation that is not DCR alone."""
+    import numpy as np
+    import onnxruntime as ort
+    from onnx import TensorProto, helper, numpy_helper
+
+    from harvest.export.onnx_rewrite import fuse_depth_to_space
+
+    def model(perm):
+        nodes = [helper.make_node("Reshape", ["x", "s6"], ["a"]),
+                 helper.make_node("Transpose", ["a"], ["b"], perm=perm),
+                 helper.make_node("Reshape", ["b", "s4"], ["y"])]
+        inits = [numpy_helper.from_array(np.array([-1, 2, 2, 3, 4, 5], np.int64), "s6"),
+                 numpy_helper.from_array(np.array([-1, 3, 8, 10], np.int64), "s4")]
+        graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [None, 12, 4, 5])],
+                                  [helper.make_tensor_value_info("y", TensorProto.FLOAT, None)], inits)
+        return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+
+    x = np.random.default_rng(0).random((2, 12, 4, 5)).astype(np.float32)
+    dcr = model([0, 3, 4, 1, 5, 2])
+    want = ort.InferenceSession(dcr.SerializeToString(), providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+    assert fuse_depth_to_space(dcr) == 1
+    assert [n.op_type for n in dcr.graph.node] == ["DepthToSpace"] and not dcr.graph.initializer
+    got = ort.InferenceSession(dcr.SerializeToString(), providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+    np.testing.assert_array_equal(got, want)
+    other = model([0, 3, 4, 1, 2, 5])  # another interleave: not DepthToSpace
+    assert fuse_depth_to_space(other) == 0 and len(other.graph.node) == 3
 
 
 def test_srrnet_onnx_protos_match_eager_including_the_border(checkpoints, tmp_path):
