@@ -74,8 +74,8 @@ class SRRNetExport(nn.Module):
         raw = self.model(images)
         # the bin indices of the head's DFL module (a module tensor, so the traced file has no
         # CPU-only constant and runs wherever torch.jit.load(..., map_location=...) puts it);
-        # softmax over the last axis, then a (16, 1) matmul: a softmax over any other axis costs
-        # ONNX Runtime two transposes (~10 % of its time at n, 640 px, profiled)
+        # softmax over the last axis, then a (16, 1) matmul: around a softmax over any other axis
+        # ONNX Runtime transposes the tensor twice (the costliest op after the convs before this)
         logits = raw["box_logits"]
         bins = self.model.head.dfl.conv.weight.reshape(self.reg_max, 1)
         probs = logits.reshape(logits.shape[0], logits.shape[1], 4, self.reg_max).softmax(-1)

@@ -464,11 +464,12 @@ class SubPixelTail(nn.Module):
         m = self.num_masks
         legacy_onnx = torch.onnx.is_in_onnx_export()
         if legacy_onnx or torch.compiler.is_exporting():
-            # export graphs (ONNX, torch.export): in-place writes into views become ScatterND in
-            # ONNX (measured ~15 % of ONNX Runtime's time at n, 640 px), so add a map instead; and
+            # export graphs (ONNX, torch.export): in-place writes into views become one ScatterND
+            # per write in ONNX (24 here, slow in ONNX Runtime), so add a map instead; and
             # interleave the phases in one op whatever the traced layout (two 6-D Transposes when
             # traced in channels_last): DepthToSpace (DCR) where the exporter takes a custom op,
-            # otherwise one NCHW permute (a 6-D Transpose in ONNX, ~1.5 ms more than DepthToSpace)
+            # otherwise one NCHW permute, which harvest.export.onnx_rewrite turns into DepthToSpace
+            # in the dynamo exporter's graph (docs/results/onnx_profile.md: the graph's profile)
             z = self.act(self.out(self.act(z + self._border_correction(h, w))))
             if legacy_onnx:
                 return _DepthToSpaceDCR.apply(z)
