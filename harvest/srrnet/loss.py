@@ -1,5 +1,9 @@
 """SRR-Net training loss: classification, box (CIoU + DFL), mask and ripeness, YOLO-normalised.
 
+The YOLO11 family's loss is :class:`SRRLoss`; its per-branch parts (:meth:`SRRLoss.branch_parts`)
+are shared with the YOLO26 family's end-to-end loss (:mod:`harvest.srrnet.loss_e2e`), which uses them
+with ``reg_max`` 1 (directly regressed boxes: CIoU + an L1 on the distances instead of DFL).
+
 Targets: the batch of ``harvest.datasets.seg_dataset.collate`` (M instances in all); the loss reads::
 
     {"images":    (B, 3, H, W) the network input (only its size is used, when image_size is not given),
@@ -103,7 +107,7 @@ class SRRLoss:
     Call: ``loss(outputs, targets, image_size=None)`` with the model's output dict, the targets dict and
     the network input size (H, W) in pixels (default: ``targets["images"].shape[-2:]``)
     → ``{"loss": total, "box", "cls", "dfl"[, "mask"][, "ripeness"]}`` (scalars; ``loss`` carries the
-    gradient, the parts are detached).
+    gradient, the parts are detached); with ``reg_max`` 1 the part ``l1`` replaces ``dfl``.
     """
 
     def __init__(self, num_classes: int, variant: str = "srr", gains: dict | None = None, reg_max: int = 16,
