@@ -4,6 +4,11 @@
     python benchmarks/run_all.py --quick --out /tmp/r.md  # smoke run: --quick to scripts that take it
     /work/ulvenv/bin/python benchmarks/run_all.py --only latency   # with the YOLO11n-seg baseline
     python benchmarks/run_all.py --skip compare_ultralytics --args latency="--imgsz 320"
+    python benchmarks/run_all.py --out docs/results --skip compare_ultralytics fuzz   # the README's figures
+
+``--out DIR`` (a folder): the report is ``DIR/benchmarks.md`` and every script whose ``--help``
+lists ``--results`` also gets ``--results DIR``, so it writes its own ``<name>.json``/``.md`` there
+(with the machine, load, versions and commit: ``harvest/engine/provenance.py``).
 
 A benchmark is any ``benchmarks/*.py`` except this file, ``common.py`` and names starting with
 ``_``. Each runs in its own process (``--python``, default this interpreter) from the repository
@@ -34,13 +39,14 @@ def discover(folder: Path = HERE) -> list[Path]:
     return sorted(p for p in folder.glob("*.py") if p.name not in NOT_BENCHMARKS and not p.name.startswith("_"))
 
 
-def supports_quick(python: str, script: Path, env: dict) -> bool:
+def supports(python: str, script: Path, env: dict, option: str) -> bool:
+    """Whether ``script --help`` lists ``option``."""
     try:
         proc = subprocess.run([python, str(script), "--help"], capture_output=True, text=True, timeout=120,
                               cwd=HERE.parent, env=env)
     except subprocess.TimeoutExpired:
         return False
-    return proc.returncode == 0 and "--quick" in proc.stdout
+    return proc.returncode == 0 and option in proc.stdout
 
 
 def run_one(python: str, script: Path, extra: list[str], timeout: float, env: dict) -> dict:
@@ -64,10 +70,12 @@ def run_one(python: str, script: Path, extra: list[str], timeout: float, env: di
 def report(results: list[dict], python: str) -> str:
     """The markdown report of ``results``."""
     from common import machine_lines
+    from harvest.engine.provenance import provenance, provenance_line
 
     lines = ["# harvest benchmark report", "",
              f"{datetime.datetime.now().isoformat(timespec='seconds')}, interpreter `{python}`  "]
     lines += [line + "  " for line in machine_lines()]
+    lines += [provenance_line(provenance()) + "  "]
     lines += ["", "| benchmark | exit | wall s |", "|---|---|---|"]
     lines += [f"| [{r['name']}](#{r['name'].replace('_', '-')}) | {r['code']} | {r['seconds']:.0f} |" for r in results]
     for r in results:
@@ -90,7 +98,9 @@ def parse_args_option(items: list[str]) -> dict[str, list[str]]:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=HERE / "REPORT.md", help="markdown report to write")
+    parser.add_argument("--out", type=Path, default=HERE / "REPORT.md",
+                        help="markdown report to write, or a folder (report DIR/benchmarks.md, --results DIR "
+                             "passed to the benchmarks that take it)")
     parser.add_argument("--python", default=sys.executable, help="interpreter that runs the benchmarks")
     parser.add_argument("--only", nargs="*", default=None, help="benchmark names to run (default: all)")
     parser.add_argument("--skip", nargs="*", default=[], help="benchmark names to leave out")
@@ -111,20 +121,25 @@ def main(argv=None) -> None:
     env = dict(os.environ)
     # the benchmarks import harvest from this checkout, whichever interpreter runs them
     env["PYTHONPATH"] = os.pathsep.join([str(HERE.parent), *filter(None, [env.get("PYTHONPATH")])])
+    results_dir = args.out if args.out.suffix.lower() != ".md" else None
+    report_path = results_dir / "benchmarks.md" if results_dir is not None else args.out
     results = []
     for script in scripts:
         if script.stem not in wanted:
             continue
         script_args = list(extra.get(script.stem, []))
-        if args.quick and supports_quick(args.python, script, env):
+        if args.quick and supports(args.python, script, env, "--quick"):
             script_args.append("--quick")
+        if results_dir is not None and "--results" not in script_args and supports(args.python, script, env,
+                                                                                    "--results"):
+            script_args += ["--results", str(results_dir)]
         print(f"running {script.name} {' '.join(script_args)}".rstrip(), flush=True)
         result = run_one(args.python, script, script_args, args.timeout, env)
         print(f"  exit {result['code']} after {result['seconds']:.0f} s", flush=True)
         results.append(result)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(report(results, args.python), encoding="utf-8")
-    print(f"wrote {args.out}")
+    report_path.parent.mkdir(parents=True, exist_ok=True)
+    report_path.write_text(report(results, args.python), encoding="utf-8")
+    print(f"wrote {report_path}")
 
 
 if __name__ == "__main__":
