@@ -101,7 +101,7 @@ def int8_accuracy(weights: Path, data: Path, folder: Path, calib: int) -> dict:
     result = export_model("srrnet", weights, "onnx", out=folder / "srrnet_trained.int8.onnx", int8=True,
                           data=data, calib=calib)
     budget = {"model": ckpt["model"], "epochs": int(ckpt.get("epoch", 0)), "imgsz": int(train.get("imgsz", 0)),
-              "batch": train.get("batch"), "seed": train.get("seed"),
+              "batch": train.get("batch"), "seed": train.get("seed"), "warmup_min_steps": train.get("warmup_min_steps"),
               "train_images": len(YoloSegDataset(data, "train", 64, verbose=False).entries),
               "val_images": len(YoloSegDataset(data, "val", 64, verbose=False).entries)}
     return {"checkpoint": Path(weights).name, "training": budget, "quantization": result.quantization,
@@ -113,7 +113,8 @@ def int8_lines(record: dict) -> list[str]:
     q, budget = record["quantization"], record["training"]
     ev = q["evaluation"]
     lines = [f"INT8 accuracy (SRR-Net {budget['model']}, {record['checkpoint']}: trained {budget['epochs']} epochs "
-             f"at {budget['imgsz']} px, batch {budget['batch']}, seed {budget['seed']}, on {budget['train_images']} "
+             f"at {budget['imgsz']} px, batch {budget['batch']}, seed {budget['seed']}, warm-up "
+             f"{budget['warmup_min_steps']} steps, on {budget['train_images']} "
              f"synthetic FaultData train images; scored on {budget['val_images']} val images at {budget['imgsz']} px; "
              f"calibrated on {q['calibration']['images']} train images):", "",
              "| metric (all classes, val) | fp32 ONNX | INT8 ONNX | drop (fp32 - int8) |", "|---|---|---|---|"]

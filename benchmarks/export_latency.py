@@ -57,10 +57,12 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
     x = example_input(task, imgsz or 0, batch=1, seed=0)
     out = {"eager": lambda: module(x)}
     if "torchscript" in formats:
-        ts = load_torchscript(export_model(task, ckpt, "torchscript").path)[0]
+        ts_path = export_model(task, ckpt, "torchscript", out=folder / f"{task}.torchscript", imgsz=imgsz).path
+        ts = load_torchscript(ts_path)[0]
         out["torchscript"] = lambda: ts(x)
     if "onnx" in formats:
-        session = load_onnx(export_model(task, ckpt, "onnx").path, threads=threads, allow_spinning=spinning)[0]
+        onnx_path = export_model(task, ckpt, "onnx", out=folder / f"{task}.onnx", imgsz=imgsz).path
+        session = load_onnx(onnx_path, threads=threads, allow_spinning=spinning)[0]
         feed = {session.get_inputs()[0].name: x.numpy()}
         out["onnxruntime"] = lambda: session.run(None, feed)
     from export_formats import format_candidates
@@ -164,7 +166,8 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
 
     x = example_input("srrnet", imgsz, batch=1, seed=0).numpy()
     out, notes = {}, []
-    legacy = export_model("srrnet", ckpt, "onnx", out=folder / "srrnet_legacy.onnx", onnx_exporter="legacy")
+    legacy = export_model("srrnet", ckpt, "onnx", out=folder / "srrnet_legacy.onnx", onnx_exporter="legacy",
+                          imgsz=imgsz)
     session = ort_session(legacy.path, threads, spinning)
     out[f"{ORT_OURS} (legacy exporter)"] = lambda: session.run(None, {"images": x})
     if ultralytics_python:
@@ -180,15 +183,26 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
     return out, notes
 
 
-def ort_ratio_lines(timings: dict) -> tuple[list[str], dict[str, float]]:
-    """``ratio ort srrnet-n / <baseline>: X.XX`` per baseline timed, and ``... / eager srrnet-n``."""
+def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None) -> tuple[list[str], dict[str, float]]:
+    """``ratio ort srrnet-n / <baseline>: X.XX`` per baseline timed, and ``... / eager srrnet-n``
+    (medians of wall time, the figures the targets are stated in); before them the same ratios of
+    the 10th percentiles and of the CPU time per call (``cpu_ms``: name → ms), which other processes
+    on a loaded CPU distort less (they only ever add wall time; CPU time excludes the waiting)."""
     if ORT_OURS not in timings:
         return [], {}
-    ours = timings[ORT_OURS].median_ms
-    ratios = {f"ort srrnet-n / {name}": ours / timings[f"{name} onnxruntime"].median_ms
-              for name in ORT_BASELINES if f"{name} onnxruntime" in timings}
-    ratios["ort srrnet-n / eager srrnet-n"] = ours / timings["eager"].median_ms
-    return [f"ratio {key}: {value:.2f}" for key, value in ratios.items()], ratios
+    others = {name: f"{name} onnxruntime" for name in ORT_BASELINES if f"{name} onnxruntime" in timings}
+    others["eager srrnet-n"] = "eager"
+    ratios, lines = {}, []
+    for key, name in others.items():
+        ratios[f"p10 ort srrnet-n / {key}"] = timings[ORT_OURS].p10_ms / timings[name].p10_ms
+        lines.append(f"ratio of 10th percentiles ort srrnet-n / {key}: {ratios[f'p10 ort srrnet-n / {key}']:.2f}")
+        if cpu_ms and cpu_ms.get(ORT_OURS) and cpu_ms.get(name):
+            ratios[f"cpu ort srrnet-n / {key}"] = cpu_ms[ORT_OURS] / cpu_ms[name]
+            lines.append(f"ratio of CPU time ort srrnet-n / {key}: {ratios[f'cpu ort srrnet-n / {key}']:.2f}")
+    for key, name in others.items():
+        ratios[f"ort srrnet-n / {key}"] = timings[ORT_OURS].median_ms / timings[name].median_ms
+        lines.append(f"ratio ort srrnet-n / {key}: {ratios[f'ort srrnet-n / {key}']:.2f}")
+    return lines, ratios
 
 
 def main(argv=None) -> None:
@@ -252,8 +266,9 @@ def main(argv=None) -> None:
                 fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats, spinning, weights,
                                      Path(calib_data) if calib_data else None, args.calib)
                 if task == "srrnet" and "onnx" in formats and not args.no_baselines:
-                    extra, task_notes = srrnet_ort_candidates(Path(tmp) / "srrnet.pt", Path(tmp), sizes[task],
-                                                              args.threads, spinning, args.ultralytics_python)
+                    ckpt = weights or Path(tmp) / "srrnet.pt"
+                    extra, task_notes = srrnet_ort_candidates(ckpt, Path(tmp), sizes[task], args.threads, spinning,
+                                                              args.ultralytics_python)
                     fns.update(extra)
                     notes += task_notes
             clock = CpuClock()
@@ -264,7 +279,7 @@ def main(argv=None) -> None:
                 rows.append([labels[task], name, f"{timing.median_ms:.2f}", timing.spread(),
                              f"{clock.mean_ms(name):.2f}", f"{timing.median_ms / base:.2f}"])
             if task == "srrnet":
-                ort_lines, ort_ratios = ort_ratio_lines(timings)
+                ort_lines, ort_ratios = ort_ratio_lines(timings, {n: clock.mean_ms(n) for n in timings})
                 ratio_lines, ratios = ratio_lines + ort_lines, {**ratios, **ort_ratios}
             from export_formats import format_ratios
 

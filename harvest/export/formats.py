@@ -94,11 +94,20 @@ def file_kind(path: str | Path) -> str:
 @contextlib.contextmanager
 def _quiet_export() -> Iterator[None]:
     """torch.export's notes that are not the user's concern: nn.LSTM assigns its flat weight list
-    during tracing (harmless: the weights are parameters), and archive notes on tensor groups."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r"The tensor attributes .* were assigned during export")
-        warnings.filterwarnings("ignore", message=r"No complete tensor found in the group")
-        yield
+    during tracing (harmless: the weights are parameters), archive notes on tensor groups, and the
+    C++ extension builder's "No CUDA runtime is found" (we compile for the CPU)."""
+    import logging
+
+    builder = logging.getLogger("torch.utils.cpp_extension")
+    level = builder.level
+    builder.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"The tensor attributes .* were assigned during export")
+            warnings.filterwarnings("ignore", message=r"No complete tensor found in the group")
+            yield
+    finally:
+        builder.setLevel(level)
 
 
 def export_program(module: torch.nn.Module, example: torch.Tensor):
@@ -131,13 +140,14 @@ def write_aoti(program, meta_text: str, path: Path) -> None:
     Raises:
         HarvestError: the C++ toolchain failed (no compiler, or a compile error).
     """
+    from torch._dynamo.exc import BackendCompilerFailed
+    from torch._inductor.exc import CppCompileError, InvalidCxxCompiler
+
     configs = {"aot_inductor.metadata": {META_FILE: meta_text}}
     try:
         with _quiet_export(), durable_file(path) as fh:
             torch._inductor.aoti_compile_and_package(program, package_path=fh, inductor_configs=configs)
-    except (OSError, RuntimeError) as exc:
-        if isinstance(exc, OSError) and exc.filename is not None and Path(exc.filename) == path:
-            raise
+    except (CppCompileError, InvalidCxxCompiler, BackendCompilerFailed) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise HarvestError(f"AOTInductor could not compile the model ({first[:200]}); it needs a C++ compiler "
                            "(gcc or clang) on PATH — or export with --format exported", path) from None

@@ -196,6 +196,12 @@ def test_int8_onnx_carries_its_evaluation(checkpoints, tiny_data, tmp_path, task
         # the boxes leave the graph through float ops, not through a DequantizeLinear
         producer = {o: n for n in proto.graph.node for o in n.output}
         assert producer["boxes"].op_type != "DequantizeLinear"
+    if task == "srrnet":  # the onnxruntime + numpy consumer runs the INT8 file as it stands
+        from test_consumer import _run_consumer, _write_image
+
+        image = _frames(1, size=(96, 64))[0]
+        got = _run_consumer("onnx", result.path, _write_image(image, tmp_path, "onnx"), 0.0, tmp_path)
+        assert 0 < len(got) <= 300 and all(0 <= d["box"][0] <= d["box"][2] <= 96 for d in got)
     # the runtime adapters take the INT8 file as any other
     if task == "grasp":
         probs = adapters.load_grasp(result.path)(_frames(1)[0])

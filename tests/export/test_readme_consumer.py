@@ -1,4 +1,5 @@
-"""The consumer example printed in the README runs as written, without harvest importable."""
+"""The consumer example printed in the README runs as written, without harvest importable: with the
+torch.export file it loads, and with each commented ``--format`` alternative in its place."""
 
 import re
 import subprocess
@@ -7,20 +8,33 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from harvest.export.export import export_model
+from harvest.export.formats import SUFFIX
 
 REPO = Path(__file__).resolve().parents[2]
 BLOCK = re.compile(r"## Export to a robot.*?```python\n(.*?)```", re.S)
 HARNESS = "import runpy, sys; sys.modules['harvest'] = None; runpy.run_path(sys.argv[1], run_name='__main__')"
+LOAD_LINE = re.compile(r"^model = torch\.export\.load\(.*$", re.M)
 
 
-def test_readme_consumer_block_runs_without_harvest(checkpoints, tmp_path):
+def _block_for(fmt: str) -> str:
+    """The README block, its loading line replaced by the commented one of ``fmt`` (as a user would)."""
     code = BLOCK.search((REPO / "README.md").read_text(encoding="utf-8")).group(1)
-    assert 'post["conf"]' in code
+    assert 'post["conf"]' in code and LOAD_LINE.search(code)
+    if fmt != "exported":
+        alternative = re.search(rf"^# --format {fmt}: (.*)$", code, re.M)
+        assert alternative, f"the README block has no '# --format {fmt}:' line"
+        code = LOAD_LINE.sub(lambda _: alternative.group(1), code)
     # an untrained model scores below the packaged conf 0.25: keep every anchor so the loop runs
-    (tmp_path / "consumer.py").write_text(code.replace('post["conf"]', "0.0"))
-    export_model("srrnet", checkpoints["srrnet"], "torchscript", out=tmp_path / "best.torchscript")
+    return code.replace('post["conf"]', "0.0")
+
+
+@pytest.mark.parametrize("fmt", ["exported", "torchscript", pytest.param("aoti", marks=pytest.mark.slow)])
+def test_readme_consumer_block_runs_without_harvest(checkpoints, tmp_path, fmt):
+    (tmp_path / "consumer.py").write_text(_block_for(fmt))
+    export_model("srrnet", checkpoints["srrnet"], fmt, out=tmp_path / f"best{SUFFIX[fmt]}")
     image = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
     cv2.imwrite(str(tmp_path / "frame.jpg"), image)
     proc = subprocess.run([sys.executable, "-I", "-c", HARNESS, str(tmp_path / "consumer.py")], cwd=tmp_path,
