@@ -45,6 +45,7 @@ def main() -> None:
     parser.add_argument("--size", default="640x480")
     parser.add_argument("--kinds", default="fault,grasp,snap,slip")
     parser.add_argument("--threads", type=int, default=0, help="OpenCV threads (0 = OpenCV's default)")
+    parser.add_argument("--results", type=Path, default=None, help="write datagen.json/.md to this folder")
     args = parser.parse_args()
     if args.threads:
         cv2.setNumThreads(args.threads)
@@ -54,11 +55,23 @@ def main() -> None:
         generate("fault", tmp_path / "warmup", 2, 0, size)  # caches (noise bank, vignettes), imports
         baseline = blank_images_per_second(args.n, size, tmp_path / "blank")
         print(f"baseline  blank JPEG write {size[0]}x{size[1]}: {baseline:8.1f} images/s")
+        rows, rates = [["blank JPEG write (baseline)", f"{baseline:.1f} images/s", "1.0"]], {"blank": baseline}
         for kind in args.kinds.split(","):
             rate = generated_per_second(kind, args.n, size, tmp_path / kind)
             unit = "sequences/s (~20 frames, 160x120 masks)" if kind == "slip" else "images/s"
             print(f"synth     {kind:5s} {size[0]}x{size[1]}: {rate:8.1f} {unit}   "
                   f"ratio synth/blank cost: {baseline / rate:5.1f}x")
+            rows.append([f"synth {kind}", f"{rate:.1f} {unit}", f"{baseline / rate:.1f}"])
+            rates[kind] = rate
+    if args.results is not None:
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from common import markdown_table, write_result
+
+        write_result(args.results, "datagen", {"size": list(size), "n": args.n, "per_second": rates},
+                     f"Synthetic data generation at {size[0]}x{size[1]}, {args.n} items each (measured).\n\n"
+                     + markdown_table(["what", "rate", "cost vs blank write"], rows), threads=args.threads or None)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import add_omp_wait_option, apply_omp_wait, machine_lines, markdown_table, measure_interleaved, set_threads  # noqa: E402
+from common import write_result, add_omp_wait_option, apply_omp_wait, machine_lines, markdown_table, measure_interleaved, set_threads  # noqa: E402
 
 
 def _random_checkpoint(path: Path, task: str, imgsz: int | None) -> Path:
@@ -159,6 +159,7 @@ def main(argv=None) -> None:
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
     parser.add_argument("--frames", type=int, default=8, help="distinct frames cycled through per path")
     parser.add_argument("--quick", action="store_true", help="SRR-Net at 320, grasp at 128, 5 rounds")
+    parser.add_argument("--results", type=Path, default=None, help="write decision_latency.json/.md to this folder")
     add_omp_wait_option(parser)
     args = parser.parse_args(argv)
     if args.quick:
@@ -191,9 +192,18 @@ def main(argv=None) -> None:
           + ", ".join(f"{k} {e.detections}" for k, e in extractors.items()))
     print()
     print(markdown_table(["path", "eager ms", "TorchScript ms", "ratio TorchScript / eager"], rows))
+    ratios = {}
     for name in ("grasp path", "slip path"):
-        ratio = timings[f"{name}/torchscript"].median_ms / timings[f"{name}/eager"].median_ms
-        print(f"ratio {name} torchscript / eager: {ratio:.2f}")
+        ratios[name] = timings[f"{name}/torchscript"].median_ms / timings[f"{name}/eager"].median_ms
+        print(f"ratio {name} torchscript / eager: {ratios[name]:.2f}")
+    if args.results is not None:
+        table = markdown_table(["path", "eager ms", "TorchScript ms", "ratio TorchScript / eager"], rows)
+        write_result(args.results, "decision_latency",
+                     {"grasp_imgsz": grasp_c.imgsz, "snap_imgsz": snap_c.imgsz, "ratios": ratios,
+                      "timings_ms": {k: vars(v) for k, v in timings.items()}},
+                     "Per-frame decision latency, ms (median, 10th-90th percentile), batch 1, 640x480 frames; "
+                     f"grasp imgsz {grasp_c.imgsz}, SRR-Net imgsz {snap_c.imgsz}. All columns measured.\n\n" + table,
+                     threads=args.threads)
 
 
 if __name__ == "__main__":
