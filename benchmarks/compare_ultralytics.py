@@ -292,19 +292,23 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
     cfg, folder = CONFIGS[name], run_dir(work, name, seed)
     if (folder / "score.json").exists() and not args.force:
         return json.loads((folder / "score.json").read_text())
-    if folder.exists():
+    train = folder / "train"
+    # a finished harvest training (e.g. one whose scoring was interrupted) is scored, not retrained
+    trained = (cfg.tool == "harvest" and not args.force and epochs_done(train / "results.csv") == args.epochs
+               and (train / "weights" / "best.pt").exists())
+    if folder.exists() and not trained:
         shutil.rmtree(folder)
-    folder.mkdir(parents=True)
+    folder.mkdir(parents=True, exist_ok=True)
     env = thread_env(args.threads)
     if cfg.tool == "harvest":
-        train = folder / "train"
         options = ["--set", f"model.arch={cfg.model}"] + (["--set", f"train.nbs={cfg.nbs}"] if cfg.nbs else [])
-        seconds = run_logged([harvest_cli(), "train", "srrnet", "--data", str(work / "fault"), "--model", "n",
+        seconds = recorded_seconds(folder, train) if trained else run_logged([harvest_cli(), "train", "srrnet", "--data", str(work / "fault"), "--model", "n",
                               "--variant", cfg.variant, "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
                               "--batch", str(args.batch), "--seed", str(seed), "--device", "cpu", "--out", str(train),
                               *options, *[f"--set={item}" for item in args.set]], folder / "train.log", env=env,
                              done=lambda: epochs_done(train / "results.csv") == args.epochs
                              and (train / "weights" / "best.pt").exists())
+        (folder / "train_time.json").write_text(json.dumps({"train_seconds": round(seconds, 1)}))
         scored = folder / "eval.json"
         run_logged([harvest_cli(), "eval", "srrnet", "--weights", str(train / "weights" / "best.pt"), "--data",
                     str(work / "fault"), "--single-label", "--device", "cpu", "--out", str(scored)],
@@ -332,6 +336,16 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
     result.update({"config": name, "seed": seed})
     (folder / "score.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+def recorded_seconds(folder: Path, train: Path) -> float:
+    """Training wall time of a finished run: as timed by this script, else the sum of its epoch times."""
+    if (folder / "train_time.json").exists():
+        return json.loads((folder / "train_time.json").read_text())["train_seconds"]
+    import csv
+
+    with open(train / "results.csv", newline="") as fh:
+        return round(sum(float(row["time_s"]) for row in csv.DictReader(fh)), 1)
 
 
 def harvest_steps(last_pt: Path) -> int:
