@@ -104,6 +104,7 @@ def main(argv=None) -> None:
 
     from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
     from harvest.engine.precision import bf16_flags_line, cpu_bf16_support
+    from export_latency import CpuClock
     from latency import bf16_timings
 
     set_threads(args.threads)
@@ -134,12 +135,14 @@ def main(argv=None) -> None:
         ckpt = load_checkpoint(args.weights, expect={"task": "srrnet"})
         model = build_from_checkpoint(ckpt, args.weights).fuse()
         x = torch.rand(1, 3, args.latency_imgsz, args.latency_imgsz, generator=torch.Generator().manual_seed(0))
-        timings = bf16_timings({"srrnet": model}, x, args.rounds, args.warmup)
+        clock = CpuClock()
+        timings = bf16_timings({"srrnet": model}, x, args.rounds, args.warmup, wrap=clock.wrap)
         fp32, bf16 = timings["srrnet fp32"], timings["srrnet bf16"]
         ratio = bf16.median_ms / fp32.median_ms
-        lat_table = markdown_table(["precision", "median ms", "p10-p90 ms"],
-                                   [["fp32", f"{fp32.median_ms:.1f}", fp32.spread()],
-                                    ["bf16", f"{bf16.median_ms:.1f}", bf16.spread()]])
+        cpu = {kind: clock.mean_ms(f"srrnet {kind}") for kind in ("fp32", "bf16")}
+        lat_table = markdown_table(["precision", "median ms", "p10-p90 ms", "CPU ms/call (all threads)"],
+                                   [["fp32", f"{fp32.median_ms:.1f}", fp32.spread(), f"{cpu['fp32']:.1f}"],
+                                    ["bf16", f"{bf16.median_ms:.1f}", bf16.spread(), f"{cpu['bf16']:.1f}"]])
         load_after = load_average()
         section = [
             "", budget + (f" ({args.note})" if args.note else ""),
@@ -149,6 +152,8 @@ def main(argv=None) -> None:
             f"{'met' if met_acc else 'NOT met'}", "",
             f"latency, batch 1, {args.latency_imgsz} px, {args.threads} threads, median of {args.rounds} "
             f"interleaved rounds (load average {load_before} before, {load_after} after):", "", lat_table, "",
+            f"ratio of 10th percentiles bf16 / fp32: {bf16.p10_ms / fp32.p10_ms:.2f}; ratio of CPU time: "
+            f"{cpu['bf16'] / cpu['fp32']:.2f} (less distorted by other processes)",
             f"ratio bf16 / fp32: {ratio:.2f} (target <= {RATIO_TARGET}: {'met' if ratio <= RATIO_TARGET else 'NOT met'})"]
         print("\n".join(section))
         lines += section
@@ -156,7 +161,9 @@ def main(argv=None) -> None:
                      "accuracy_target_met": met_acc,
                      "latency_ms": {"fp32": fp32.median_ms, "bf16": bf16.median_ms,
                                     "fp32_p10_p90": [fp32.p10_ms, fp32.p90_ms],
-                                    "bf16_p10_p90": [bf16.p10_ms, bf16.p90_ms]},
+                                    "bf16_p10_p90": [bf16.p10_ms, bf16.p90_ms], "cpu_ms_per_call": cpu},
+                     "ratio_p10_bf16_fp32": bf16.p10_ms / fp32.p10_ms,
+                     "ratio_cpu_bf16_fp32": cpu["bf16"] / cpu["fp32"],
                      "ratio_bf16_fp32": ratio, "ratio_target_met": ratio <= RATIO_TARGET,
                      "load_average_before": load_before, "load_average_after": load_after})
     if args.results:

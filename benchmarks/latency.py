@@ -87,10 +87,11 @@ def build_yolo(nc: int | None, device: str, half: bool, yaml: str = "yolo11n-seg
     return (model.half() if half else model), count
 
 
-def bf16_timings(models: dict, x, rounds: int, warmup: int) -> dict:
+def bf16_timings(models: dict, x, rounds: int, warmup: int, wrap=None) -> dict:
     """{"<name> fp32" | "<name> bf16": Timing} of fused eval ``models`` (name → module) on ``x``, all
     timed interleaved: bf16 is ``torch.autocast("cpu", torch.bfloat16)`` around the same module (as
-    ``harvest predict --half`` runs it), so the two differ in precision only."""
+    ``harvest predict --half`` runs it), so the two differ in precision only. ``wrap(name, fn)``:
+    wraps each candidate (e.g. ``export_latency.CpuClock.wrap`` to add up its CPU time)."""
     import torch
 
     def run(module, bf16: bool):
@@ -101,6 +102,8 @@ def bf16_timings(models: dict, x, rounds: int, warmup: int) -> dict:
 
     candidates = {f"{name} {kind}": run(module, kind == "bf16") for name, module in models.items()
                   for kind in ("fp32", "bf16")}
+    if wrap is not None:
+        candidates = {name: wrap(name, fn) for name, fn in candidates.items()}
     with torch.inference_mode():
         return measure_interleaved(candidates, rounds=rounds, warmup=warmup)
 

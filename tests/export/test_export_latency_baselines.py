@@ -32,10 +32,14 @@ def test_without_ultralytics_the_baselines_are_skipped_with_a_note(tmp_path):
     out = _run(*TINY, "--ultralytics-python", sys.executable, "--results", str(tmp_path))
     assert _runtimes(out) == ["eager", "torchscript", "onnxruntime", "onnxruntime (legacy exporter)"]
     assert "no ONNX Runtime baselines: ultralytics is not importable" in out
-    assert out.strip().splitlines()[-3].startswith("ratio ort srrnet-n / eager srrnet-n: ")
+    assert "ratio ort srrnet-n / eager srrnet-n: " in out
+    assert "ratio of 10th percentiles ort srrnet-n / eager srrnet-n: " in out
+    assert "ratio of CPU time ort srrnet-n / eager srrnet-n: " in out
     record = json.loads((tmp_path / "export_latency.json").read_text())
     assert record["provenance"]["cpu"] and record["provenance"]["load_average"] is not None
-    assert set(record["results"]["ratios"]) == {"ort srrnet-n / eager srrnet-n"}
+    ratios = set(record["results"]["ratios"])
+    assert {"ort srrnet-n / eager srrnet-n", "p10 ort srrnet-n / eager srrnet-n",
+            "cpu ort srrnet-n / eager srrnet-n"} <= ratios and not any("yolo" in key for key in ratios)
     assert "| srrnet-n srr 64 | onnxruntime |" in (tmp_path / "export_latency.md").read_text()
 
 
