@@ -98,3 +98,13 @@ def test_bf16_cpu_reports_accuracy_drops_and_the_latency_ratio(tmp_path):
         assert "imgsz 64" in record["budget"] and "(untrained)" in out
     else:
         assert "no bf16 measurement" in out
+
+
+def test_onnx_profile_shares_by_operator(tmp_path):
+    out = _run("benchmarks/onnx_profile.py", "--imgsz", "64", "--threads", "1", "--runs", "1", "--warmup", "1",
+               "--ultralytics-python", sys.executable, "--results", str(tmp_path))
+    assert "## srrnet-n (dynamo exporter)" in out and "## srrnet-n (legacy exporter)" in out
+    models = json.loads((tmp_path / "onnx_profile.json").read_text())["results"]["models"]
+    for name in ("srrnet-n (dynamo exporter)", "srrnet-n (legacy exporter)"):
+        ops = models[name]["ops_ms"]
+        assert ops["Conv"] > 0 and "ScatterND" not in ops and "DepthToSpace" in ops
