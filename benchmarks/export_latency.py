@@ -20,7 +20,8 @@ with ultralytics' own exporter at its defaults (``model.export(format="onnx", im
 picks, no onnxslim, external NMS — per-anchor decoded boxes, like ours), in the same session
 options as SRR-Net's (:func:`ort_session`), interleaved with it. The SRR-Net file from the legacy
 (TorchScript-based) exporter is listed too. Last lines: ``ratio ort srrnet-n / yolo11n-seg: X.XX``,
-``... / yolo26n-seg``, and ``ratio ort srrnet-n / eager srrnet-n``. ``--results DIR`` writes the
+``... / yolo26n-seg``, and ``ratio ort srrnet-n / eager srrnet-n`` (and ``/ eager bf16 srrnet-n``: the
+eager model under bf16 autocast, on a CPU with bf16 arithmetic). ``--results DIR`` writes the
 table and ratios to ``DIR/export_latency.json`` / ``.md`` (``--name``) with the machine, load and commit.
 
 ``--formats`` adds the formats of issue 13 (``exported``, ``aoti``, ``onnx-int8``; see
@@ -183,6 +184,22 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
     return out, notes
 
 
+def bf16_candidate(eager) -> tuple[dict, str | None]:
+    """{"eager bf16": callable}: the ``eager`` candidate under bf16 autocast, as ``harvest predict
+    --half`` runs it on the CPU; ({}, why) where the CPU has no native bf16 (harvest runs fp32 there)."""
+    from harvest.engine.precision import resolve_precision
+
+    precision = resolve_precision("bf16", device="cpu", warn=False)
+    if precision.fallback:
+        return {}, f"no eager bf16 row: {precision.fallback}"
+
+    def call():
+        with precision.autocast():
+            return eager()
+
+    return {"eager bf16": call}, None
+
+
 def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None) -> tuple[list[str], dict[str, float]]:
     """``ratio ort srrnet-n / <baseline>: X.XX`` per baseline timed, and ``... / eager srrnet-n``
     (medians of wall time, the figures the targets are stated in); before them the same ratios of
@@ -192,6 +209,8 @@ def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None) -> tu
         return [], {}
     others = {name: f"{name} onnxruntime" for name in ORT_BASELINES if f"{name} onnxruntime" in timings}
     others["eager srrnet-n"] = "eager"
+    if "eager bf16" in timings:
+        others["eager bf16 srrnet-n"] = "eager bf16"
     ratios, lines = {}, []
     for key, name in others.items():
         ratios[f"p10 ort srrnet-n / {key}"] = timings[ORT_OURS].p10_ms / timings[name].p10_ms
@@ -271,6 +290,10 @@ def main(argv=None) -> None:
                                                               args.ultralytics_python)
                     fns.update(extra)
                     notes += task_notes
+            if task == "srrnet":
+                extra, note = bf16_candidate(fns["eager"])
+                fns.update(extra)
+                notes += [note] if note else []
             clock = CpuClock()
             timings = measure_interleaved({n: clock.wrap(n, f) for n, f in fns.items()}, rounds=args.rounds,
                                           warmup=args.warmup)

@@ -30,7 +30,14 @@ def _runtimes(out: str) -> list[str]:
 def test_without_ultralytics_the_baselines_are_skipped_with_a_note(tmp_path):
     # this interpreter (the toolkit's venv) has no ultralytics: the export subprocess says so
     out = _run(*TINY, "--ultralytics-python", sys.executable, "--results", str(tmp_path))
-    assert _runtimes(out) == ["eager", "torchscript", "onnxruntime", "onnxruntime (legacy exporter)"]
+    from harvest.engine.precision import cpu_has_native_bf16
+
+    bf16 = ["eager bf16"] if cpu_has_native_bf16() else []
+    assert _runtimes(out) == ["eager", "torchscript", "onnxruntime", "onnxruntime (legacy exporter)", *bf16]
+    if bf16:
+        assert "ratio ort srrnet-n / eager bf16 srrnet-n: " in out
+    else:
+        assert "no eager bf16 row: this CPU has no bf16 arithmetic" in out
     assert "no ONNX Runtime baselines: ultralytics is not importable" in out
     assert "ratio ort srrnet-n / eager srrnet-n: " in out
     assert "ratio of 10th percentiles ort srrnet-n / eager srrnet-n: " in out
