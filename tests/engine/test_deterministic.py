@@ -4,7 +4,7 @@ while another seed does not.
 
 The mode is a process-wide switch, so the runs happen in fresh processes: two driver processes
 (different ``PYTHONHASHSEED``, so nothing may depend on set or dict-of-str iteration order) each
-train srrnet (imgsz 64, 1 epoch on 6 synthetic images), grasp and slip through the CLI in-process
+train srrnet (imgsz 96, 1 epoch on 6 synthetic images), grasp and slip through the CLI in-process
 (one torch import per process keeps the test short). The second process also runs with a
 malformed ``HARVEST_KILL_AFTER_EPOCH``, which must only warn.
 """
@@ -23,7 +23,9 @@ import yaml
 from harvest_cli import run_harvest
 
 TASKS = {
-    "srrnet": ["--data", "fault", "--epochs", "1", "--imgsz", "64", "--batch", "3"],
+    # imgsz 96, the images' own size: at 64 the first steps assign no positive anchor, so the box
+    # and DFL losses (and their gradients) would be 0 and left out of the comparison
+    "srrnet": ["--data", "fault", "--epochs", "1", "--imgsz", "96", "--batch", "3"],
     "grasp": ["--data", "grasp", "--epochs", "1", "--imgsz", "64", "--batch", "4"],
     "slip": ["--data", "slip/slip.csv", "--epochs", "1"],
 }
