@@ -182,7 +182,7 @@ FAMILIES = {"yolo11": ["srrnet-n seg", "srrnet-n srr", "srrnet-n seg nbs64", "yo
 COMPARISONS = [
     ("defaults vs defaults (harvest steps every batch; ultralytics accumulates to nbs 64)",
      "srrnet-n seg", "yolo11n-seg"),
-    ("matched steps, a step per batch of 16 (ultralytics nbs = batch)", "srrnet-n seg", "yolo11n-seg nbs=batch"),
+    ("matched steps, a step per batch (ultralytics nbs = batch)", "srrnet-n seg", "yolo11n-seg nbs=batch"),
     ("matched steps, nominal batch 64 (harvest train.nbs=64)", "srrnet-n seg nbs64", "yolo11n-seg"),
     ("srr (with the ripeness branch) vs YOLO11n-seg, defaults", "srrnet-n srr", "yolo11n-seg"),
     ("YOLO26 family, matched steps (a step per batch)", "srrnet26-n seg", "yolo26n-seg nbs=batch"),
@@ -468,8 +468,9 @@ def report_markdown(summary: dict, setup: dict) -> str:
         lines += [f"- {n}: " + ", ".join(f"{k.replace('_', '-')} {pm(v)}" for k, v in o.items()) for n, o in own.items()]
     lines += ["", "Not matched: the augmentation pipelines (each tool's own mosaic/affine/HSV; harvest has no hue "
               "jitter), the warm-up (ultralytics ramps its accumulation from 1 to nbs/batch during warm-up; harvest "
-              "accumulates a constant round(nbs/batch) batches), weight-decay scaling, and each tool's loss "
-              "normalisation. The optimizer-step column shows what each run actually took."]
+              "accumulates a constant round(nbs/batch) batches), weight-decay scaling, each tool's loss "
+              "normalisation, and the assigner's 16 px small-box floor (ultralytics 8.4 applies it to YOLO11 too; "
+              "harvest's YOLO11 profile keeps it off: `--set loss.min_box_side=16` turns it on). The optimizer-step column shows what each run actually took."]
     return "\n".join(lines)
 
 
