@@ -328,7 +328,9 @@ def main(argv=None) -> None:
     if int8_md:
         print("\n" + int8_md)
     if args.results:
-        inputs = (f"Inputs: batch 1, SRR-Net-n srr at {args.imgsz} px (2 classes, random weights), "
+        srrnet_weights = f"weights {args.srrnet_weights}" if args.srrnet_weights else "random weights"
+        inputs = (f"Inputs: batch 1, SRR-Net-n srr at {args.imgsz} px (2 classes, {srrnet_weights}), "
+                  f"grasp at {args.grasp_imgsz} px and slip with random weights, "
                   f"{args.threads} threads, OMP wait {args.omp_wait}, {args.rounds} interleaved rounds; "
                   f"load average (1/5/15 min) {load_before} before, {load_after} after. Computed: every "
                   "other column (median and p10-p90 wall ms over rounds, mean process CPU ms per call, "
