@@ -115,7 +115,7 @@ def _load_exported(path: Path, task: str, kind: str) -> LoadedModel:
     try:
         loaded = load_exported_file(path)
     except HarvestError as exc:  # the reason, with this task's export command as the fix
-        raise HarvestError(f"{exc.message.split('; ')[0]}; export it with 'harvest export {task} --format {kind}'",
+        raise HarvestError(f"{exc.message.split('; ')[0]}; re-export it with 'harvest export {task} --format {kind}'",
                            path) from None
     module, meta = loaded.module, loaded.meta
     if meta.get("task") != task:

@@ -1,11 +1,11 @@
 """The file formats of ``harvest export`` and one loader that recognises any of them by its content.
 
-| format        | file         | loads with (no harvest import)                       | ``meta.json`` lives in            |
-|---------------|--------------|------------------------------------------------------|-----------------------------------|
-| ``torchscript`` | ``.torchscript`` | ``torch.jit.load`` (deprecated by torch 2.14)     | a TorchScript extra file          |
-| ``exported``  | ``.pt2``       | ``torch.export.load(path).module()``                 | an extra file of the archive      |
-| ``aoti``      | ``.aoti.pt2``  | ``torch._inductor.aoti_load_package(path)``          | the package metadata (``get_metadata()``) |
-| ``onnx``      | ``.onnx``      | ``onnxruntime.InferenceSession``                     | ``metadata_props``                |
+| format          | file             | loads with (no harvest import)                | ``meta.json`` lives in     |
+|-----------------|------------------|-----------------------------------------------|----------------------------|
+| ``torchscript`` | ``.torchscript`` | ``torch.jit.load`` (deprecated by torch 2.14) | a TorchScript extra file   |
+| ``exported``    | ``.pt2``         | ``torch.export.load(path).module()``          | an extra file of the archive |
+| ``aoti``        | ``.aoti.pt2``    | ``torch._inductor.aoti_load_package(path)``   | ``get_metadata()``         |
+| ``onnx``        | ``.onnx``        | ``onnxruntime.InferenceSession``              | ``metadata_props``         |
 
 ``exported`` is a ``torch.export`` ExportedProgram, the format PyTorch keeps after TorchScript.
 ``aoti`` is the same program compiled ahead of time by AOTInductor into a shared library for the
