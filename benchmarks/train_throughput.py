@@ -150,11 +150,10 @@ def main(argv: list[str] | None = None) -> None:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.results:
-        out = Path(args.results)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "train_throughput.md").write_text("# Training throughput\n\n" + text)
-        (out / "train_throughput.json").write_text(json.dumps(report, indent=2) + "\n")
-        print(f"wrote {out / 'train_throughput.md'} and .json")
+        from common import write_result
+
+        md_path = write_result(Path(args.results), "train_throughput", report, text, threads=args.threads)[1]
+        print(f"wrote {md_path} and .json")
 
 
 if __name__ == "__main__":
