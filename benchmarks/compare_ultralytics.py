@@ -447,20 +447,23 @@ def report_markdown(summary: dict, setup: dict) -> str:
              f"{setup['batch']}, CPU, {setup['threads']} thread per training, {setup['jobs']} trainings at a time; "
              f"training seeds {seeds} (one dataset). Every row is scored by the toolkit's evaluator on the whole val "
              "split with the same post-processing: conf 0.001, IoU 0.7, single-label NMS, 300 detections "
-             "(end-to-end YOLO26 models: top-k, no NMS). Figures: mean ± sample SD over the seeds; all computed.",
+             "(end-to-end YOLO26 models: top-k, no NMS). Figures: mean ± sample SD over the seeds; all computed. "
+             "Train seconds vary with the machine's load during each run (other jobs ran too); they are not a "
+             "speed comparison (that is benchmarks/train_throughput.py).",
              "",
-             "| configuration | optimizer steps | " + " | ".join(label for label, _ in FIGURES)
+             "| configuration | seeds | optimizer steps | " + " | ".join(label for label, _ in FIGURES)
              + " | ripeness MAE | train s |",
-             "|---|---|" + "---|" * (len(FIGURES) + 2)]
+             "|---|---|---|" + "---|" * (len(FIGURES) + 2)]
     for name, entry in summary["configs"].items():
-        lines.append(f"| {name} | {pm(entry['optimizer steps'], 0)} | "
+        lines.append(f"| {name} | {len(entry['seeds'])} | {pm(entry['optimizer steps'], 0)} | "
                      + " | ".join(pm(entry[label]) for label, _ in FIGURES)
                      + f" | {pm(entry['ripeness MAE'])} | {pm(entry['train s'], 0)} |")
     lines += ["", "Paired differences (harvest − ultralytics, same seed), mean ± SD:", "",
-              "| comparison | " + " | ".join(label for label, _ in FIGURES) + " |",
-              "|---|" + "---|" * len(FIGURES)]
+              "| comparison | seeds | " + " | ".join(label for label, _ in FIGURES) + " |",
+              "|---|---|" + "---|" * len(FIGURES)]
     for item in summary["comparisons"]:
         lines.append(f"| {item['title']}: {item['harvest']} − {item['ultralytics']} | "
+                     f"{len(item['difference']['seeds'])} | "
                      + " | ".join(pm(item["difference"][label]) for label, _ in FIGURES) + " |")
     own = {n: e["ultralytics own val"] for n, e in summary["configs"].items() if "ultralytics own val" in e}
     if own:
