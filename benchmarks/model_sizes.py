@@ -6,7 +6,7 @@ README's size rows have an artifact:
     python benchmarks/model_sizes.py --results docs/results
 
 SRR-Net rows: both families (``yolo11`` = the paper's, ``yolo26``), scales n/s/m, variants
-det/seg/srr, 2 classes; GFLOPs at 640 px with 80 classes as well (the convention of ultralytics'
+det/seg/srr, 2 classes; GFLOPs of the seg variants at 640 px with 80 classes (the convention of ultralytics'
 published tables; ``gflops_thop`` counts the transposed conv the way thop does). The grasp and slip
 classifiers at their paper sizes.
 """
@@ -30,18 +30,29 @@ def main(argv=None) -> None:
     from harvest.classifiers.slip import slip_info
     from harvest.srrnet.info import srrnet_info
 
+    import torch
+
+    from harvest.engine.registry import build_model
+    from harvest.srrnet.info import count_parameters, inference_form
+    from harvest.srrnet.model import registry_name
+
     rows, data = [], {"srrnet": [], "classifiers": {}}
     for arch in ("yolo11", "yolo26"):
         for scale in ("n", "s", "m"):
             for variant in ("det", "seg", "srr"):
-                two = srrnet_info(scale, variant, 2, 640, arch=arch).data
-                eighty = srrnet_info(scale, variant, 80, 640, arch=arch).data
-                entry = {"arch": arch, "scale": scale, "variant": variant, "params_2cls": two["params"],
-                         "params_fused_2cls": two["params_fused"], "gflops_640_80cls": eighty["gflops"],
-                         "gflops_thop_640_80cls": eighty["gflops_thop"]}
+                torch.manual_seed(0)
+                model = build_model(registry_name(arch, scale), num_classes=2, variant=variant)
+                params = count_parameters(model)
+                fused = count_parameters(inference_form(model))
+                entry = {"arch": arch, "scale": scale, "variant": variant, "params_2cls": params,
+                         "params_fused_2cls": fused}
+                flops = ["", ""]
+                if variant == "seg":  # GFLOPs as published tables give them: 640 px, 80 classes
+                    info = srrnet_info(scale, variant, 80, 640, arch=arch).data
+                    entry.update(gflops_640_80cls=info["gflops"], gflops_thop_640_80cls=info["gflops_thop"])
+                    flops = [f"{info['gflops']:.1f}", f"{info['gflops_thop']:.1f}"]
                 data["srrnet"].append(entry)
-                rows.append([arch, scale, variant, f"{two['params']:,}", f"{two['params_fused']:,}",
-                             f"{eighty['gflops']:.1f}", f"{eighty['gflops_thop']:.1f}"])
+                rows.append([arch, scale, variant, f"{params:,}", f"{fused:,}", *flops])
                 print(" ".join(str(c) for c in rows[-1]), flush=True)
     grasp, slip = grasp_info(224).data, slip_info().data
     data["classifiers"] = {"grasp": {"params": grasp["params"], "gflops_224": grasp["gflops"]},
