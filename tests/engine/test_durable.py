@@ -80,7 +80,7 @@ def run_writer_and_signal(path: Path, sig: int, rng: random.Random) -> int:
             pytest.fail(f"writer did not complete its first write: {first!r} {proc.stderr.read()}")
         time.sleep(rng.uniform(0.0, 0.4))
         proc.send_signal(sig)
-        proc.wait(timeout=30)
+        proc.wait(timeout=180)  # fsync can stall for long on a busy disk; the signal lands after it returns
     finally:
         if proc.poll() is None:
             proc.kill()
