@@ -145,10 +145,11 @@ def markdown_table(columns: list[str], rows: list[list]) -> str:
     return "\n".join(out)
 
 
-def make_random_checkpoint(path: Path, task: str, imgsz: int | None = None) -> Path:
+def make_random_checkpoint(path: Path, task: str, imgsz: int | None = None, model_name: str | None = None) -> Path:
     """A harvest checkpoint (layout of harvest/engine/checkpoint.py) with freshly initialised weights.
 
     Latency does not depend on the weights' values, so benchmarks need no trained run.
+    ``model_name`` replaces the task's default model (``srrnet_n``, ...), e.g. ``srrnet26_n``.
     """
     import torch
 
@@ -160,6 +161,7 @@ def make_random_checkpoint(path: Path, task: str, imgsz: int | None = None) -> P
         "grasp": ("grasp_mobilenet_v3_small", {"num_classes": 3}, ["ripe", "empty", "unripe"]),
         "slip": ("slip_lstm", {}, ["normal", "slipping", "slipped"]),
     }[task]
+    name = model_name or name
     torch.manual_seed(0)
     model = build_model(name, **kwargs)
     extra = {}

@@ -17,12 +17,19 @@ SRR-Net's ONNX file is also timed against named baselines in ONNX Runtime (issue
 ultralytics is importable (run with the Python of a venv that has it; the toolkit never imports
 it): yolo11n-seg and yolo26n-seg built from their YAML with 2 classes and random weights, exported
 with ultralytics' own exporter at its defaults (``model.export(format="onnx", imgsz=S)``: opset it
-picks, no onnxslim, external NMS — per-anchor decoded boxes, like ours), in the same session
+picks, no onnxslim; yolo11n-seg with external NMS — per-anchor decoded boxes, like ours), in the same session
 options as SRR-Net's (:func:`ort_session`), interleaved with it. The SRR-Net file from the legacy
 (TorchScript-based) exporter is listed too. Last lines: ``ratio ort srrnet-n / yolo11n-seg: X.XX``,
 ``... / yolo26n-seg``, and ``ratio ort srrnet-n / eager srrnet-n`` (and ``/ eager bf16 srrnet-n``: the
 eager model under bf16 autocast, on a CPU with bf16 arithmetic). ``--results DIR`` writes the
 table and ratios to ``DIR/export_latency.json`` / ``.md`` (``--name``) with the machine, load and commit.
+
+``--models srrnet26`` times the YOLO26 family (issue 12): SRR-Net26-n srr's end-to-end ONNX file
+(decoding and top-k inside) against ultralytics' yolo26n-seg exported NMS-free
+(``nms=False``: its one-to-one head with the top-300 inside, output (1, 300, 6 + 32) and the
+prototypes; at its default ``nms=None`` ultralytics 8.4 exports the one-to-many head for an
+external NMS instead; the output shapes are printed), and against SRR-Net-n's (YOLO11) file with
+random weights: ``ratio ort srrnet26-n / yolo26n-seg e2e`` and ``ratio ort srrnet26-n / srrnet-n``.
 
 ``--formats`` adds the formats of issue 13 (``exported``, ``aoti``, ``onnx-int8``; see
 ``benchmarks/export_formats.py``), with the lines ``ratio <task> aoti / eager``, ``exported / eager``,
@@ -42,27 +49,36 @@ from common import (add_omp_wait_option, apply_omp_wait, load_average, machine_l
                     markdown_table, measure_interleaved, set_threads, write_result)
 
 ORT_BASELINES = ("yolo11n-seg", "yolo26n-seg")  # ultralytics YAMLs, exported with ultralytics' exporter
+# the YOLO26 baseline of SRR-Net26's end-to-end file: yolo26n-seg exported NMS-free (nms=False), top-k inside
+ORT_E2E_BASELINE = "yolo26n-seg e2e"
 ORT_OURS = "onnxruntime"  # SRR-Net's candidate name in ONNX Runtime (the default exporter)
+
+
+# --models key → (task, model name, table label stem); srrnet26 is the YOLO26 family (issue 12)
+MODELS = {"srrnet": ("srrnet", "srrnet_n", "srrnet-n srr"), "srrnet26": ("srrnet", "srrnet26_n", "srrnet26-n srr"),
+          "grasp": ("grasp", None, "grasp mobilenet_v3_small"), "slip": ("slip", None, "slip lstm 5x7")}
 
 
 def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, formats: list[str],
                    spinning: bool, weights: Path | None = None, calib_data: Path | None = None,
-                   calib: int = 100) -> dict:
-    """name → zero-argument callable for one task (eager + each exported format); ``weights``
-    (default: fresh random ones) and the INT8 calibration data for the formats of export_formats.py."""
+                   calib: int = 100, key: str | None = None) -> dict:
+    """name → zero-argument callable for one model (eager + each exported format); ``key`` (a
+    :data:`MODELS` key, default ``task``) picks the model and the file names, ``weights`` (default:
+    fresh random ones) and the INT8 calibration data serve the formats of export_formats.py."""
     from harvest.export.export import export_model, load_onnx, load_torchscript, prepare
     from harvest.export.wrappers import example_input
 
-    ckpt = weights or make_random_checkpoint(folder / f"{task}.pt", task, imgsz)
+    key = key or task
+    ckpt = weights or make_random_checkpoint(folder / f"{key}.pt", task, imgsz, MODELS[key][1])
     module = prepare(task, ckpt, imgsz)[0]
     x = example_input(task, imgsz or 0, batch=1, seed=0)
     out = {"eager": lambda: module(x)}
     if "torchscript" in formats:
-        ts_path = export_model(task, ckpt, "torchscript", out=folder / f"{task}.torchscript", imgsz=imgsz).path
+        ts_path = export_model(task, ckpt, "torchscript", out=folder / f"{key}.torchscript", imgsz=imgsz).path
         ts = load_torchscript(ts_path)[0]
         out["torchscript"] = lambda: ts(x)
     if "onnx" in formats:
-        onnx_path = export_model(task, ckpt, "onnx", out=folder / f"{task}.onnx", imgsz=imgsz).path
+        onnx_path = export_model(task, ckpt, "onnx", out=folder / f"{key}.onnx", imgsz=imgsz).path
         session = load_onnx(onnx_path, threads=threads, allow_spinning=spinning)[0]
         feed = {session.get_inputs()[0].name: x.numpy()}
         out["onnxruntime"] = lambda: session.run(None, feed)
@@ -102,16 +118,20 @@ def ultralytics_onnx_exports(folder: Path, imgsz: int) -> tuple[dict[str, Path],
         return {}, ("no ONNX Runtime baselines: ultralytics is not importable here; pass "
                     "--ultralytics-python /path/to/venv/bin/python (a venv that has it)")
     paths = {}
-    for name in ORT_BASELINES:
+    # name → (YAML, export options): the defaults (external NMS), and YOLO26's NMS-free head
+    for name, (yaml, extra) in {"yolo11n-seg": ("yolo11n-seg", {}), "yolo26n-seg": ("yolo26n-seg", {}),
+                                ORT_E2E_BASELINE: ("yolo26n-seg", {"nms": False})}.items():
         try:
-            yolo = YOLO(f"{name}.yaml", task="segment")
+            yolo = YOLO(f"{yaml}.yaml", task="segment")
             args = yolo.model.args
             # the YAML's architecture with 2 classes, like SRR-Net on FaultData (random weights)
-            yolo.model = SegmentationModel(f"{name}.yaml", nc=2, verbose=False)
+            yolo.model = SegmentationModel(f"{yaml}.yaml", nc=2, verbose=False)
             yolo.model.args, yolo.model.task = args, "segment"
-            with contextlib.chdir(folder):  # ultralytics writes the file beside the (YAML) model
-                out = yolo.export(format="onnx", imgsz=imgsz, simplify=False, device="cpu", verbose=False)
-            paths[name] = Path(folder, out)
+            sub = Path(folder, name.replace(" ", "_"))
+            sub.mkdir(exist_ok=True)
+            with contextlib.chdir(sub):  # ultralytics writes the file beside the (YAML) model
+                out = yolo.export(format="onnx", imgsz=imgsz, simplify=False, device="cpu", verbose=False, **extra)
+            paths[name] = Path(sub, out)
         except Exception as exc:  # a baseline that cannot be built is reported, not fatal
             return paths, f"ultralytics could not export {name}: {type(exc).__name__}: {exc}"
     return paths, None
@@ -158,19 +178,29 @@ def baseline_exports_in(python: str, folder: Path, imgsz: int) -> tuple[dict[str
 
 
 def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, spinning: bool,
-                          ultralytics_python: str | None = None) -> tuple[dict, list[str]]:
-    """The ONNX Runtime candidates timed beside SRR-Net's: its file from the legacy exporter, and
-    the ultralytics baselines in the same session options (name → callable), plus notes. The
-    baselines are exported in this process, or by ``ultralytics_python`` when given."""
+                          ultralytics_python: str | None = None, key: str = "srrnet") -> tuple[dict, list[str]]:
+    """The ONNX Runtime candidates timed beside an SRR-Net's file, in the same session options
+    (name → callable), plus notes. ``key`` ``srrnet`` (YOLO11 family): its file from the legacy
+    exporter and both ultralytics baselines; ``srrnet26`` (YOLO26 family, the end-to-end graph):
+    yolo26n-seg's end-to-end file and SRR-Net-n's (YOLO11) file with random weights, for the
+    family ratio. The baselines are exported in this process, or by ``ultralytics_python``."""
     from harvest.export.export import export_model
     from harvest.export.wrappers import example_input
 
     x = example_input("srrnet", imgsz, batch=1, seed=0).numpy()
     out, notes = {}, []
-    legacy = export_model("srrnet", ckpt, "onnx", out=folder / "srrnet_legacy.onnx", onnx_exporter="legacy",
-                          imgsz=imgsz)
-    session = ort_session(legacy.path, threads, spinning)
-    out[f"{ORT_OURS} (legacy exporter)"] = lambda: session.run(None, {"images": x})
+    if key == "srrnet":
+        legacy = export_model("srrnet", ckpt, "onnx", out=folder / "srrnet_legacy.onnx", onnx_exporter="legacy",
+                              imgsz=imgsz)
+        session = ort_session(legacy.path, threads, spinning)
+        out[f"{ORT_OURS} (legacy exporter)"] = lambda: session.run(None, {"images": x})
+        wanted = ORT_BASELINES
+    else:
+        sibling = make_random_checkpoint(folder / "srrnet.pt", "srrnet", imgsz)
+        path = export_model("srrnet", sibling, "onnx", out=folder / "srrnet.onnx", imgsz=imgsz).path
+        session_11 = ort_session(path, threads, spinning)
+        out["srrnet-n onnxruntime"] = lambda: session_11.run(None, {"images": x})
+        wanted = (ORT_E2E_BASELINE,)
     if ultralytics_python:
         paths, note = baseline_exports_in(ultralytics_python, folder, imgsz)
     else:
@@ -178,8 +208,12 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
     if note:
         notes.append(note)
     for name, path in paths.items():
+        if name not in wanted:
+            continue
         base = ort_session(path, threads, spinning)
         feed = {base.get_inputs()[0].name: x}
+        outputs = ", ".join(f"{o.name} {tuple(o.shape)}" for o in base.get_outputs())
+        notes.append(f"{name} ONNX outputs: {outputs}")
         out[f"{name} onnxruntime"] = lambda base=base, feed=feed: base.run(None, feed)
     return out, notes
 
@@ -200,27 +234,33 @@ def bf16_candidate(eager) -> tuple[dict, str | None]:
     return {"eager bf16": call}, None
 
 
-def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None) -> tuple[list[str], dict[str, float]]:
-    """``ratio ort srrnet-n / <baseline>: X.XX`` per baseline timed, and ``... / eager srrnet-n``
-    (medians of wall time, the figures the targets are stated in); before them the same ratios of
-    the 10th percentiles and of the CPU time per call (``cpu_ms``: name → ms), which other processes
-    on a loaded CPU distort less (they only ever add wall time; CPU time excludes the waiting)."""
+def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None, key: str = "srrnet"
+                    ) -> tuple[list[str], dict[str, float]]:
+    """``ratio ort <ours> / <baseline>: X.XX`` per baseline timed (ours: ``srrnet-n`` or, for
+    ``key`` ``srrnet26``, ``srrnet26-n``), and ``... / eager <ours>`` (medians of wall time, the
+    figures the targets are stated in); before them the same ratios of the 10th percentiles and of
+    the CPU time per call (``cpu_ms``: name → ms), which other processes on a loaded CPU distort
+    less (they only ever add wall time; CPU time excludes the waiting)."""
     if ORT_OURS not in timings:
         return [], {}
-    others = {name: f"{name} onnxruntime" for name in ORT_BASELINES if f"{name} onnxruntime" in timings}
-    others["eager srrnet-n"] = "eager"
+    ours = MODELS[key][2].split()[0]
+    others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, "srrnet-n")
+              if f"{name} onnxruntime" in timings}
+    others[f"eager {ours}"] = "eager"
     if "eager bf16" in timings:
-        others["eager bf16 srrnet-n"] = "eager bf16"
+        others[f"eager bf16 {ours}"] = "eager bf16"
     ratios, lines = {}, []
-    for key, name in others.items():
-        ratios[f"p10 ort srrnet-n / {key}"] = timings[ORT_OURS].p10_ms / timings[name].p10_ms
-        lines.append(f"ratio of 10th percentiles ort srrnet-n / {key}: {ratios[f'p10 ort srrnet-n / {key}']:.2f}")
+    for other, name in others.items():
+        label = f"ort {ours} / {other}"
+        ratios[f"p10 {label}"] = timings[ORT_OURS].p10_ms / timings[name].p10_ms
+        lines.append(f"ratio of 10th percentiles {label}: {ratios[f'p10 {label}']:.2f}")
         if cpu_ms and cpu_ms.get(ORT_OURS) and cpu_ms.get(name):
-            ratios[f"cpu ort srrnet-n / {key}"] = cpu_ms[ORT_OURS] / cpu_ms[name]
-            lines.append(f"ratio of CPU time ort srrnet-n / {key}: {ratios[f'cpu ort srrnet-n / {key}']:.2f}")
-    for key, name in others.items():
-        ratios[f"ort srrnet-n / {key}"] = timings[ORT_OURS].median_ms / timings[name].median_ms
-        lines.append(f"ratio ort srrnet-n / {key}: {ratios[f'ort srrnet-n / {key}']:.2f}")
+            ratios[f"cpu {label}"] = cpu_ms[ORT_OURS] / cpu_ms[name]
+            lines.append(f"ratio of CPU time {label}: {ratios[f'cpu {label}']:.2f}")
+    for other, name in others.items():
+        label = f"ort {ours} / {other}"
+        ratios[label] = timings[ORT_OURS].median_ms / timings[name].median_ms
+        lines.append(f"ratio {label}: {ratios[label]:.2f}")
     return lines, ratios
 
 
@@ -231,7 +271,8 @@ def main(argv=None) -> None:
     parser.add_argument("--grasp-imgsz", type=int, default=224, help="grasp classifier input side")
     parser.add_argument("--rounds", type=int, default=15, help="timed rounds per candidate (median reported)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
-    parser.add_argument("--models", default="srrnet,grasp,slip", help="comma-separated subset")
+    parser.add_argument("--models", default="srrnet,grasp,slip",
+                        help="comma-separated subset of srrnet, srrnet26 (the YOLO26 family), grasp, slip")
     parser.add_argument("--quick", action="store_true", help="SRR-Net at 320, grasp at 128, 5 rounds")
     parser.add_argument("--results", default=None, help="folder for export_latency.json/.md (e.g. docs/results)")
     parser.add_argument("--no-baselines", action="store_true", help="skip the ultralytics ONNX Runtime baselines")
@@ -268,8 +309,11 @@ def main(argv=None) -> None:
         print("(onnxruntime not installed: pip install 'harvestflex[export]' for the ONNX column)")
         formats = [f for f in formats if not f.startswith("onnx")]
     sizes = {"srrnet": args.imgsz, "grasp": args.grasp_imgsz, "slip": None}
-    labels = {"srrnet": f"srrnet-n srr {args.imgsz}", "grasp": f"grasp mobilenet_v3_small {args.grasp_imgsz}",
-              "slip": "slip lstm 5x7"}
+    keys = [m.strip() for m in args.models.split(",") if m.strip()]
+    unknown = [k for k in keys if k not in MODELS]
+    if unknown:
+        raise SystemExit(f"error: unknown --models {unknown}; known: {', '.join(MODELS)}")
+    labels = {k: f"{stem} {sizes[task]}" if sizes[task] else stem for k, (task, _, stem) in MODELS.items()}
     print("# Exported models vs eager (batch 1, CPU)\n")
     for line in machine_lines(args.threads):
         print(line + "  ")
@@ -277,17 +321,20 @@ def main(argv=None) -> None:
     rows, notes, ratio_lines, ratios = [], [], [], {}
     load_before = load_average()
     with tempfile.TemporaryDirectory() as tmp, torch.inference_mode():
-        for task in [m.strip() for m in args.models.split(",") if m.strip()]:
+        for key in keys:
+            task = MODELS[key][0]
+            folder = Path(tmp, key)
+            folder.mkdir()
             spinning = args.omp_wait != "passive"
             with torch.inference_mode(False):  # exporting traces outside inference mode
                 calib_data = {"srrnet": args.fault_data, "grasp": args.grasp_data}.get(task)
-                weights = Path(args.srrnet_weights) if task == "srrnet" and args.srrnet_weights else None
-                fns = candidates_for(task, sizes[task], Path(tmp), args.threads, formats, spinning, weights,
-                                     Path(calib_data) if calib_data else None, args.calib)
+                weights = Path(args.srrnet_weights) if key == "srrnet" and args.srrnet_weights else None
+                fns = candidates_for(task, sizes[task], folder, args.threads, formats, spinning, weights,
+                                     Path(calib_data) if calib_data else None, args.calib, key=key)
                 if task == "srrnet" and "onnx" in formats and not args.no_baselines:
-                    ckpt = weights or Path(tmp) / "srrnet.pt"
-                    extra, task_notes = srrnet_ort_candidates(ckpt, Path(tmp), sizes[task], args.threads, spinning,
-                                                              args.ultralytics_python)
+                    ckpt = weights or folder / f"{key}.pt"
+                    extra, task_notes = srrnet_ort_candidates(ckpt, folder, sizes[task], args.threads, spinning,
+                                                              args.ultralytics_python, key=key)
                     fns.update(extra)
                     notes += task_notes
             if task == "srrnet":
@@ -299,16 +346,16 @@ def main(argv=None) -> None:
                                           warmup=args.warmup)
             base = timings["eager"].median_ms
             for name, timing in timings.items():
-                rows.append([labels[task], name, f"{timing.median_ms:.2f}", timing.spread(),
+                rows.append([labels[key], name, f"{timing.median_ms:.2f}", timing.spread(),
                              f"{clock.mean_ms(name):.2f}", f"{timing.median_ms / base:.2f}"])
             if task == "srrnet":
-                ort_lines, ort_ratios = ort_ratio_lines(timings, {n: clock.mean_ms(n) for n in timings})
+                ort_lines, ort_ratios = ort_ratio_lines(timings, {n: clock.mean_ms(n) for n in timings}, key)
                 ratio_lines, ratios = ratio_lines + ort_lines, {**ratios, **ort_ratios}
             from export_formats import format_ratios
 
-            for key, value in format_ratios(timings).items():
-                ratios[f"{task} {key}"] = value
-                ratio_lines.append(f"ratio {task} {key}: {value:.2f}")
+            for name, value in format_ratios(timings).items():
+                ratios[f"{key} {name}"] = value
+                ratio_lines.append(f"ratio {key} {name}: {value:.2f}")
         int8_record, int8_md = None, ""
         if args.srrnet_weights and args.fault_data:
             from export_formats import int8_accuracy, int8_lines
@@ -329,7 +376,10 @@ def main(argv=None) -> None:
         print("\n" + int8_md)
     if args.results:
         srrnet_weights = f"weights {args.srrnet_weights}" if args.srrnet_weights else "random weights"
-        inputs = (f"Inputs: batch 1, SRR-Net-n srr at {args.imgsz} px (2 classes, {srrnet_weights}), "
+        family = " (srrnet26: SRR-Net26-n srr, the YOLO26 family's end-to-end graph, random weights)" \
+            if "srrnet26" in keys else ""
+        inputs = (f"Inputs: batch 1, models {', '.join(keys)}; SRR-Net-n srr at {args.imgsz} px (2 classes, "
+                  f"{srrnet_weights}){family}, "
                   f"grasp at {args.grasp_imgsz} px and slip with random weights, "
                   f"{args.threads} threads, OMP wait {args.omp_wait}, {args.rounds} interleaved rounds; "
                   f"load average (1/5/15 min) {load_before} before, {load_after} after. Computed: every "

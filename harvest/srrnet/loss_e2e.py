@@ -17,7 +17,12 @@ that description:
   the smallest instance covering the pixel, 0.5·BCE + 0.5·Dice (:func:`bce_dice_loss`), with the
   one-to-many weight ``w`` (in YOLO26 the one-to-one copy of this term sees detached logits: no
   gradient, so it is left out here);
-- srr: the ripeness L1 on each branch's own positives with a known ripeness.
+- srr: the ripeness L1 on each branch's own positives with a known ripeness. Ripeness is not part
+  of YOLO26, so how ProgLoss applies to it is harvest's choice (``loss.ripeness_weighting``):
+  ``progloss`` weights it like the other parts, ``w`` and ``1 − w``; ``constant`` gives both
+  branches weight 1 throughout, so the backbone keeps the YOLO11 family's ripeness gradient (in
+  the one-to-many branch, the only one that reaches it) while the one-to-one copy learns from
+  its detached features — see docs/srrnet26.md for the measurement behind the default.
 
 Returned parts (what the trainer logs): ``box``, ``cls``, ``l1``[, ``mask``][, ``ripeness``] are the
 ProgLoss-weighted sums of both branches' gained parts, ``semantic`` the weighted semantic term, so
@@ -31,6 +36,9 @@ import torch
 import torch.nn.functional as F
 
 from harvest.srrnet.loss import SRRLoss, _resize_masks, pad_targets
+
+
+RIPENESS_WEIGHTINGS = ("progloss", "constant")  # loss.ripeness_weighting, see the module docstring
 
 
 def one_to_many_weight(epoch: int, epochs: int, start: float = 0.8, end: float = 0.1) -> float:
@@ -105,10 +113,13 @@ class E2ELoss:
     """
 
     def __init__(self, base: SRRLoss, epochs: int, topk_o2o: int = 7, topk2_o2o: int = 1,
-                 o2m_start: float = 0.8, o2m_end: float = 0.1):
+                 o2m_start: float = 0.8, o2m_end: float = 0.1, ripeness_weighting: str = "progloss"):
         if base.reg_max != 1:
             raise ValueError(f"the end-to-end loss is for direct box regression (reg_max 1), got {base.reg_max}")
+        if ripeness_weighting not in RIPENESS_WEIGHTINGS:
+            raise ValueError(f"ripeness_weighting must be one of {RIPENESS_WEIGHTINGS}, got {ripeness_weighting!r}")
         self.base, self.epochs = base, int(epochs)
+        self.ripeness_weighting = ripeness_weighting
         self.topk_o2o, self.topk2_o2o = int(topk_o2o), int(topk2_o2o)
         self.o2m_start, self.o2m_end = float(o2m_start), float(o2m_end)
 
@@ -120,7 +131,8 @@ class E2ELoss:
         loss_cfg = cfg["loss"]
         return cls(base, int(cfg["train"]["epochs"]), topk_o2o=int(loss_cfg.get("topk_o2o", 7)),
                    topk2_o2o=int(loss_cfg.get("topk2_o2o", 1)), o2m_start=float(loss_cfg.get("o2m_start", 0.8)),
-                   o2m_end=float(loss_cfg.get("o2m_end", 0.1)))
+                   o2m_end=float(loss_cfg.get("o2m_end", 0.1)),
+                   ripeness_weighting=str(loss_cfg.get("ripeness_weighting", "progloss")))
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None,
                  epoch: int = 0) -> dict[str, torch.Tensor]:
@@ -138,6 +150,8 @@ class E2ELoss:
                                 protos=protos.detach() if protos is not None else None)
         gains = base.gains
         parts = {k: gains[k] * (w * many[k] + (1.0 - w) * one[k]) for k in many}
+        if "ripeness" in parts and self.ripeness_weighting == "constant":
+            parts["ripeness"] = gains["ripeness"] * (many["ripeness"] + one["ripeness"])
         if base.variant in ("seg", "srr"):
             semantic = outputs["semantic"]
             target = semantic_targets(targets["masks"].to(semantic.device), targets["classes"], targets["batch_idx"],

@@ -70,6 +70,12 @@ def validate_config(cfg: dict) -> None:
     if cfg["loss"].get("mask_assign") not in (None, True, False):
         raise HarvestError(f"loss.mask_assign must be null, true or false, got {cfg['loss']['mask_assign']!r}", "--set")
     from harvest.srrnet.assign import OVERLAPS
+    from harvest.srrnet.loss_e2e import RIPENESS_WEIGHTINGS
+
+    weighting = cfg["loss"].get("ripeness_weighting", "progloss")
+    if weighting not in RIPENESS_WEIGHTINGS:
+        raise HarvestError(f"unknown loss.ripeness_weighting '{weighting}'; use {' or '.join(RIPENESS_WEIGHTINGS)}",
+                           "--set")
 
     if cfg["loss"]["overlap"] not in OVERLAPS:
         raise HarvestError(f"unknown loss.overlap '{cfg['loss']['overlap']}'; use {' or '.join(OVERLAPS)}", "--set")

@@ -23,8 +23,22 @@ def _run(*args, timeout=900):
     return proc.stdout
 
 
-def _runtimes(out: str) -> list[str]:
-    return [line.split("|")[2].strip() for line in out.splitlines() if line.startswith("| srrnet-n srr 64 |")]
+def _runtimes(out: str, label: str = "srrnet-n srr 64") -> list[str]:
+    return [line.split("|")[2].strip() for line in out.splitlines() if line.startswith(f"| {label} |")]
+
+
+def test_srrnet26_end_to_end_file_is_timed_beside_srrnet_n(tmp_path):
+    """--models srrnet26: the YOLO26 family's end-to-end ONNX file against SRR-Net-n's (YOLO11)
+    file in the same run; without ultralytics the yolo26n-seg baseline is skipped with a note."""
+    out = _run("benchmarks/export_latency.py", "--models", "srrnet26", "--formats", "onnx", "--imgsz", "64",
+               "--rounds", "1", "--warmup", "1", "--threads", "1", "--ultralytics-python", sys.executable,
+               "--results", str(tmp_path))
+    runtimes = _runtimes(out, "srrnet26-n srr 64")
+    assert runtimes[:3] == ["eager", "onnxruntime", "srrnet-n onnxruntime"]
+    assert "no ONNX Runtime baselines: ultralytics is not importable" in out
+    ratios = json.loads((tmp_path / "export_latency.json").read_text())["results"]["ratios"]
+    assert ratios["ort srrnet26-n / srrnet-n"] > 0 and ratios["ort srrnet26-n / eager srrnet26-n"] > 0
+    assert not any("yolo" in key for key in ratios)
 
 
 def test_without_ultralytics_the_baselines_are_skipped_with_a_note(tmp_path):
@@ -58,6 +72,18 @@ def test_ultralytics_onnx_baselines_are_timed_beside_ours(tmp_path):
     assert "ratio ort srrnet-n / yolo11n-seg: " in out and "ratio ort srrnet-n / yolo26n-seg: " in out
     ratios = json.loads((tmp_path / "export_latency.json").read_text())["results"]["ratios"]
     assert ratios["ort srrnet-n / yolo11n-seg"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path(ULTRALYTICS_PYTHON).exists(), reason="no ultralytics venv")
+def test_srrnet26_is_timed_against_yolo26n_seg_exported_nms_free(tmp_path):
+    out = _run("benchmarks/export_latency.py", "--models", "srrnet26", "--formats", "onnx", "--imgsz", "64",
+               "--rounds", "1", "--warmup", "1", "--threads", "1", "--ultralytics-python", ULTRALYTICS_PYTHON,
+               "--results", str(tmp_path))
+    assert "yolo26n-seg e2e onnxruntime" in _runtimes(out, "srrnet26-n srr 64")
+    # ultralytics' NMS-free file: the top-k rows (k = all 84 anchors at 64 px) x (4 box, score, class, 32 coeffs)
+    assert "yolo26n-seg e2e ONNX outputs: output0 (1, 84, 38)" in out
+    assert "ratio ort srrnet26-n / yolo26n-seg e2e: " in out
 
 
 def test_latency_half_on_the_cpu_times_bf16_against_fp32(tmp_path):

@@ -84,6 +84,26 @@ def test_parts_present_finite_and_summing_to_the_total(variant, parts, mask_assi
     assert float(out["o2m_weight"]) == pytest.approx(one_to_many_weight(3, 10))
 
 
+def test_constant_ripeness_weighting_keeps_both_branches_at_full_gain():
+    """loss.ripeness_weighting constant: the ripeness part is gain·(o2m + o2o) in every epoch, the
+    gradient reaching the one-to-many ripeness does not fall with ProgLoss; the other parts do."""
+    base = SRRLoss(2, "srr", reg_max=1, no_ripeness_classes=(1,))
+    grads = {}
+    for weighting in ("progloss", "constant"):
+        for epoch in (0, 9):
+            outputs = _outputs()
+            out = E2ELoss(base, epochs=10, ripeness_weighting=weighting)(outputs, _targets(), epoch=epoch)
+            out["loss"].backward()
+            grads[weighting, epoch] = float(outputs["ripeness"].grad.abs().sum())
+            if weighting == "constant":
+                prog = E2ELoss(base, epochs=10)(_outputs(), _targets(), epoch=epoch)
+                assert float(out["box"]) == pytest.approx(float(prog["box"]))  # only ripeness changes
+    assert grads["constant", 0] == pytest.approx(grads["constant", 9]) and grads["constant", 0] > 0
+    assert grads["progloss", 9] == pytest.approx(grads["progloss", 0] * 0.1 / 0.8, rel=1e-5)
+    with pytest.raises(ValueError, match="ripeness_weighting"):
+        E2ELoss(base, epochs=10, ripeness_weighting="other")
+
+
 def test_family_defaults_from_the_config():
     from harvest.engine.config import default_config
 
