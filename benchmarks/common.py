@@ -27,12 +27,14 @@ from harvest.engine.provenance import cpu_model, load_average as _load_average, 
 
 @dataclass
 class Timing:
-    """Wall times of one candidate in milliseconds: median, 10th and 90th percentile, rounds."""
+    """Wall times of one candidate in milliseconds: median, 10th and 90th percentile, rounds, and
+    the per-round times themselves (``samples``, empty where a caller built a Timing by hand)."""
 
     median_ms: float
     p10_ms: float
     p90_ms: float
     rounds: int
+    samples: tuple[float, ...] = ()
 
     @property
     def fps(self) -> float:
@@ -81,8 +83,28 @@ def measure_interleaved(candidates: dict[str, Callable[[], object]], rounds: int
                 fn()
             sync()
             times[name].append((time.perf_counter() - start) * 1000.0 / k)
-    return {name: Timing(statistics.median(v), _quantile(v, 0.1), _quantile(v, 0.9), len(v))
-            for name, v in times.items()}
+    return {name: timing_of(v) for name, v in times.items()}
+
+
+def timing_of(samples: list[float]) -> Timing:
+    """The :class:`Timing` of per-round wall times in ms."""
+    return Timing(statistics.median(samples), _quantile(samples, 0.1), _quantile(samples, 0.9), len(samples),
+                  tuple(samples))
+
+
+def mean_sd_text(values: list[float], digits: int = 2) -> str:
+    """``1.01`` for one value; ``1.01 ± 0.01 (3 repeats: 1.00, 1.01, 1.02)`` (mean ± sample SD) for more."""
+    mean = sum(values) / len(values)
+    if len(values) == 1:
+        return f"{mean:.{digits}f}"
+    sd = statistics.stdev(values)
+    listed = ", ".join(f"{v:.{digits}f}" for v in values)
+    return f"{mean:.{digits}f} ± {sd:.{digits}f} ({len(values)} repeats: {listed})"
+
+
+def pool_timings(runs: list[dict[str, Timing]]) -> dict[str, Timing]:
+    """One :class:`Timing` per candidate over the rounds of several measurements (repeats)."""
+    return {name: timing_of([ms for run in runs for ms in run[name].samples]) for name in runs[0]}
 
 
 def load_average() -> str:
@@ -145,11 +167,13 @@ def markdown_table(columns: list[str], rows: list[list]) -> str:
     return "\n".join(out)
 
 
-def make_random_checkpoint(path: Path, task: str, imgsz: int | None = None, model_name: str | None = None) -> Path:
+def make_random_checkpoint(path: Path, task: str, imgsz: int | None = None, model_name: str | None = None,
+                           variant: str | None = None) -> Path:
     """A harvest checkpoint (layout of harvest/engine/checkpoint.py) with freshly initialised weights.
 
     Latency does not depend on the weights' values, so benchmarks need no trained run.
-    ``model_name`` replaces the task's default model (``srrnet_n``, ...), e.g. ``srrnet26_n``.
+    ``model_name`` replaces the task's default model (``srrnet_n``, ...), e.g. ``srrnet26_n``;
+    ``variant`` SRR-Net's (default ``srr``).
     """
     import torch
 
@@ -162,6 +186,7 @@ def make_random_checkpoint(path: Path, task: str, imgsz: int | None = None, mode
         "slip": ("slip_lstm", {}, ["normal", "slipping", "slipped"]),
     }[task]
     name = model_name or name
+    kwargs = {**kwargs, "variant": variant} if variant else kwargs
     torch.manual_seed(0)
     model = build_model(name, **kwargs)
     extra = {}

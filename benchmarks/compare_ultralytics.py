@@ -157,12 +157,13 @@ def ul_predict_and_val(best: Path, args) -> dict:
 class Config:
     """One trained configuration. ``tool``: harvest | ultralytics; ``model``: the harvest arch or the
     ultralytics YAML; ``nbs``: nominal batch (None: harvest's step per batch; "batch": equal to the
-    batch, i.e. ultralytics without accumulation)."""
+    batch, i.e. ultralytics without accumulation); ``sets``: extra harvest ``--set`` key=value items."""
 
     tool: str
     model: str
     variant: str = "seg"
     nbs: object = None
+    sets: tuple[str, ...] = ()
 
 
 CONFIGS = {
@@ -173,12 +174,14 @@ CONFIGS = {
     "yolo11n-seg nbs=batch": Config("ultralytics", "yolo11n-seg.yaml", nbs="batch"),
     "srrnet26-n seg": Config("harvest", "yolo26", "seg"),
     "srrnet26-n srr": Config("harvest", "yolo26", "srr"),
+    "srrnet26-n srr progloss ripeness": Config("harvest", "yolo26", "srr", sets=("loss.ripeness_weighting=progloss",)),
     "yolo26n-seg": Config("ultralytics", "yolo26n-seg.yaml", nbs=64),
     "yolo26n-seg nbs=batch": Config("ultralytics", "yolo26n-seg.yaml", nbs="batch"),
 }
 FAMILIES = {"yolo11": ["srrnet-n seg", "srrnet-n srr", "srrnet-n seg nbs64", "yolo11n-seg", "yolo11n-seg nbs=batch"],
-            "yolo26": ["srrnet26-n seg", "srrnet26-n srr", "yolo26n-seg nbs=batch"]}
-# (title, harvest config, ultralytics config): the comparisons the report states, paired by seed
+            "yolo26": ["srrnet26-n seg", "srrnet26-n srr", "srrnet26-n srr progloss ripeness", "srrnet-n srr",
+                       "yolo26n-seg nbs=batch"]}
+# (title, config a, config b): the comparisons the report states, a − b paired by seed
 COMPARISONS = [
     ("defaults vs defaults (harvest steps every batch; ultralytics accumulates to nbs 64)",
      "srrnet-n seg", "yolo11n-seg"),
@@ -186,6 +189,8 @@ COMPARISONS = [
     ("matched steps, nominal batch 64 (harvest train.nbs=64)", "srrnet-n seg nbs64", "yolo11n-seg"),
     ("srr (with the ripeness branch) vs YOLO11n-seg, defaults", "srrnet-n srr", "yolo11n-seg"),
     ("YOLO26 family, matched steps (a step per batch)", "srrnet26-n seg", "yolo26n-seg nbs=batch"),
+    ("ripeness branch, YOLO26 vs YOLO11 family (both harvest, same steps)", "srrnet26-n srr", "srrnet-n srr"),
+    ("YOLO26 ripeness weighting, constant (default) vs ProgLoss", "srrnet26-n srr", "srrnet26-n srr progloss ripeness"),
 ]
 
 
@@ -301,7 +306,8 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     env = thread_env(args.threads)
     if cfg.tool == "harvest":
-        options = ["--set", f"model.arch={cfg.model}"] + (["--set", f"train.nbs={cfg.nbs}"] if cfg.nbs else [])
+        options = ["--set", f"model.arch={cfg.model}"] + (["--set", f"train.nbs={cfg.nbs}"] if cfg.nbs else []) \
+            + [item for pair in cfg.sets for item in ("--set", pair)]
         seconds = recorded_seconds(folder, train) if trained else run_logged([harvest_cli(), "train", "srrnet", "--data", str(work / "fault"), "--model", "n",
                               "--variant", cfg.variant, "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
                               "--batch", str(args.batch), "--seed", str(seed), "--device", "cpu", "--out", str(train),
@@ -407,7 +413,7 @@ def aggregate(results: list[dict]) -> dict:
         for label, path in FIGURES:
             entry[label] = dict(zip(("mean", "sd"), mean_sd([figure(r, path) for r in runs])),
                                 values=[figure(r, path) for r in runs])
-        maes = [r["measured"].get("strawberry", {}).get("ripeness_MAE") for r in runs]
+        maes = [ripeness_mae(r) for r in runs]
         entry["ripeness MAE"] = dict(zip(("mean", "sd"), mean_sd(maes)), values=maes)
         entry["optimizer steps"] = dict(zip(("mean", "sd"), mean_sd([r["optimizer_steps"] for r in runs])),
                                         values=[r["optimizer_steps"] for r in runs])
@@ -431,7 +437,15 @@ def paired(results: list[dict], a: str, b: str) -> dict:
     for label, path in FIGURES:
         diffs = [figure(runs_a[s], path) - figure(runs_b[s], path) for s in seeds]
         out[label] = dict(zip(("mean", "sd"), mean_sd(diffs)), values=diffs)
+    maes = [(ripeness_mae(runs_a[s]), ripeness_mae(runs_b[s])) for s in seeds]
+    diffs = [a_ - b_ for a_, b_ in maes if a_ is not None and b_ is not None]
+    out["ripeness MAE"] = dict(zip(("mean", "sd"), mean_sd(diffs)), values=diffs)
     return out
+
+
+def ripeness_mae(result: dict):
+    """The strawberry class's ripeness MAE of one run (None: a model without the ripeness branch)."""
+    return result["measured"].get("strawberry", {}).get("ripeness_MAE")
 
 
 def pm(stat: dict, digits: int = 3) -> str:
@@ -458,13 +472,14 @@ def report_markdown(summary: dict, setup: dict) -> str:
         lines.append(f"| {name} | {len(entry['seeds'])} | {pm(entry['optimizer steps'], 0)} | "
                      + " | ".join(pm(entry[label]) for label, _ in FIGURES)
                      + f" | {pm(entry['ripeness MAE'])} | {pm(entry['train s'], 0)} |")
-    lines += ["", "Paired differences (harvest − ultralytics, same seed), mean ± SD:", "",
-              "| comparison | seeds | " + " | ".join(label for label, _ in FIGURES) + " |",
-              "|---|---|" + "---|" * len(FIGURES)]
+    lines += ["", "Paired differences (a − b, same seed), mean ± SD; a lower ripeness MAE is better:", "",
+              "| comparison | seeds | " + " | ".join(label for label, _ in FIGURES) + " | ripeness MAE |",
+              "|---|---|" + "---|" * (len(FIGURES) + 1)]
     for item in summary["comparisons"]:
-        lines.append(f"| {item['title']}: {item['harvest']} − {item['ultralytics']} | "
+        lines.append(f"| {item['title']}: {item['a']} − {item['b']} | "
                      f"{len(item['difference']['seeds'])} | "
-                     + " | ".join(pm(item["difference"][label]) for label, _ in FIGURES) + " |")
+                     + " | ".join(pm(item["difference"][label]) for label, _ in FIGURES)
+                     + f" | {pm(item['difference'].get('ripeness MAE'))} |")
     own = {n: e["ultralytics own val"] for n, e in summary["configs"].items() if "ultralytics own val" in e}
     if own:
         lines += ["", "Ultralytics' own validator on its best.pt (multi-label NMS, its letterboxing; for reference):", ""]
@@ -479,7 +494,7 @@ def report_markdown(summary: dict, setup: dict) -> str:
 
 def build_summary(results: list[dict], setup: dict) -> dict:
     configs = aggregate(results)
-    comparisons = [{"title": title, "harvest": a, "ultralytics": b, "difference": paired(results, a, b)}
+    comparisons = [{"title": title, "a": a, "b": b, "difference": paired(results, a, b)}
                    for title, a, b in COMPARISONS if a in configs and b in configs]
     return {"setup": setup, "configs": configs, "comparisons": comparisons, "runs": results}
 
@@ -517,6 +532,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-data", action="store_true", help="reuse WORK/fault instead of generating it")
     parser.add_argument("--name", default=None, help="artifact name (default compare_ultralytics_<family>)")
     parser.add_argument("--results", default=None, help="folder for <name>.json/.md (docs/results)")
+    parser.add_argument("--note", action="append", default=[], help="a line added to the report (how runs were made)")
     args = parser.parse_args(argv)
     families = [f for f in args.family.split(",") if f]
     names = args.configs.split(",") if args.configs else [n for f in families for n in FAMILIES[f]]
@@ -537,9 +553,9 @@ def main(argv: list[str] | None = None) -> None:
         results = run_matrix(work, names, seeds, args)
     setup = {k: getattr(args, k) for k in ("train", "val", "size", "imgsz", "epochs", "batch", "data_seed",
                                             "threads", "jobs")}
-    setup.update({"seeds": seeds, "configs": names, "harvest_overrides": list(args.set)})
+    setup.update({"seeds": seeds, "configs": names, "harvest_overrides": list(args.set), "notes": list(args.note)})
     summary = build_summary(results, setup)
-    markdown = report_markdown(summary, setup)
+    markdown = "\n\n".join([report_markdown(summary, setup), *args.note])
     print(markdown)
     if args.results:
         from common import write_result

@@ -30,6 +30,8 @@ table and ratios to ``DIR/export_latency.json`` / ``.md`` (``--name``) with the 
 prototypes; at its default ``nms=None`` ultralytics 8.4 exports the one-to-many head for an
 external NMS instead; the output shapes are printed), and against SRR-Net-n's (YOLO11) file with
 random weights: ``ratio ort srrnet26-n / yolo26n-seg e2e`` and ``ratio ort srrnet26-n / srrnet-n``.
+``--models srrnet26-seg`` does the same for the seg variant (no ripeness branch: the architecture
+yolo26n-seg has), against SRR-Net-n seg: ``ratio ort srrnet26-n seg / ...``.
 
 ``--formats`` adds the formats of issue 13 (``exported``, ``aoti``, ``onnx-int8``; see
 ``benchmarks/export_formats.py``), with the lines ``ratio <task> aoti / eager``, ``exported / eager``,
@@ -46,7 +48,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import (add_omp_wait_option, apply_omp_wait, load_average, machine_lines, make_random_checkpoint,  # noqa: E402
-                    markdown_table, measure_interleaved, set_threads, write_result)
+                    markdown_table, mean_sd_text, measure_interleaved, pool_timings, set_threads, write_result)
 
 ORT_BASELINES = ("yolo11n-seg", "yolo26n-seg")  # ultralytics YAMLs, exported with ultralytics' exporter
 # the YOLO26 baseline of SRR-Net26's end-to-end file: yolo26n-seg exported NMS-free (nms=False), top-k inside
@@ -54,9 +56,13 @@ ORT_E2E_BASELINE = "yolo26n-seg e2e"
 ORT_OURS = "onnxruntime"  # SRR-Net's candidate name in ONNX Runtime (the default exporter)
 
 
-# --models key → (task, model name, table label stem); srrnet26 is the YOLO26 family (issue 12)
-MODELS = {"srrnet": ("srrnet", "srrnet_n", "srrnet-n srr"), "srrnet26": ("srrnet", "srrnet26_n", "srrnet26-n srr"),
-          "grasp": ("grasp", None, "grasp mobilenet_v3_small"), "slip": ("slip", None, "slip lstm 5x7")}
+# --models key → (task, model name, variant, table label stem, name in the ratio lines); srrnet26 is
+# the YOLO26 family (issue 12), srrnet26-seg its seg variant (no ripeness branch, like yolo26n-seg)
+MODELS = {"srrnet": ("srrnet", "srrnet_n", "srr", "srrnet-n srr", "srrnet-n"),
+          "srrnet26": ("srrnet", "srrnet26_n", "srr", "srrnet26-n srr", "srrnet26-n"),
+          "srrnet26-seg": ("srrnet", "srrnet26_n", "seg", "srrnet26-n seg", "srrnet26-n seg"),
+          "grasp": ("grasp", None, None, "grasp mobilenet_v3_small", "grasp"),
+          "slip": ("slip", None, None, "slip lstm 5x7", "slip")}
 
 
 def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, formats: list[str],
@@ -69,7 +75,7 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
     from harvest.export.wrappers import example_input
 
     key = key or task
-    ckpt = weights or make_random_checkpoint(folder / f"{key}.pt", task, imgsz, MODELS[key][1])
+    ckpt = weights or make_random_checkpoint(folder / f"{key}.pt", task, imgsz, MODELS[key][1], MODELS[key][2])
     module = prepare(task, ckpt, imgsz)[0]
     x = example_input(task, imgsz or 0, batch=1, seed=0)
     out = {"eager": lambda: module(x)}
@@ -181,9 +187,10 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
                           ultralytics_python: str | None = None, key: str = "srrnet") -> tuple[dict, list[str]]:
     """The ONNX Runtime candidates timed beside an SRR-Net's file, in the same session options
     (name → callable), plus notes. ``key`` ``srrnet`` (YOLO11 family): its file from the legacy
-    exporter and both ultralytics baselines; ``srrnet26`` (YOLO26 family, the end-to-end graph):
-    yolo26n-seg's end-to-end file and SRR-Net-n's (YOLO11) file with random weights, for the
-    family ratio. The baselines are exported in this process, or by ``ultralytics_python``."""
+    exporter and both ultralytics baselines; ``srrnet26`` / ``srrnet26-seg`` (YOLO26 family, the
+    end-to-end graph): yolo26n-seg's end-to-end file and SRR-Net-n's (YOLO11) file of the same
+    variant with random weights, for the family ratio. The baselines are exported in this
+    process, or by ``ultralytics_python``."""
     from harvest.export.export import export_model
     from harvest.export.wrappers import example_input
 
@@ -196,10 +203,11 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
         out[f"{ORT_OURS} (legacy exporter)"] = lambda: session.run(None, {"images": x})
         wanted = ORT_BASELINES
     else:
-        sibling = make_random_checkpoint(folder / "srrnet.pt", "srrnet", imgsz)
+        variant = MODELS[key][2]
+        sibling = make_random_checkpoint(folder / "srrnet.pt", "srrnet", imgsz, variant=variant)
         path = export_model("srrnet", sibling, "onnx", out=folder / "srrnet.onnx", imgsz=imgsz).path
         session_11 = ort_session(path, threads, spinning)
-        out["srrnet-n onnxruntime"] = lambda: session_11.run(None, {"images": x})
+        out[f"{sibling_name(key)} onnxruntime"] = lambda: session_11.run(None, {"images": x})
         wanted = (ORT_E2E_BASELINE,)
     if ultralytics_python:
         paths, note = baseline_exports_in(ultralytics_python, folder, imgsz)
@@ -216,6 +224,11 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
         notes.append(f"{name} ONNX outputs: {outputs}")
         out[f"{name} onnxruntime"] = lambda base=base, feed=feed: base.run(None, feed)
     return out, notes
+
+
+def sibling_name(key: str) -> str:
+    """SRR-Net-n's (YOLO11) candidate timed beside a YOLO26-family ``key``: the same variant."""
+    return "srrnet-n" if MODELS[key][2] == "srr" else f"srrnet-n {MODELS[key][2]}"
 
 
 def bf16_candidate(eager) -> tuple[dict, str | None]:
@@ -243,8 +256,9 @@ def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None, key: 
     less (they only ever add wall time; CPU time excludes the waiting)."""
     if ORT_OURS not in timings:
         return [], {}
-    ours = MODELS[key][2].split()[0]
-    others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, "srrnet-n")
+    ours = MODELS[key][4]
+    siblings = (sibling_name(key),) if key != "srrnet" else ()
+    others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, *siblings)
               if f"{name} onnxruntime" in timings}
     others[f"eager {ours}"] = "eager"
     if "eager bf16" in timings:
@@ -270,9 +284,11 @@ def main(argv=None) -> None:
     parser.add_argument("--imgsz", type=int, default=640, help="SRR-Net input side")
     parser.add_argument("--grasp-imgsz", type=int, default=224, help="grasp classifier input side")
     parser.add_argument("--rounds", type=int, default=15, help="timed rounds per candidate (median reported)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="repeat each model's whole interleaved measurement; ratios as mean ± SD over repeats")
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
     parser.add_argument("--models", default="srrnet,grasp,slip",
-                        help="comma-separated subset of srrnet, srrnet26 (the YOLO26 family), grasp, slip")
+                        help="comma-separated subset of srrnet, srrnet26 (the YOLO26 family), srrnet26-seg, grasp, slip")
     parser.add_argument("--quick", action="store_true", help="SRR-Net at 320, grasp at 128, 5 rounds")
     parser.add_argument("--results", default=None, help="folder for export_latency.json/.md (e.g. docs/results)")
     parser.add_argument("--no-baselines", action="store_true", help="skip the ultralytics ONNX Runtime baselines")
@@ -313,12 +329,12 @@ def main(argv=None) -> None:
     unknown = [k for k in keys if k not in MODELS]
     if unknown:
         raise SystemExit(f"error: unknown --models {unknown}; known: {', '.join(MODELS)}")
-    labels = {k: f"{stem} {sizes[task]}" if sizes[task] else stem for k, (task, _, stem) in MODELS.items()}
+    labels = {k: f"{stem} {sizes[task]}" if sizes[task] else stem for k, (task, _, _, stem, _) in MODELS.items()}
     print("# Exported models vs eager (batch 1, CPU)\n")
     for line in machine_lines(args.threads):
         print(line + "  ")
     print(f"\nmedian of {args.rounds} interleaved rounds; ratio = candidate / eager\n")
-    rows, notes, ratio_lines, ratios = [], [], [], {}
+    rows, notes, ratio_lines, ratios, ratio_repeats = [], [], [], {}, {}
     load_before = load_average()
     with tempfile.TemporaryDirectory() as tmp, torch.inference_mode():
         for key in keys:
@@ -336,21 +352,34 @@ def main(argv=None) -> None:
                     extra, task_notes = srrnet_ort_candidates(ckpt, folder, sizes[task], args.threads, spinning,
                                                               args.ultralytics_python, key=key)
                     fns.update(extra)
-                    notes += task_notes
+                    notes += [n for n in task_notes if n not in notes]
             if task == "srrnet":
                 extra, note = bf16_candidate(fns["eager"])
                 fns.update(extra)
                 notes += [note] if note else []
-            clock = CpuClock()
-            timings = measure_interleaved({n: clock.wrap(n, f) for n, f in fns.items()}, rounds=args.rounds,
-                                          warmup=args.warmup)
+            repeats = []  # (timings, CPU ms per call) of each repeat of the whole interleaved measurement
+            for _ in range(args.repeats):
+                clock = CpuClock()
+                timed = measure_interleaved({n: clock.wrap(n, f) for n, f in fns.items()}, rounds=args.rounds,
+                                            warmup=args.warmup)
+                repeats.append((timed, {n: clock.mean_ms(n) for n in timed}))
+            timings = pool_timings([t for t, _ in repeats])
+            cpu_ms = {n: sum(c[n] for _, c in repeats) / len(repeats) for n in timings}
             base = timings["eager"].median_ms
             for name, timing in timings.items():
                 rows.append([labels[key], name, f"{timing.median_ms:.2f}", timing.spread(),
-                             f"{clock.mean_ms(name):.2f}", f"{timing.median_ms / base:.2f}"])
+                             f"{cpu_ms[name]:.2f}", f"{timing.median_ms / base:.2f}"])
             if task == "srrnet":
-                ort_lines, ort_ratios = ort_ratio_lines(timings, {n: clock.mean_ms(n) for n in timings}, key)
-                ratio_lines, ratios = ratio_lines + ort_lines, {**ratios, **ort_ratios}
+                per_repeat = [ort_ratio_lines(t, c, key)[1] for t, c in repeats]
+                for name in per_repeat[0]:
+                    values = [r[name] for r in per_repeat]
+                    ratios[name] = sum(values) / len(values)
+                    if len(values) > 1:
+                        ratio_repeats[name] = values
+                    prefix = {"p10": "ratio of 10th percentiles ", "cpu": "ratio of CPU time "}.get(
+                        name.split()[0], "ratio ")
+                    label = name.split(" ", 1)[1] if name.split()[0] in ("p10", "cpu") else name
+                    ratio_lines.append(f"{prefix}{label}: {mean_sd_text(values)}")
             from export_formats import format_ratios
 
             for name, value in format_ratios(timings).items():
@@ -376,8 +405,8 @@ def main(argv=None) -> None:
         print("\n" + int8_md)
     if args.results:
         srrnet_weights = f"weights {args.srrnet_weights}" if args.srrnet_weights else "random weights"
-        family = " (srrnet26: SRR-Net26-n srr, the YOLO26 family's end-to-end graph, random weights)" \
-            if "srrnet26" in keys else ""
+        family = " (srrnet26 / srrnet26-seg: SRR-Net26-n srr / seg, the YOLO26 family's end-to-end graph, random " \
+            "weights)" if any(k.startswith("srrnet26") for k in keys) else ""
         inputs = (f"Inputs: batch 1, models {', '.join(keys)}; SRR-Net-n srr at {args.imgsz} px (2 classes, "
                   f"{srrnet_weights}){family}, "
                   f"grasp at {args.grasp_imgsz} px and slip with random weights, "
@@ -387,11 +416,12 @@ def main(argv=None) -> None:
                   "ratio = median / eager median of the same model) and the ratio lines.")
         markdown = "\n\n".join([inputs, table, *[f"({n})" for n in notes], "\n".join(ratio_lines),
                                 *([int8_md] if int8_md else [])])
-        data = {"rows": [dict(zip(columns, row)) for row in rows], "ratios": ratios, "notes": notes,
+        data = {"rows": [dict(zip(columns, row)) for row in rows], "ratios": ratios, "ratio_repeats": ratio_repeats,
+                "notes": notes,
                 "formats": formats, "int8_accuracy": int8_record,
                 "load_average_before": load_before, "load_average_after": load_after,
                 "settings": {"imgsz": args.imgsz, "grasp_imgsz": args.grasp_imgsz, "threads": args.threads,
-                             "rounds": args.rounds, "omp_wait": args.omp_wait,
+                             "rounds": args.rounds, "repeats": args.repeats, "omp_wait": args.omp_wait,
                              "srrnet_weights": args.srrnet_weights, "calib": args.calib}}
         for path in write_result(args.results, args.name, data, markdown, threads=args.threads):
             print(f"wrote {path}")

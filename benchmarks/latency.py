@@ -24,8 +24,11 @@
    ultralytics' end-to-end eval forward does) and, with ultralytics, YOLO26n-seg from its YAML
    (nc 2, fused) in NCHW and channels_last. Printed before the last line:
    ``ratio srrnet26-n / yolo26n-seg: X.XX`` (srrnet26-n + top-k against the faster layout of
-   YOLO26n-seg, i.e. each in its best memory layout) and ``ratio srrnet26-n / srrnet-n: X.XX``
-   (fused forward against fused forward).
+   YOLO26n-seg, i.e. each in its best memory layout), the same for the seg variant
+   (``srrnet26-n seg + top-k``: YOLO26n-seg's architecture, without the ripeness branch) and
+   ``ratio srrnet26-n / srrnet-n: X.XX`` (fused forward against fused forward). ``--repeats N``
+   repeats the forward measurement N times: the table pools the rounds, these lines give the
+   mean ± SD of the per-repeat ratios.
 2. End-to-end predict latency per image (SRR-Net n, and SRR-Net-26 n interleaved with it): letterbox of a ``--frame`` uint8 image, the
    model, and post-processing (decode, confidence filter, class-aware NMS, masks at the original
    resolution, ripeness) — for SRR-Net-26 the top-k of the one-to-one scores instead of NMS.
@@ -49,7 +52,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (add_omp_wait_option, apply_omp_wait, machine_lines, markdown_table, measure_interleaved,  # noqa: E402
+from common import (add_omp_wait_option, apply_omp_wait, machine_lines, markdown_table, mean_sd_text, pool_timings,  # noqa: E402
+                    measure_interleaved,
                     set_threads)
 
 BASELINE = "yolo11n-seg"
@@ -57,6 +61,7 @@ CL_BASELINE = f"{BASELINE} channels_last"
 BASELINE26 = "yolo26n-seg"
 CL_BASELINE26 = f"{BASELINE26} channels_last"
 E2E_ROW = "srrnet26-n + top-k"
+E2E_SEG_ROW = "srrnet26-n seg + top-k"  # the seg variant: yolo26n-seg's architecture, no ripeness branch
 
 
 def params(model) -> int:
@@ -143,8 +148,9 @@ def bf16_section(args) -> tuple[list[str], dict]:
     return lines, data
 
 
-def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
-    """Rows of the forward-latency table and {(name, size): Timing}."""
+def forward_table(args, device: str, sync) -> tuple[list[list], dict, list[dict]]:
+    """Rows of the forward-latency table, {(name, size): Timing} over the rounds of every repeat,
+    and the same per repeat (``args.repeats`` interleaved measurements, for the ratios' spread)."""
     import torch
 
     from harvest.export.wrappers import SRRNetE2EExport, SRRNetExport
@@ -173,7 +179,7 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
         built[CL_BASELINE] = (cl[0].to(memory_format=torch.channels_last), cl[1])
     models = {name: model for name, (model, _) in built.items()}
     counts = {name: count for name, (_, count) in built.items()}
-    rows, timings = [], {}
+    rows, timings, repeats = [], {}, []
     for size in args.sizes:
         x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0)).to(device, dtype)
         candidates = {}
@@ -187,6 +193,8 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
             candidates["srrnet-n + decode"] = lambda m=decoded: m(x)
             e2e = SRRNetE2EExport(models["srrnet26-n"], size, max_det=300).to(device)
             candidates[E2E_ROW] = lambda m=e2e: m(x)
+            e2e_seg = SRRNetE2EExport(models["srrnet26-n seg"], size, max_det=300).to(device)
+            candidates[E2E_SEG_ROW] = lambda m=e2e_seg: m(x)
         if args.torchscript:
             import warnings
 
@@ -194,15 +202,23 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict]:
                 warnings.simplefilter("ignore")  # torch.jit deprecation notices
                 traced = torch.jit.freeze(torch.jit.trace(models["srrnet-n"], x, strict=False, check_trace=False))
             candidates["srrnet-n torchscript"] = lambda m=traced: m(x)
-        with torch.inference_mode():
-            result = measure_interleaved(candidates, rounds=args.rounds, warmup=args.warmup, sync=sync)
+        runs = []
+        for _ in range(max(1, args.repeats)):
+            with torch.inference_mode():
+                runs.append(measure_interleaved(candidates, rounds=args.rounds, warmup=args.warmup, sync=sync))
+        for i, run in enumerate(runs):
+            if len(repeats) <= i:
+                repeats.append({})
+            repeats[i].update({(name, size): timing for name, timing in run.items()})
+        result = pool_timings(runs)
         base = result.get(BASELINE)
         for name, timing in result.items():
             timings[(name, size)] = timing
-            n_params = f"{counts.get(name, counts.get(name.split(' ')[0], 0)):,}"  # before fusion
+            # before fusion; "X + top-k" counts as X, "srrnet-n torchscript" as srrnet-n
+            n_params = f"{counts.get(name.split(' + ')[0], counts.get(name.split(' ')[0], 0)):,}"
             ratio = f"{timing.median_ms / base.median_ms:.2f}" if base else "n/a"
             rows.append([name, size, n_params, f"{timing.median_ms:.1f}", timing.spread(), f"{timing.fps:.1f}", ratio])
-    return rows, timings
+    return rows, timings, repeats
 
 
 def _pipelines(args, device: str) -> dict:
@@ -299,18 +315,24 @@ def end_to_end(args, device: str, sync) -> dict[str, list[list]]:
     return tables
 
 
-def family_ratios(timings: dict, imgsz: int) -> dict[str, str]:
-    """The YOLO26 lines: {key: "ratio ...: X.XX"} for what was timed at ``imgsz``."""
-    lines = {}
-    ours, e2e = timings.get(("srrnet26-n", imgsz)), timings.get((E2E_ROW, imgsz))
-    bases = [timings[(n, imgsz)] for n in (BASELINE26, CL_BASELINE26) if (n, imgsz) in timings]
-    if e2e is not None and bases:  # each in its best layout; both decode and take the top 300
-        best = min(bases, key=lambda t: t.median_ms)
-        lines["srrnet26_vs_yolo26"] = f"ratio srrnet26-n / {BASELINE26}: {e2e.median_ms / best.median_ms:.2f}"
-    if ours is not None and ("srrnet-n", imgsz) in timings:
-        lines["srrnet26_vs_srrnet"] = (f"ratio srrnet26-n / srrnet-n: "
-                                       f"{ours.median_ms / timings[('srrnet-n', imgsz)].median_ms:.2f}")
-    return lines
+def family_ratios(repeats: list[dict], imgsz: int) -> dict[str, str]:
+    """The YOLO26 lines: {key: "ratio ...: X.XX"} for what was timed at ``imgsz``, from each repeat's
+    medians (``repeats``: one {(name, size): Timing} per repeat; with several, mean ± SD)."""
+    values: dict[str, list[float]] = {}
+    labels = {"srrnet26_vs_yolo26": f"ratio srrnet26-n / {BASELINE26}",
+              "srrnet26_seg_vs_yolo26": f"ratio srrnet26-n seg / {BASELINE26}",
+              "srrnet26_vs_srrnet": "ratio srrnet26-n / srrnet-n"}
+    for timings in repeats:
+        bases = [timings[(n, imgsz)] for n in (BASELINE26, CL_BASELINE26) if (n, imgsz) in timings]
+        best = min(bases, key=lambda t: t.median_ms) if bases else None
+        # each in its best layout; both decode and take the top 300
+        for key, row in (("srrnet26_vs_yolo26", E2E_ROW), ("srrnet26_seg_vs_yolo26", E2E_SEG_ROW)):
+            if best is not None and (row, imgsz) in timings:
+                values.setdefault(key, []).append(timings[(row, imgsz)].median_ms / best.median_ms)
+        ours = timings.get(("srrnet26-n", imgsz))
+        if ours is not None and ("srrnet-n", imgsz) in timings:  # fused forward against fused forward
+            values.setdefault("srrnet26_vs_srrnet", []).append(ours.median_ms / timings[("srrnet-n", imgsz)].median_ms)
+    return {key: f"{labels[key]}: {mean_sd_text(v)}" for key, v in values.items()}
 
 
 def parse_frame(text: str) -> tuple[int, int]:
@@ -326,6 +348,8 @@ def main(argv=None) -> None:
     parser.add_argument("--models", default="n,s", help="SRR-Net scales to time")
     parser.add_argument("--rounds", type=int, default=15, help="timed rounds per candidate (median reported)")
     parser.add_argument("--warmup", type=int, default=3, help="untimed calls per candidate first")
+    parser.add_argument("--repeats", type=int, default=1, help="repeat the forward measurement; the table pools the "
+                        "rounds, the YOLO26 ratio lines give mean ± SD over the repeats")
     parser.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N")
     parser.add_argument("--half", action="store_true", help="fp16 weights and input (GPU); on the CPU: --dtype bf16")
     parser.add_argument("--dtype", choices=("fp32", "bf16"), default="fp32",
@@ -360,7 +384,7 @@ def main(argv=None) -> None:
         print(line + "  ")
     print(f"\nforward pass, median of {args.rounds} interleaved rounds; ratio = model / {BASELINE} (nc 2) "
           f"at the same size{' (fp16)' if args.half else ''}\n")
-    rows, timings = forward_table(args, device, sync)
+    rows, timings, repeats = forward_table(args, device, sync)
     columns = ["model", "imgsz", "params (unfused)", "median ms", "p10-p90 ms", "FPS", f"ratio vs {BASELINE}"]
     print(markdown_table(columns, rows))
     report = [markdown_table(columns, rows)]
@@ -387,7 +411,7 @@ def main(argv=None) -> None:
                 threads=args.threads)
     load_after = machine_lines()[0].split('load average (1/5/15 min) ')[1]
     print(f"\nload average after the run: {load_after}")
-    ratios = family_ratios(timings, args.imgsz)
+    ratios = family_ratios(repeats, args.imgsz)
     for line in ratios.values():
         print(line)
     if args.results:

@@ -19,10 +19,11 @@ that description:
   gradient, so it is left out here);
 - srr: the ripeness L1 on each branch's own positives with a known ripeness. Ripeness is not part
   of YOLO26, so how ProgLoss applies to it is harvest's choice (``loss.ripeness_weighting``):
-  ``progloss`` weights it like the other parts, ``w`` and ``1 − w``; ``constant`` gives both
-  branches weight 1 throughout, so the backbone keeps the YOLO11 family's ripeness gradient (in
-  the one-to-many branch, the only one that reaches it) while the one-to-one copy learns from
-  its detached features — see docs/srrnet26.md for the measurement behind the default.
+  ``constant`` (the default) gives both branches weight 1 throughout, so the backbone keeps the
+  YOLO11 family's ripeness gradient (through the one-to-many branch, the only one that reaches
+  it: the one-to-one copy learns from detached features); ``progloss`` weights it like the other
+  parts, ``w`` and ``1 − w``, so the backbone's ripeness gradient falls to 1/8 of its start by the
+  last epoch. docs/srrnet26.md gives the measurement behind the default.
 
 Returned parts (what the trainer logs): ``box``, ``cls``, ``l1``[, ``mask``][, ``ripeness``] are the
 ProgLoss-weighted sums of both branches' gained parts, ``semantic`` the weighted semantic term, so
@@ -113,7 +114,7 @@ class E2ELoss:
     """
 
     def __init__(self, base: SRRLoss, epochs: int, topk_o2o: int = 7, topk2_o2o: int = 1,
-                 o2m_start: float = 0.8, o2m_end: float = 0.1, ripeness_weighting: str = "progloss"):
+                 o2m_start: float = 0.8, o2m_end: float = 0.1, ripeness_weighting: str = "constant"):
         if base.reg_max != 1:
             raise ValueError(f"the end-to-end loss is for direct box regression (reg_max 1), got {base.reg_max}")
         if ripeness_weighting not in RIPENESS_WEIGHTINGS:
@@ -132,7 +133,7 @@ class E2ELoss:
         return cls(base, int(cfg["train"]["epochs"]), topk_o2o=int(loss_cfg.get("topk_o2o", 7)),
                    topk2_o2o=int(loss_cfg.get("topk2_o2o", 1)), o2m_start=float(loss_cfg.get("o2m_start", 0.8)),
                    o2m_end=float(loss_cfg.get("o2m_end", 0.1)),
-                   ripeness_weighting=str(loss_cfg.get("ripeness_weighting", "progloss")))
+                   ripeness_weighting=str(loss_cfg.get("ripeness_weighting", "constant")))
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None,
                  epoch: int = 0) -> dict[str, torch.Tensor]:

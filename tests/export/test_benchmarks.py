@@ -24,6 +24,7 @@ def test_latency_prints_table_and_end_to_end_stages(tmp_path):
     assert "| srrnet-n | 64 |" in out and "| srrnet-n + decode | 64 |" in out
     # the YOLO26 family beside it: the seg variant has YOLO26n-seg's parameter count
     assert "| srrnet26-n seg | 64 | 3,053,510 |" in out and "| srrnet26-n + top-k | 64 |" in out
+    assert "| srrnet26-n seg + top-k | 64 | 3,053,510 |" in out  # the like-for-like row for yolo26n-seg
     assert "| postprocess (top-k, masks) |" in out and "ratio srrnet26-n / srrnet-n: " in out
     md = (tmp_path / "latency.md").read_text()
     assert "ratio srrnet26-n / srrnet-n" in md and "| srrnet26-n |" in md
@@ -71,3 +72,25 @@ def test_run_all_rejects_an_unknown_benchmark(tmp_path):
     proc = subprocess.run([sys.executable, "benchmarks/run_all.py", "--only", "nope", "--out", str(tmp_path / "r.md")],
                           capture_output=True, text=True, cwd=REPO, env=ENV, timeout=120)
     assert proc.returncode != 0 and "no benchmark 'nope'" in proc.stderr
+
+
+def test_repeats_pool_the_rounds_and_report_ratio_mean_and_sd():
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from common import mean_sd_text, pool_timings, timing_of
+
+    first, second = {"a": timing_of([1.0, 2.0, 3.0])}, {"a": timing_of([10.0, 20.0])}
+    pooled = pool_timings([first, second])["a"]
+    assert pooled.rounds == 5 and pooled.median_ms == 3.0 and pooled.samples == (1.0, 2.0, 3.0, 10.0, 20.0)
+    assert mean_sd_text([1.0]) == "1.00"
+    assert mean_sd_text([0.99, 1.01, 1.03]) == "1.01 ± 0.02 (3 repeats: 0.99, 1.01, 1.03)"
+
+
+def test_export_latency_repeats_write_every_repeat_ratio(tmp_path):
+    out = _run("benchmarks/export_latency.py", "--models", "srrnet", "--formats", "onnx", "--no-baselines",
+               "--imgsz", "64", "--rounds", "2", "--repeats", "2", "--warmup", "1", "--threads", "1",
+               "--results", str(tmp_path))
+    assert "(2 repeats: " in out.split("ratio ort srrnet-n / eager srrnet-n: ")[1].splitlines()[0]
+    record = json.loads((tmp_path / "export_latency.json").read_text())["results"]
+    values = record["ratio_repeats"]["ort srrnet-n / eager srrnet-n"]
+    assert len(values) == 2 and all(v > 0 for v in values)
+    assert abs(record["ratios"]["ort srrnet-n / eager srrnet-n"] - sum(values) / 2) < 1e-9

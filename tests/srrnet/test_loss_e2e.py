@@ -96,7 +96,7 @@ def test_constant_ripeness_weighting_keeps_both_branches_at_full_gain():
             out["loss"].backward()
             grads[weighting, epoch] = float(outputs["ripeness"].grad.abs().sum())
             if weighting == "constant":
-                prog = E2ELoss(base, epochs=10)(_outputs(), _targets(), epoch=epoch)
+                prog = E2ELoss(base, epochs=10, ripeness_weighting="progloss")(_outputs(), _targets(), epoch=epoch)
                 assert float(out["box"]) == pytest.approx(float(prog["box"]))  # only ripeness changes
     assert grads["constant", 0] == pytest.approx(grads["constant", 9]) and grads["constant", 0] > 0
     assert grads["progloss", 9] == pytest.approx(grads["progloss", 0] * 0.1 / 0.8, rel=1e-5)
