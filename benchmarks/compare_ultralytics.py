@@ -15,9 +15,9 @@ the optimizer steps each run took (counted: harvest's checkpoint, a wrapper on u
 ``optimizer_step``) and the training time, then paired (same-seed) differences for each
 comparison in ``COMPARISONS``.
 
-Ultralytics is never imported by the toolkit: it lives in its own venv (``--ulvenv``), and this
-file re-runs itself there (``python compare_ultralytics.py ul-train …``) with only the standard
-library, numpy and ultralytics imported. YOLO models are built from their YAML (no pretrained
+Ultralytics is never imported by the toolkit: it lives in its own venv (``--ulvenv``), where
+``_ultralytics_side.py`` trains and predicts with only the standard library, numpy and ultralytics
+imported. YOLO models are built from their YAML (no pretrained
 weights); everything in ultralytics that downloads is off (``YOLO_OFFLINE=1``, settings sync off,
 ``plots=False``). Its labels are a converted copy with the ripeness column stripped; the images
 are hard links to the same files.
@@ -42,111 +42,15 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _ultralytics_side import OFFLINE_ENV  # noqa: E402  (stdlib-only at import)
+
 HERE = Path(__file__).resolve()
 REPO = HERE.parent.parent
+SIDE = HERE.parent / "_ultralytics_side.py"  # what runs in the ultralytics venv
 STAGES = ("data", "srrnet", "ultralytics", "score")
 METRICS = ("P", "R", "mAP50", "mAP50_95")
-# ultralytics must not reach the network: no hub/settings sync, no font or asset downloads
-OFFLINE_ENV = {"YOLO_OFFLINE": "1", "YOLO_VERBOSE": "True", "WANDB_MODE": "disabled"}
-
-
-# ---------------------------------------------------------------------------------------------
-# ultralytics side: runs inside the ultralytics venv (stdlib + numpy + ultralytics only)
-# ---------------------------------------------------------------------------------------------
-
-def mask_to_rle(mask) -> dict:
-    """Uncompressed COCO RLE of a binary ``(H, W)`` mask: column-major run lengths, zeros first."""
-    import numpy as np
-
-    flat = np.asarray(mask, dtype=np.uint8).reshape(-1, order="F")
-    changes = np.flatnonzero(np.diff(flat)) + 1
-    bounds = np.concatenate([[0], changes, [flat.size]])
-    counts = np.diff(bounds).tolist()
-    if flat.size and flat[0] == 1:  # RLE starts with a run of zeros, possibly empty
-        counts = [0] + counts
-    return {"size": [int(mask.shape[0]), int(mask.shape[1])], "counts": [int(c) for c in counts]}
-
-
-def ul_offline_settings(project: Path, threads: int) -> None:
-    """Ultralytics integrations off (they phone home or need packages), its folders under ``project``."""
-    from ultralytics import settings
-    import torch
-
-    wanted = {"sync": False, "hub": False, "wandb": False, "mlflow": False, "tensorboard": False,
-              "clearml": False, "comet": False, "dvc": False, "neptune": False, "raytune": False,
-              "vscode_msg": False, "openvino_msg": False,
-              "datasets_dir": str(project / "datasets"), "weights_dir": str(project / "weights"),
-              "runs_dir": str(project / "runs")}
-    settings.update({k: v for k, v in wanted.items() if k in settings})  # only keys this version knows
-    torch.set_num_threads(threads)
-
-
-def ul_train(args) -> None:
-    """Train a YOLO model from its YAML (random init), then write val predictions (COCO results), its own
-    metrics and the number of optimizer steps it took."""
-    from ultralytics import YOLO
-
-    project = Path(args.project).resolve()
-    ul_offline_settings(project, args.threads)
-    model = YOLO(args.model_yaml, task="segment")  # architecture only: random initialisation
-    steps = {"optimizer": 0}
-
-    def count_steps(trainer):  # wrap the trainer's optimizer step: the count is measured, not derived
-        original = trainer.optimizer_step
-
-        def counted():
-            steps["optimizer"] += 1
-            original()
-        trainer.optimizer_step = counted
-
-    model.add_callback("on_train_start", count_steps)
-    start = time.perf_counter()
-    model.train(data=str(Path(args.data).resolve()), epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
-                nbs=args.nbs, seed=args.seed, device="cpu", workers=0, pretrained=False, plots=False, amp=False,
-                project=str(project), name="train", exist_ok=True, deterministic=True, verbose=True)
-    train_seconds = time.perf_counter() - start
-    best = project / "train" / "weights" / "best.pt"
-    report = {"train_seconds": round(train_seconds, 1), "best": str(best), "optimizer_steps": steps["optimizer"]}
-    report.update(ul_predict_and_val(best, args))
-    (project / "ultralytics_report.json").write_text(json.dumps(report, indent=2))
-
-
-def ul_predict_and_val(best: Path, args) -> dict:
-    """COCO results of ``best`` on the val images (full-resolution masks as RLE) + ultralytics' own val."""
-    from ultralytics import YOLO
-
-    model = YOLO(str(best), task="segment")
-    images = sorted(p for p in (Path(args.data).resolve().parent / "images" / "val").iterdir()
-                    if p.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp"))
-    entries = []
-    start = time.perf_counter()
-    for path in images:
-        # conf 0.001, iou 0.7, max_det 300, single-label NMS (end-to-end models: top-k, no NMS): the
-        # same post-processing SRR-Net is scored with (`harvest eval srrnet --single-label`)
-        result = model.predict(str(path), imgsz=args.imgsz, conf=0.001, iou=0.7, max_det=300, device="cpu",
-                               retina_masks=True, verbose=False)[0]
-        boxes = result.boxes
-        masks = result.masks.data.cpu().numpy() > 0.5 if result.masks is not None else None
-        for i in range(len(boxes)):
-            x1, y1, x2, y2 = (float(v) for v in boxes.xyxy[i].tolist())
-            entry = {"image_id": path.stem, "category_id": int(boxes.cls[i]), "score": float(boxes.conf[i]),
-                     "bbox": [x1, y1, x2 - x1, y2 - y1]}
-            if masks is not None:
-                entry["segmentation"] = mask_to_rle(masks[i])
-            entries.append(entry)
-    predict_seconds = time.perf_counter() - start
-    pred_path = Path(args.project).resolve() / "ultralytics_val_predictions.json"
-    pred_path.write_text(json.dumps(entries))
-
-    metrics = model.val(data=str(Path(args.data).resolve()), split="val", imgsz=args.imgsz, batch=args.batch,
-                        device="cpu", plots=False, workers=0, verbose=False, project=str(args.project),
-                        name="val", exist_ok=True)
-    own = {"box": {"P": float(metrics.box.mp), "R": float(metrics.box.mr), "mAP50": float(metrics.box.map50),
-                   "mAP50_95": float(metrics.box.map)},
-           "mask": {"P": float(metrics.seg.mp), "R": float(metrics.seg.mr), "mAP50": float(metrics.seg.map50),
-                    "mAP50_95": float(metrics.seg.map)}}
-    return {"predictions": str(pred_path), "predictions_count": len(entries),
-            "predict_seconds": round(predict_seconds, 1), "ultralytics_own_val": own}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -328,7 +232,7 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
         env.update(OFFLINE_ENV)
         env["YOLO_CONFIG_DIR"] = str(folder / "settings")  # private settings file: nothing shared is changed
         nbs = args.batch if cfg.nbs == "batch" else int(cfg.nbs)
-        run_logged([str(python), str(HERE), "ul-train", "--data", str(work / "fault_ul" / "data.yaml"),
+        run_logged([str(python), str(SIDE), "--data", str(work / "fault_ul" / "data.yaml"),
                     "--project", str(folder), "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
                     "--batch", str(args.batch), "--seed", str(seed), "--threads", str(args.threads),
                     "--model-yaml", cfg.model, "--nbs", str(nbs)], folder / "train.log", env=env)
@@ -501,14 +405,6 @@ def build_summary(results: list[dict], setup: dict) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] == "ul-train":  # the ultralytics venv's half
-        parser = argparse.ArgumentParser(prog="compare_ultralytics.py ul-train")
-        for name, kind in (("--data", str), ("--project", str), ("--epochs", int), ("--imgsz", int),
-                           ("--batch", int), ("--seed", int), ("--threads", int), ("--model-yaml", str),
-                           ("--nbs", int)):
-            parser.add_argument(name, type=kind, required=True)
-        ul_train(parser.parse_args(argv[1:]))
-        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", default="/tmp/compare_ultralytics", help="folder for data, runs and logs")
     parser.add_argument("--train", type=int, default=120, help="synthetic train images")

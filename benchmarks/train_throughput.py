@@ -30,8 +30,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_ultralytics import (OFFLINE_ENV, harvest_cli, run_logged, strip_ripeness,  # noqa: E402
-                                 thread_env, ul_offline_settings)
+from _ultralytics_side import OFFLINE_ENV, ul_offline_settings  # noqa: E402
+from compare_ultralytics import harvest_cli, run_logged, strip_ripeness, thread_env  # noqa: E402
 
 HERE = Path(__file__).resolve()
 

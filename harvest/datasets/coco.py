@@ -47,46 +47,37 @@ import json
 import math
 import os
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from harvest.datasets.images import MAX_PIXELS
 from harvest.datasets.polygons import join_parts, mask_to_polygon
-from harvest.datasets.writer import (PLACEHOLDER, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
+from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.errors import HarvestError
 
 
 @dataclass
-class CocoImportReport:
-    """What ``data coco`` did: images per split, instances per class, counts of what was changed."""
+class CocoImportReport(ImportReport):
+    """What ``data coco`` did (:class:`~harvest.datasets.writer.ImportReport`), and the images that
+    had iscrowd regions."""
 
-    src: str
-    dst: str
-    images: dict[str, int] = field(default_factory=dict)
-    instances: dict[str, int] = field(default_factory=dict)
-    backgrounds: int = 0
-    counts: Counter = field(default_factory=Counter)
     crowd_images: int = 0
-    yaml_path: str = ""
 
     def to_text(self) -> str:
         c = self.counts
-        lines = [f"coco: {self.src} -> {self.dst}",
-                 "  images: " + ", ".join(f"{k} {v}" for k, v in self.images.items())
-                 + f", backgrounds: {self.backgrounds}",
-                 "  instances: " + ", ".join(f"{k} {v}" for k, v in self.instances.items()),
-                 f"  segmentations: polygon {c['polygon']} (multi-part, bridged: {c['multipart']}), "
-                 f"rle {c['rle']}, bbox only {c['bbox']}",
-                 f"  ripeness: attribute {c['rip_attr']}, category map {c['rip_map']}, unknown {c['rip_none']}, "
-                 f"placeholder {c['rip_placeholder']}",
-                 f"  iscrowd regions dropped: {c['crowd']} (in {self.crowd_images} images)",
-                 f"  left out (no area inside the image): {c['empty']}",
-                 f"  wrote {self.yaml_path}"]
-        return "\n".join(lines)
+        return "\n".join([
+            *self.summary_lines("coco"),
+            f"  segmentations: polygon {c['polygon']} (multi-part, bridged: {c['multipart']}), "
+            f"rle {c['rle']}, bbox only {c['bbox']}",
+            f"  ripeness: attribute {c['rip_attr']}, category map {c['rip_map']}, unknown {c['rip_none']}, "
+            f"placeholder {c['rip_placeholder']}",
+            f"  iscrowd regions dropped: {c['crowd']} (in {self.crowd_images} images)",
+            f"  left out (no area inside the image): {c['empty']}",
+            f"  wrote {self.yaml_path}"])
 
 
 def _load_json(path: Path) -> dict:

@@ -26,7 +26,7 @@ another size than its image, or an unmapped id stops with one error naming the f
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -34,30 +34,20 @@ import numpy as np
 
 from harvest.datasets.images import is_image_file
 from harvest.datasets.polygons import mask_to_polygon
-from harvest.datasets.writer import (PLACEHOLDER, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
+from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES
 from harvest.errors import HarvestError
 
 
 @dataclass
-class MasksReport:
-    """What ``data masks`` did."""
-
-    src: str
-    dst: str
-    images: dict[str, int] = field(default_factory=dict)
-    instances: dict[str, int] = field(default_factory=dict)
-    backgrounds: int = 0
-    counts: Counter = field(default_factory=Counter)
-    yaml_path: str = ""
+class MasksReport(ImportReport):
+    """What ``data masks`` did (:class:`~harvest.datasets.writer.ImportReport`)."""
 
     def to_text(self) -> str:
         c = self.counts
         return "\n".join([
-            f"masks: {self.src} -> {self.dst}",
-            "  images: " + ", ".join(f"{k} {v}" for k, v in self.images.items()) + f", backgrounds: {self.backgrounds}",
-            "  instances: " + ", ".join(f"{k} {v}" for k, v in self.instances.items()),
+            *self.summary_lines("masks"),
             f"  instances in several parts (bridged into one line): {c['multipart']}, with holes: {c['holes']}",
             f"  left out (fewer visible pixels than a traceable piece): {c['empty']}",
             f"  wrote {self.yaml_path}"])

@@ -16,7 +16,7 @@ input leaves nothing behind.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,27 @@ from harvest.errors import HarvestError
 SPLITS = ("train", "val")
 PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (hand, background; SPEC §6)
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff")
+
+
+@dataclass
+class ImportReport:
+    """What an importer (``data coco``, ``data masks``) did: images per split, instances per class,
+    images without instances, counts of what was changed (importer-specific keys) and the YAML written."""
+
+    src: str
+    dst: str
+    images: dict[str, int] = field(default_factory=dict)
+    instances: dict[str, int] = field(default_factory=dict)
+    backgrounds: int = 0
+    counts: Counter = field(default_factory=Counter)
+    yaml_path: str = ""
+
+    def summary_lines(self, command: str) -> list[str]:
+        """The first lines every importer prints: ``<command>: SRC -> DST``, images, instances."""
+        return [f"{command}: {self.src} -> {self.dst}",
+                "  images: " + ", ".join(f"{k} {v}" for k, v in self.images.items())
+                + f", backgrounds: {self.backgrounds}",
+                "  instances: " + ", ".join(f"{k} {v}" for k, v in self.instances.items())]
 
 
 @dataclass

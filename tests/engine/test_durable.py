@@ -29,8 +29,11 @@ PAYLOAD_BYTES = 4 * 1024 * 1024  # large enough that a kill lands inside a write
 # one file with the durable helper, prints the generation (so the test knows a write completed),
 # and keeps rewriting it.
 WRITER = textwrap.dedent("""
-    import hashlib, os, sys
+    import hashlib, os, signal, sys
     from harvest.engine.durable import durable_file
+    # a shell without job control starts background commands with SIGINT ignored, and Python keeps
+    # an inherited SIG_IGN: restore Ctrl-C's KeyboardInterrupt, however the test suite was launched
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     path, size = sys.argv[1], int(sys.argv[2])
     generation = 0
     while True:
