@@ -16,7 +16,8 @@ runner = CliRunner()
 TINY = [
     "quick.fault.train=32", "quick.fault.val=8", "quick.fault.size=128x96", "quick.srrnet.batch=4",
     "quick.srrnet.overrides=[train.warmup_min_steps=10]",
-    "quick.srrnet.imgsz=128", "quick.srrnet.epochs=15",  # 120 steps: at 64 px the fruit are a few pixels "quick.srrnet.snap_epochs=1", "quick.srrnet.snap_imgsz=64",
+    "quick.srrnet.imgsz=128", "quick.srrnet.epochs=15",  # 120 steps: at 64 px the fruit are a few pixels
+    "quick.srrnet.snap_epochs=1", "quick.srrnet.snap_imgsz=64",
     "quick.snap.train=40", "quick.snap.val=20", "quick.snap.size=64x48",
     "quick.grasp.train=30", "quick.grasp.val=15", "quick.grasp.size=64x48",
     "quick.grasp_train.imgsz=64", "quick.grasp_train.epochs=6",

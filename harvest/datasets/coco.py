@@ -364,7 +364,7 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
     written = write_dataset(dst, items, out_names, f"converted from COCO {source} ({split_note})",
                             val_fraction, seed)
     return CocoImportReport(source, str(dst), written.images, written.instances, written.backgrounds, counts,
-                            len(crowd), str(written.yaml_path))
+                            yaml_path=str(written.yaml_path), crowd_images=len(crowd))
 
 
 # -- export -----------------------------------------------------------------------------------------

@@ -155,4 +155,4 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
     written = write_dataset(dst, items, names, f"converted from instance-ID PNGs in {label_dir} (seed {seed}, "
                                                f"val fraction {val_fraction})", val_fraction, seed)
     return MasksReport(f"{img_dir} + {label_dir}", str(dst), written.images, written.instances, written.backgrounds,
-                       counts, str(written.yaml_path))
+                       counts, yaml_path=str(written.yaml_path))
