@@ -84,3 +84,26 @@ def test_demo_end_to_end_on_tiny_data(tmp_path):
     field = [k for k in figures if k.startswith("field success with the trained models")]
     assert len(field) == 5 and all(0 <= figures[k] <= 100 for k in field), figures
     assert summary["provenance"]["git_sha"] is None or len(summary["provenance"]["git_sha"]) == 40
+
+
+@pytest.mark.slow
+def test_demo_end_to_end_with_the_yolo26_family(tmp_path):
+    """--set quick.srrnet.arch=yolo26: every SRR-Net stage (FaultData, SnapData fine-tune, slip
+    features, the chain in the field simulation) runs on the end-to-end family."""
+    import torch
+
+    out = tmp_path / "demo26"
+    args = ["demo", "--out", str(out), "--set", "quick.srrnet.arch=yolo26"]
+    for item in TINY:
+        args += ["--set", item]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("srrnet_fault", "srrnet_snap"):
+        ckpt = torch.load(summary["weights"][key], map_location="cpu", weights_only=True)
+        assert ckpt["model"] == "srrnet26_n", (key, ckpt["model"])
+    features = (out / "data" / "slip_extracted.csv").read_text().splitlines()
+    assert len(features) > 1  # header + rows extracted by the end-to-end snap model
+    figures = summary["figures"]
+    assert 0.0 <= figures["FaultData box mAP50-95 (all)"] <= 1.0, figures  # scored on the one-to-one head
+    assert len([k for k in figures if k.startswith("field success with the trained models")]) == 5
