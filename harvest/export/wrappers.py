@@ -134,32 +134,35 @@ class SRRNetE2EExport(nn.Module):
         out.append(anchor)
         return tuple(out)
 
-    def align_rows(self, exported: list, eager: list, min_matched: float = 0.9) -> tuple[list, list]:
+    def align_rows(self, exported: list, eager: list, tie_atol: float = 1e-4) -> tuple[list, list]:
         """Exported and eager outputs (numpy, this module's output order) with the detection rows
         matched by (anchor, class): ONNX Runtime and PyTorch round differently in the last bits,
-        which may swap detections of near-equal scores, and a swap at the k-th place exchanges a
-        detection for another. Per-detection outputs become (matched rows, ...) over the batch;
-        rows without a partner are left out of both. If fewer than ``min_matched`` of the rows
-        match, both are returned unchanged (a broken export then shows its full error rather than
-        an empty comparison)."""
+        which may reorder detections of near-equal scores, and at the k-th place exchange one for
+        another. Per-detection outputs become (matched rows, ...) over the batch; rows without a
+        partner are left out of both — allowed only for rows tied with the last one kept (score
+        within ``tie_atol`` of the image's k-th score on that side: the only place an exchange can
+        happen). Any other unmatched row means the files disagree: both are then returned
+        unchanged, so a broken export shows its full error rather than a trimmed comparison."""
         import numpy as np
 
         ia, ic = self.output_names.index("anchors"), self.output_names.index("classes")
+        isc = self.output_names.index("scores")
         rows = [i for i, name in enumerate(self.output_names) if name != "protos"]
         picked_x, picked_e = {i: [] for i in rows}, {i: [] for i in rows}
-        matched = 0
         for b in range(len(eager[ia])):
             key_x = (np.asarray(exported[ia][b]) * self.num_classes + np.asarray(exported[ic][b])).tolist()
             key_e = (np.asarray(eager[ia][b]) * self.num_classes + np.asarray(eager[ic][b])).tolist()
             where = {k: j for j, k in enumerate(key_x)}
             pairs = [(where[k], j) for j, k in enumerate(key_e) if k in where]
-            matched += len(pairs)
+            for scores, keys, other in ((np.asarray(exported[isc][b]), key_x, set(key_e)),
+                                        (np.asarray(eager[isc][b]), key_e, set(key_x))):
+                unmatched = np.array([k not in other for k in keys], dtype=bool)
+                if unmatched.any() and float(scores[unmatched].max()) > float(scores.min()) + tie_atol:
+                    return list(exported), list(eager)
             jx, je = [p[0] for p in pairs], [p[1] for p in pairs]
             for i in rows:
                 picked_x[i].append(np.asarray(exported[i][b])[jx])
                 picked_e[i].append(np.asarray(eager[i][b])[je])
-        if matched < min_matched * np.asarray(eager[ia]).size:
-            return list(exported), list(eager)
         return ([np.concatenate(picked_x[i]) if i in rows else t for i, t in enumerate(exported)],
                 [np.concatenate(picked_e[i]) if i in rows else t for i, t in enumerate(eager)])
 

@@ -82,6 +82,29 @@ def test_exported_rows_match_eager_by_anchor_and_class(e2e, fmt):
     assert wrapper.align_rows(broken, eager)[0][0].shape == got[0].shape
 
 
+def test_align_rows_forgives_exchanges_only_among_ties_at_the_cutoff(e2e):
+    """Rows without a partner are allowed only at the k-th score (where two runtimes may keep
+    different members of a tie); an unmatched row above it means the files disagree."""
+    wrapper = srrnet_export_module(build_from_checkpoint(load_checkpoint(e2e["ckpt"]), e2e["ckpt"]), 64)
+    names = wrapper.output_names
+
+    def outputs(anchors, scores):
+        k = len(anchors)
+        values = {"boxes": np.zeros((1, k, 4), np.float32), "scores": np.array([scores], np.float32),
+                  "classes": np.zeros((1, k), np.int64), "mask_coeffs": np.zeros((1, k, 32), np.float32),
+                  "protos": np.zeros((1, 32, 16, 16), np.float32), "ripeness": np.zeros((1, k), np.float32),
+                  "anchors": np.array([anchors], np.int64)}
+        return [values[n] for n in names]
+
+    eager = outputs([5, 9, 2, 7], [0.9, 0.5, 0.1, 0.1])
+    tie = outputs([9, 5, 2, 3], [0.5, 0.9, 0.1, 0.1])  # reordered, and anchor 3 kept instead of 7: a tie
+    aligned_x, aligned_e = wrapper.align_rows(tie, eager)
+    i = names.index("anchors")
+    assert aligned_x[i].tolist() == aligned_e[i].tolist() == [5, 9, 2]
+    above = outputs([5, 3, 2, 7], [0.9, 0.5, 0.1, 0.1])  # anchor 3 replaces anchor 9 at score 0.5
+    assert wrapper.align_rows(above, eager)[0][i].tolist() == [[5, 3, 2, 7]]  # returned unchanged
+
+
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_consumer_examples_read_the_end_to_end_layout(e2e, tmp_path, fmt):
     # as tests/export/test_consumer.py: a 32 x 64 image letterboxes into 64 x 64 at scale 1
