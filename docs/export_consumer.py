@@ -75,4 +75,7 @@ def detect(model_path, image_path, conf=None):
 
 
 if __name__ == "__main__":
+    if len(sys.argv) not in (3, 4):
+        print("usage: python export_consumer.py MODEL(.pt2 | .aoti.pt2 | .torchscript) image.jpg [CONF]", file=sys.stderr)
+        sys.exit(2)
     print(json.dumps(detect(sys.argv[1], sys.argv[2], float(sys.argv[3]) if len(sys.argv) > 3 else None)))

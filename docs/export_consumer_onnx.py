@@ -86,5 +86,8 @@ def detect(model_path, image, conf=None):
 
 
 if __name__ == "__main__":
+    if len(sys.argv) not in (3, 4):
+        print("usage: python export_consumer_onnx.py best.onnx frame.npy [CONF]", file=sys.stderr)
+        sys.exit(2)
     frame = np.load(sys.argv[2])
     print(json.dumps(detect(sys.argv[1], frame, float(sys.argv[3]) if len(sys.argv) > 3 else None)))
