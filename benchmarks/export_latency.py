@@ -110,9 +110,21 @@ def ort_session(path: Path, threads: int, spinning: bool):
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
-def ultralytics_onnx_exports(folder: Path, imgsz: int) -> tuple[dict[str, Path], str | None]:
-    """{name: ONNX path} of the :data:`ORT_BASELINES`, exported by ultralytics itself, and a note
-    (why there are none) — ({}, note) when ultralytics is not importable or its export fails."""
+# baseline name → (ultralytics YAML, export options): the defaults (external NMS), and YOLO26's NMS-free head
+BASELINE_EXPORTS = {"yolo11n-seg": ("yolo11n-seg", {}), "yolo26n-seg": ("yolo26n-seg", {}),
+                    ORT_E2E_BASELINE: ("yolo26n-seg", {"nms": False})}
+
+
+def baseline_names(key: str) -> tuple[str, ...]:
+    """The ultralytics ONNX baselines timed beside SRR-Net ``key``: both default exports for the
+    YOLO11 family, yolo26n-seg's NMS-free export for the YOLO26 family's end-to-end file."""
+    return ORT_BASELINES if key == "srrnet" else (ORT_E2E_BASELINE,)
+
+
+def ultralytics_onnx_exports(folder: Path, imgsz: int, names=ORT_BASELINES) -> tuple[dict[str, Path], str | None]:
+    """{name: ONNX path} of the baselines ``names`` (:data:`BASELINE_EXPORTS` keys), exported by
+    ultralytics itself, and a note (why there are none) — ({}, note) when ultralytics is not
+    importable or its export fails."""
     import contextlib
     import os
 
@@ -124,9 +136,8 @@ def ultralytics_onnx_exports(folder: Path, imgsz: int) -> tuple[dict[str, Path],
         return {}, ("no ONNX Runtime baselines: ultralytics is not importable here; pass "
                     "--ultralytics-python /path/to/venv/bin/python (a venv that has it)")
     paths = {}
-    # name → (YAML, export options): the defaults (external NMS), and YOLO26's NMS-free head
-    for name, (yaml, extra) in {"yolo11n-seg": ("yolo11n-seg", {}), "yolo26n-seg": ("yolo26n-seg", {}),
-                                ORT_E2E_BASELINE: ("yolo26n-seg", {"nms": False})}.items():
+    for name in names:
+        yaml, extra = BASELINE_EXPORTS[name]
         try:
             yolo = YOLO(f"{yaml}.yaml", task="segment")
             args = yolo.model.args
@@ -168,13 +179,15 @@ class CpuClock:
         return 1000.0 * self.seconds[name] / self.calls[name] if self.calls.get(name) else None
 
 
-def baseline_exports_in(python: str, folder: Path, imgsz: int) -> tuple[dict[str, Path], str | None]:
+def baseline_exports_in(python: str, folder: Path, imgsz: int, names=ORT_BASELINES
+                        ) -> tuple[dict[str, Path], str | None]:
     """:func:`ultralytics_onnx_exports` run by another interpreter (a venv with ultralytics): this
     script with ``--export-baselines``, which prints the result as one JSON line."""
     import json
     import subprocess
 
-    cmd = [python, str(Path(__file__).resolve()), "--export-baselines", str(folder), "--imgsz", str(imgsz)]
+    cmd = [python, str(Path(__file__).resolve()), "--export-baselines", str(folder), "--imgsz", str(imgsz),
+           "--baseline-names", ",".join(names)]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
         result = json.loads(done.stdout.strip().splitlines()[-1])
@@ -184,13 +197,14 @@ def baseline_exports_in(python: str, folder: Path, imgsz: int) -> tuple[dict[str
 
 
 def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, spinning: bool,
-                          ultralytics_python: str | None = None, key: str = "srrnet") -> tuple[dict, list[str]]:
+                          baselines: dict[str, Path], key: str = "srrnet") -> tuple[dict, list[str]]:
     """The ONNX Runtime candidates timed beside an SRR-Net's file, in the same session options
-    (name → callable), plus notes. ``key`` ``srrnet`` (YOLO11 family): its file from the legacy
-    exporter and both ultralytics baselines; ``srrnet26`` / ``srrnet26-seg`` (YOLO26 family, the
-    end-to-end graph): yolo26n-seg's end-to-end file and SRR-Net-n's (YOLO11) file of the same
-    variant with random weights, for the family ratio. The baselines are exported in this
-    process, or by ``ultralytics_python``."""
+    (name → callable), plus notes (the baselines' output shapes). ``key`` ``srrnet`` (YOLO11
+    family): its file from the legacy exporter and both default ultralytics exports; ``srrnet26``
+    / ``srrnet26-seg`` (YOLO26 family, the end-to-end graph): yolo26n-seg's NMS-free export and
+    SRR-Net-n's (YOLO11) file of the same variant with random weights, for the family ratio.
+    ``baselines``: name → ONNX file of the ultralytics exports (:func:`ultralytics_onnx_exports`);
+    those of :func:`baseline_names` that are there are timed."""
     from harvest.export.export import export_model
     from harvest.export.wrappers import example_input
 
@@ -201,24 +215,15 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
                               imgsz=imgsz)
         session = ort_session(legacy.path, threads, spinning)
         out[f"{ORT_OURS} (legacy exporter)"] = lambda: session.run(None, {"images": x})
-        wanted = ORT_BASELINES
     else:
-        variant = MODELS[key][2]
-        sibling = make_random_checkpoint(folder / "srrnet.pt", "srrnet", imgsz, variant=variant)
+        sibling = make_random_checkpoint(folder / "srrnet.pt", "srrnet", imgsz, variant=MODELS[key][2])
         path = export_model("srrnet", sibling, "onnx", out=folder / "srrnet.onnx", imgsz=imgsz).path
         session_11 = ort_session(path, threads, spinning)
         out[f"{sibling_name(key)} onnxruntime"] = lambda: session_11.run(None, {"images": x})
-        wanted = (ORT_E2E_BASELINE,)
-    if ultralytics_python:
-        paths, note = baseline_exports_in(ultralytics_python, folder, imgsz)
-    else:
-        paths, note = ultralytics_onnx_exports(folder, imgsz)
-    if note:
-        notes.append(note)
-    for name, path in paths.items():
-        if name not in wanted:
+    for name in baseline_names(key):
+        if name not in baselines:
             continue
-        base = ort_session(path, threads, spinning)
+        base = ort_session(baselines[name], threads, spinning)
         feed = {base.get_inputs()[0].name: x}
         outputs = ", ".join(f"{o.name} {tuple(o.shape)}" for o in base.get_outputs())
         notes.append(f"{name} ONNX outputs: {outputs}")
@@ -247,15 +252,17 @@ def bf16_candidate(eager) -> tuple[dict, str | None]:
     return {"eager bf16": call}, None
 
 
-def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None, key: str = "srrnet"
-                    ) -> tuple[list[str], dict[str, float]]:
-    """``ratio ort <ours> / <baseline>: X.XX`` per baseline timed (ours: ``srrnet-n`` or, for
-    ``key`` ``srrnet26``, ``srrnet26-n``), and ``... / eager <ours>`` (medians of wall time, the
-    figures the targets are stated in); before them the same ratios of the 10th percentiles and of
-    the CPU time per call (``cpu_ms``: name → ms), which other processes on a loaded CPU distort
-    less (they only ever add wall time; CPU time excludes the waiting)."""
+RATIO_KINDS = {"p10": "ratio of 10th percentiles ", "cpu": "ratio of CPU time "}  # ratio key prefix → line text
+
+
+def ort_ratios(timings: dict, cpu_ms: dict[str, float] | None = None, key: str = "srrnet") -> dict[str, float]:
+    """``ort <ours> / <baseline>`` per baseline timed (ours: ``srrnet-n``, ``srrnet26-n`` …, by
+    ``key``) and ``... / eager <ours>``: medians of wall time, the figures the targets are stated
+    in; before them the same ratios of the 10th percentiles (``p10 …``) and of the CPU time per call
+    (``cpu …``; ``cpu_ms``: name → ms), which other processes on a loaded CPU distort less (they
+    only ever add wall time; CPU time excludes the waiting). Printed by :func:`ratio_line`."""
     if ORT_OURS not in timings:
-        return [], {}
+        return {}
     ours = MODELS[key][4]
     siblings = (sibling_name(key),) if key != "srrnet" else ()
     others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, *siblings)
@@ -263,19 +270,25 @@ def ort_ratio_lines(timings: dict, cpu_ms: dict[str, float] | None = None, key: 
     others[f"eager {ours}"] = "eager"
     if "eager bf16" in timings:
         others[f"eager bf16 {ours}"] = "eager bf16"
-    ratios, lines = {}, []
+    ratios = {}
     for other, name in others.items():
         label = f"ort {ours} / {other}"
         ratios[f"p10 {label}"] = timings[ORT_OURS].p10_ms / timings[name].p10_ms
-        lines.append(f"ratio of 10th percentiles {label}: {ratios[f'p10 {label}']:.2f}")
         if cpu_ms and cpu_ms.get(ORT_OURS) and cpu_ms.get(name):
             ratios[f"cpu {label}"] = cpu_ms[ORT_OURS] / cpu_ms[name]
-            lines.append(f"ratio of CPU time {label}: {ratios[f'cpu {label}']:.2f}")
     for other, name in others.items():
         label = f"ort {ours} / {other}"
         ratios[label] = timings[ORT_OURS].median_ms / timings[name].median_ms
-        lines.append(f"ratio {label}: {ratios[label]:.2f}")
-    return lines, ratios
+    return ratios
+
+
+def ratio_line(name: str, values: list[float]) -> str:
+    """``ratio [of 10th percentiles | of CPU time] <label>: <mean ± SD over the repeats>`` for an
+    :func:`ort_ratios` key."""
+    kind, _, label = name.partition(" ")
+    if kind in RATIO_KINDS:
+        return f"{RATIO_KINDS[kind]}{label}: {mean_sd_text(values)}"
+    return f"ratio {name}: {mean_sd_text(values)}"
 
 
 def main(argv=None) -> None:
@@ -295,6 +308,7 @@ def main(argv=None) -> None:
     parser.add_argument("--ultralytics-python", default=None,
                         help="Python of a venv with ultralytics that exports the baselines (default: this one)")
     parser.add_argument("--export-baselines", default=None, help=argparse.SUPPRESS)  # internal: see baseline_exports_in
+    parser.add_argument("--baseline-names", default=",".join(ORT_BASELINES), help=argparse.SUPPRESS)
     parser.add_argument("--formats", default="torchscript,onnx",
                         help="comma-separated: torchscript, onnx, exported, aoti, onnx-int8 (export_formats.py)")
     parser.add_argument("--name", default="export_latency", help="file name of the --results files")
@@ -308,7 +322,8 @@ def main(argv=None) -> None:
     if args.export_baselines:
         import json
 
-        paths, note = ultralytics_onnx_exports(Path(args.export_baselines), args.imgsz)
+        paths, note = ultralytics_onnx_exports(Path(args.export_baselines), args.imgsz,
+                                               [n for n in args.baseline_names.split(",") if n])
         print(json.dumps({"paths": {k: str(v) for k, v in paths.items()}, "note": note}))
         return
     if args.quick:
@@ -337,6 +352,14 @@ def main(argv=None) -> None:
     rows, notes, ratio_lines, ratios, ratio_repeats = [], [], [], {}, {}
     load_before = load_average()
     with tempfile.TemporaryDirectory() as tmp, torch.inference_mode():
+        baselines = {}  # ultralytics' ONNX exports, once for every SRR-Net model timed against them
+        wanted = [n for n in BASELINE_EXPORTS if any(n in baseline_names(k) for k in keys if MODELS[k][0] == "srrnet")]
+        if wanted and "onnx" in formats and not args.no_baselines:
+            folder = Path(tmp, "baselines")
+            folder.mkdir()
+            baselines, note = (baseline_exports_in(args.ultralytics_python, folder, args.imgsz, wanted)
+                               if args.ultralytics_python else ultralytics_onnx_exports(folder, args.imgsz, wanted))
+            notes += [note] if note else []
         for key in keys:
             task = MODELS[key][0]
             folder = Path(tmp, key)
@@ -350,7 +373,7 @@ def main(argv=None) -> None:
                 if task == "srrnet" and "onnx" in formats and not args.no_baselines:
                     ckpt = weights or folder / f"{key}.pt"
                     extra, task_notes = srrnet_ort_candidates(ckpt, folder, sizes[task], args.threads, spinning,
-                                                              args.ultralytics_python, key=key)
+                                                              baselines, key=key)
                     fns.update(extra)
                     notes += [n for n in task_notes if n not in notes]
             if task == "srrnet":
@@ -358,7 +381,7 @@ def main(argv=None) -> None:
                 fns.update(extra)
                 notes += [note] if note else []
             repeats = []  # (timings, CPU ms per call) of each repeat of the whole interleaved measurement
-            for _ in range(args.repeats):
+            for _ in range(max(1, args.repeats)):
                 clock = CpuClock()
                 timed = measure_interleaved({n: clock.wrap(n, f) for n, f in fns.items()}, rounds=args.rounds,
                                             warmup=args.warmup)
@@ -370,16 +393,13 @@ def main(argv=None) -> None:
                 rows.append([labels[key], name, f"{timing.median_ms:.2f}", timing.spread(),
                              f"{cpu_ms[name]:.2f}", f"{timing.median_ms / base:.2f}"])
             if task == "srrnet":
-                per_repeat = [ort_ratio_lines(t, c, key)[1] for t, c in repeats]
+                per_repeat = [ort_ratios(t, c, key) for t, c in repeats]
                 for name in per_repeat[0]:
                     values = [r[name] for r in per_repeat]
                     ratios[name] = sum(values) / len(values)
                     if len(values) > 1:
                         ratio_repeats[name] = values
-                    prefix = {"p10": "ratio of 10th percentiles ", "cpu": "ratio of CPU time "}.get(
-                        name.split()[0], "ratio ")
-                    label = name.split(" ", 1)[1] if name.split()[0] in ("p10", "cpu") else name
-                    ratio_lines.append(f"{prefix}{label}: {mean_sd_text(values)}")
+                    ratio_lines.append(ratio_line(name, values))
             from export_formats import format_ratios
 
             for name, value in format_ratios(timings).items():

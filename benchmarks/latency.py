@@ -179,7 +179,8 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict, list[dict]
         built[CL_BASELINE] = (cl[0].to(memory_format=torch.channels_last), cl[1])
     models = {name: model for name, (model, _) in built.items()}
     counts = {name: count for name, (_, count) in built.items()}
-    rows, timings, repeats = [], {}, []
+    rows, timings = [], {}
+    repeats = [{} for _ in range(max(1, args.repeats))]  # per repeat: {(name, size): Timing}
     for size in args.sizes:
         x = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(0)).to(device, dtype)
         candidates = {}
@@ -203,13 +204,10 @@ def forward_table(args, device: str, sync) -> tuple[list[list], dict, list[dict]
                 traced = torch.jit.freeze(torch.jit.trace(models["srrnet-n"], x, strict=False, check_trace=False))
             candidates["srrnet-n torchscript"] = lambda m=traced: m(x)
         runs = []
-        for _ in range(max(1, args.repeats)):
+        for repeat in repeats:
             with torch.inference_mode():
                 runs.append(measure_interleaved(candidates, rounds=args.rounds, warmup=args.warmup, sync=sync))
-        for i, run in enumerate(runs):
-            if len(repeats) <= i:
-                repeats.append({})
-            repeats[i].update({(name, size): timing for name, timing in run.items()})
+            repeat.update({(name, size): timing for name, timing in runs[-1].items()})
         result = pool_timings(runs)
         base = result.get(BASELINE)
         for name, timing in result.items():

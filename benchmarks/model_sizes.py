@@ -26,14 +26,12 @@ def main(argv=None) -> None:
     parser.add_argument("--results", type=Path, default=None, help="write model_sizes.json/.md to this folder")
     args = parser.parse_args(argv)
 
-    from harvest.classifiers.grasp import grasp_info
-    from harvest.classifiers.slip import slip_info
-    from harvest.srrnet.info import srrnet_info
-
     import torch
 
+    from harvest.classifiers.grasp import grasp_info
+    from harvest.classifiers.slip import slip_info
     from harvest.engine.registry import build_model
-    from harvest.srrnet.info import count_parameters, inference_form
+    from harvest.srrnet.info import count_parameters, inference_form, srrnet_info
     from harvest.srrnet.model import registry_name
 
     rows, data = [], {"srrnet": [], "classifiers": {}}

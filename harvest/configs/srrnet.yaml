@@ -26,7 +26,7 @@ loss:
   topk2_o2o: 1        # yolo26 one-to-one branch: positives kept per GT after conflicts (1: one anchor per object, no NMS)
   o2m_start: 0.8      # yolo26 ProgLoss: one-to-many weight in the first epoch (one-to-one gets 1 - it)
   o2m_end: 0.1        # yolo26 ProgLoss: one-to-many weight in the last epoch, reached linearly
-  ripeness_weighting: constant  # yolo26 srr: constant (both branches' ripeness L1 at full gain throughout: the backbone keeps YOLO11's ripeness gradient) | progloss (weighted w / 1 - w like the other parts; ripeness MAE 0.155 vs 0.137, docs/srrnet26.md)
+  ripeness_weighting: constant  # yolo26 srr: constant (both branches' ripeness L1 at full gain throughout: the backbone keeps YOLO11's ripeness gradient) | progloss (weighted w / 1 - w like the other parts; ripeness MAE 0.155 vs 0.137, docs/yolo26_training.md)
 
 postprocess:
   conf: 0.25          # minimum class score kept after decoding (ultralytics predict default)

@@ -23,7 +23,7 @@ that description:
   YOLO11 family's ripeness gradient (through the one-to-many branch, the only one that reaches
   it: the one-to-one copy learns from detached features); ``progloss`` weights it like the other
   parts, ``w`` and ``1 − w``, so the backbone's ripeness gradient falls to 1/8 of its start by the
-  last epoch. docs/srrnet26.md gives the measurement behind the default.
+  last epoch. docs/yolo26_training.md gives the measurement behind the default.
 
 Returned parts (what the trainer logs): ``box``, ``cls``, ``l1``[, ``mask``][, ``ripeness``] are the
 ProgLoss-weighted sums of both branches' gained parts, ``semantic`` the weighted semantic term, so
@@ -150,9 +150,9 @@ class E2ELoss:
                                 topk=self.topk_o2o, topk2=self.topk2_o2o,
                                 protos=protos.detach() if protos is not None else None)
         gains = base.gains
-        parts = {k: gains[k] * (w * many[k] + (1.0 - w) * one[k]) for k in many}
-        if "ripeness" in parts and self.ripeness_weighting == "constant":
-            parts["ripeness"] = gains["ripeness"] * (many["ripeness"] + one["ripeness"])
+        constant = {"ripeness"} if self.ripeness_weighting == "constant" else set()
+        parts = {k: gains[k] * ((many[k] + one[k]) if k in constant else (w * many[k] + (1.0 - w) * one[k]))
+                 for k in many}
         if base.variant in ("seg", "srr"):
             semantic = outputs["semantic"]
             target = semantic_targets(targets["masks"].to(semantic.device), targets["classes"], targets["batch_idx"],
