@@ -10,6 +10,12 @@ import typer
 from harvest.cli.common import data_app, emit
 from harvest.errors import HarvestError
 
+# the split keeps images of one group together; shared by every importer
+GROUP_OPTION = typer.Option(None, "--group", metavar="REGEX", help="Images whose file stems give the same "
+                            "REGEX match (its first group, else the whole match) go to the same split. Default: "
+                            "Roboflow's '<source>_jpg.rf.<hash>' versions of one photo stay together; other "
+                            "names split by image.")
+
 @data_app.command("synth")
 def data_synth(
     kind: str = typer.Argument(..., help="fault | grasp | snap | slip."),
@@ -47,11 +53,12 @@ def data_labelme(
     out: Path = typer.Option(..., "--out", help="New, empty folder for the FaultData layout."),
     val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in the val split."),
     seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
+    group: Optional[str] = GROUP_OPTION,
 ) -> None:
     """Convert Labelme polygons/rectangles (+ ripeness) to FaultData with a data YAML. Copies images."""
     from harvest.datasets.labelme import convert_labelme
 
-    typer.echo(convert_labelme(src, out, val_fraction, seed).to_text())
+    typer.echo(convert_labelme(src, out, val_fraction, seed, group=group).to_text())
 
 
 
@@ -74,13 +81,14 @@ def data_coco(
                                               "(default --images)."),
     val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in val (seeded)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
+    group: Optional[str] = GROUP_OPTION,
 ) -> None:
     """Convert COCO polygons / RLE (+ ripeness) to FaultData; iscrowd regions are dropped and counted. Copies images."""
     from harvest.datasets.coco import convert_coco
 
     name_list = [n.strip() for n in names.split(",") if n.strip()] if names else None
     typer.echo(convert_coco(annotations, images, out, classes, name_list, ripeness_map, ripeness_attr,
-                            val_annotations, val_images, val_fraction, seed).to_text())
+                            val_annotations, val_images, val_fraction, seed, group).to_text())
 
 
 @data_app.command("export-coco")
@@ -107,12 +115,13 @@ def data_masks(
     names: Optional[str] = typer.Option(None, "--names", help="Output class names in id order, e.g. strawberry,hand."),
     val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in val (seeded)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
+    group: Optional[str] = GROUP_OPTION,
 ) -> None:
     """Convert instance-ID PNGs (StrawDI style) to FaultData: one polygon per instance's visible part. Copies images."""
     from harvest.datasets.masks import convert_masks
 
     name_list = [n.strip() for n in names.split(",") if n.strip()] if names else None
-    typer.echo(convert_masks(img_dir, label_dir, out, class_map, name_list, val_fraction, seed).to_text())
+    typer.echo(convert_masks(img_dir, label_dir, out, class_map, name_list, val_fraction, seed, group).to_text())
 
 
 @data_app.command("show")

@@ -54,7 +54,7 @@ import numpy as np
 
 from harvest.datasets.images import MAX_PIXELS
 from harvest.datasets.polygons import join_parts, mask_to_polygon
-from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
+from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.errors import HarvestError
@@ -330,7 +330,7 @@ def _read_file(path: Path, images_dir: Path, split: str | None, opts: _Options, 
 def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, classes: str | None = None,
                  names: list[str] | None = None, ripeness_map: str | None = None, ripeness_attr: str = "ripeness",
                  val_annotations: str | Path | None = None, val_images: str | Path | None = None,
-                 val_fraction: float = 0.2, seed: int = 0) -> CocoImportReport:
+                 val_fraction: float = 0.2, seed: int = 0, group: str | None = None) -> CocoImportReport:
     """Convert a COCO instance-segmentation file (and optionally its val file) into a new dataset ``dst``.
 
     Args:
@@ -338,12 +338,15 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
         images: the folder its ``file_name`` entries are relative to.
         classes, names, ripeness_map, ripeness_attr: see the module docstring.
         val_fraction, seed: the seeded split, used when ``val_annotations`` is None.
+        group: ``--group REGEX`` naming which images belong together (None: the Roboflow convention);
+            see :func:`harvest.datasets.writer.assign_splits`.
 
     Raises:
         HarvestError: any bad input (nothing is written then).
     """
     annotations, images, dst = Path(annotations), Path(images), Path(dst)
     check_val_fraction(val_fraction)
+    pattern = compile_group(group)
     require_new_folder(dst)
     if not images.is_dir():
         raise HarvestError("--images folder not found", images)
@@ -360,9 +363,9 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
     for item, name in zip(items, unique_names([item.name for item in items])):
         item.name = name
     source = f"{annotations}" + (f" + {val_annotations}" if val_annotations else "")
-    split_note = "val from its own file" if val_annotations else f"seed {seed}, val fraction {val_fraction}"
-    written = write_dataset(dst, items, out_names, f"converted from COCO {source} ({split_note})",
-                            val_fraction, seed)
+    note = "val from its own file" if val_annotations else split_note(val_fraction, seed, group)
+    written = write_dataset(dst, items, out_names, f"converted from COCO {source} ({note})",
+                            val_fraction, seed, pattern)
     return CocoImportReport(source, str(dst), written.images, written.instances, written.backgrounds, counts,
                             yaml_path=str(written.yaml_path), crowd_images=len(crowd))
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from harvest.datasets.images import inspect_bytes
 from harvest.datasets.problems import Problem
-from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check_val_fraction, require_new_folder,
+from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check_val_fraction, compile_group, require_new_folder, split_note,
                                      unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.errors import HarvestError
@@ -234,7 +234,7 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, lis
 
 
 def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2, seed: int = 0,
-                    names: tuple[str, ...] = DEFAULT_NAMES) -> LabelmeReport:
+                    names: tuple[str, ...] = DEFAULT_NAMES, group: str | None = None) -> LabelmeReport:
     """Convert a folder of Labelme JSON files into a new FaultData folder ``dst``.
 
     Raises:
@@ -244,6 +244,7 @@ def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2,
     if not src.is_dir():
         raise HarvestError("Labelme folder not found; pass the folder holding the .json files", src)
     check_val_fraction(val_fraction)
+    pattern = compile_group(group)
     require_new_folder(dst)
     files = sorted(p for p in src.rglob("*.json") if p.is_file() and dst.resolve() not in p.resolve().parents)
     if not files:
@@ -261,7 +262,7 @@ def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2,
     if not items:
         raise HarvestError(f"none of the {len(files)} JSON files could be converted; see the problems above "
                            f"({'; '.join(str(p) for p in report.problems[:3])})", src)
-    written = write_dataset(dst, items, names, f"converted from Labelme JSON in {src} (seed {seed}, val fraction "
-                                               f"{val_fraction})", val_fraction, seed)
+    written = write_dataset(dst, items, names, f"converted from Labelme JSON in {src} "
+                                               f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
     report.images, report.instances, report.yaml_path = written.images, written.instances, str(written.yaml_path)
     return report

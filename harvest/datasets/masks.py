@@ -34,7 +34,7 @@ import numpy as np
 
 from harvest.datasets.images import is_image_file
 from harvest.datasets.polygons import mask_to_polygon
-from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, parse_pairs, read_source_image,
+from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES
 from harvest.errors import HarvestError
@@ -120,7 +120,8 @@ def _shapes(ids: np.ndarray, path: Path, ranges, names: list[str], counts: Count
 
 
 def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, class_map: str | None = None,
-                  names: list[str] | None = None, val_fraction: float = 0.2, seed: int = 0) -> MasksReport:
+                  names: list[str] | None = None, val_fraction: float = 0.2, seed: int = 0,
+                  group: str | None = None) -> MasksReport:
     """Convert images + instance-ID PNGs into a new dataset ``dst`` (see the module docstring).
 
     Raises:
@@ -128,6 +129,7 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
     """
     img_dir, label_dir, dst = Path(img_dir), Path(label_dir), Path(dst)
     check_val_fraction(val_fraction)
+    pattern = compile_group(group)
     require_new_folder(dst)
     for folder, what in ((img_dir, "IMG_DIR"), (label_dir, "LABEL_DIR")):
         if not folder.is_dir():
@@ -152,7 +154,7 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
         items.append(Item("_".join(rel.with_suffix("").parts), data, ext, _shapes(ids, label, ranges, names, counts)))
     for item, name in zip(items, unique_names([item.name for item in items])):
         item.name = name
-    written = write_dataset(dst, items, names, f"converted from instance-ID PNGs in {label_dir} (seed {seed}, "
-                                               f"val fraction {val_fraction})", val_fraction, seed)
+    written = write_dataset(dst, items, names, f"converted from instance-ID PNGs in {label_dir} "
+                                               f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
     return MasksReport(f"{img_dir} + {label_dir}", str(dst), written.images, written.instances, written.backgrounds,
                        counts, yaml_path=str(written.yaml_path))

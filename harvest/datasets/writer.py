@@ -15,6 +15,7 @@ input leaves nothing behind.
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,9 @@ from harvest.errors import HarvestError
 SPLITS = ("train", "val")
 PLACEHOLDER = 2.0  # ripeness column of classes without ripeness (hand, background; SPEC §6)
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".gif", ".tif", ".tiff")
+# Roboflow names every exported version of one source photo '<source>_<ext>.rf.<32 hex>': the versions
+# (rotations, brightness changes of the same photo) must land on the same side of the split
+ROBOFLOW_STEM = re.compile(r"^(?P<group>.+)_(?:jpe?g|png|bmp|webp|tiff?)\.rf\.[0-9a-f]{32}$", re.IGNORECASE)
 
 
 @dataclass
@@ -99,15 +103,61 @@ def unique_names(names: list[str]) -> list[str]:
     return out
 
 
-def assign_splits(items: list[Item], val_fraction: float, seed: int) -> list[str]:
-    """The split of each item: its own ``split`` if set, else a seeded permutation puts
-    ``round(n · val_fraction)`` of the others (at least 1 when the fraction is > 0 and n ≥ 2) in val."""
+def compile_group(pattern: str | None):
+    """``--group REGEX`` as a compiled pattern (None: detect the Roboflow convention).
+
+    Raises:
+        HarvestError: not a regular expression.
+    """
+    if pattern is None:
+        return None
+    try:
+        return re.compile(pattern)
+    except re.error as exc:
+        raise HarvestError(f"--group: '{pattern}' is not a regular expression ({exc}); write e.g. "
+                           "--group '^(.+?)_v[0-9]+$' (the first group, or the whole match, names the group)") from None
+
+
+def split_group(stem: str, group: re.Pattern | None = None) -> str:
+    """The group an image's file stem belongs to; images of one group go to the same split.
+
+    ``group`` given: its first capture group (the whole match if it has none) searched in the stem; a stem it
+    does not match is its own group. None: the Roboflow export convention ``<source>_jpg.rf.<hash>`` groups
+    the versions of one source photo; any other stem is its own group.
+    """
+    if group is not None:
+        found = group.search(stem)
+        if found is None:
+            return stem
+        return found.group(1) if group.groups else found.group(0)
+    found = ROBOFLOW_STEM.match(stem)
+    return found.group("group") if found else stem
+
+
+def split_note(val_fraction: float, seed: int, group: str | None) -> str:
+    """How the free images were split, for the data YAML's first line."""
+    by = f"groups by --group {group!r}" if group else "versions of one Roboflow source photo kept together"
+    return f"seed {seed}, val fraction {val_fraction}, {by}"
+
+
+def assign_splits(items: list[Item], val_fraction: float, seed: int, group: re.Pattern | None = None) -> list[str]:
+    """The split of each item: its own ``split`` if set, else by group (:func:`split_group` of its name):
+    a seeded permutation of the groups fills val with whole groups until it holds ``round(n · val_fraction)``
+    of the n free images (at least one group when the fraction is > 0 and there are ≥ 2 groups), so no two
+    versions of one source photo sit on both sides. Without repeated groups this is a split by image."""
     free = [i for i, item in enumerate(items) if item.split is None]
-    order = np.random.default_rng(seed).permutation(len(free))
-    n_val = int(round(len(free) * val_fraction))
-    if val_fraction > 0 and len(free) >= 2:
-        n_val = min(max(n_val, 1), len(free) - 1)
-    val = {free[k] for k in order[:n_val].tolist()}
+    members: dict[str, list[int]] = {}
+    for i in free:
+        members.setdefault(split_group(items[i].name, group), []).append(i)
+    keys = list(members)
+    order = np.random.default_rng(seed).permutation(len(keys))
+    target = int(round(len(free) * val_fraction))
+    val: set[int] = set()
+    if val_fraction > 0 and len(keys) >= 2:
+        for k in order[:-1].tolist():  # the permutation's last group always trains
+            val.update(members[keys[k]])
+            if len(val) >= target:
+                break
     return [item.split or ("val" if i in val else "train") for i, item in enumerate(items)]
 
 
@@ -135,9 +185,10 @@ class Written:
 
 
 def write_dataset(dst: Path, items: list[Item], names: list[str], comment: str,
-                  val_fraction: float = 0.2, seed: int = 0) -> Written:
-    """Write ``items`` (already validated, unique names) as a new dataset in ``dst``."""
-    splits = assign_splits(items, val_fraction, seed)
+                  val_fraction: float = 0.2, seed: int = 0, group: re.Pattern | None = None) -> Written:
+    """Write ``items`` (already validated, unique names) as a new dataset in ``dst``; the free items are
+    split by :func:`assign_splits` (whole groups of versions of one photo)."""
+    splits = assign_splits(items, val_fraction, seed, group)
     for split in SPLITS:
         (dst / "images" / split).mkdir(parents=True, exist_ok=True)
         (dst / "labels" / split).mkdir(parents=True, exist_ok=True)
