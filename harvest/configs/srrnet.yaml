@@ -63,8 +63,9 @@ train:                # harvest train srrnet (srrnet/train.py); command-line opt
   muon_sgd_scale: 1.0 # musgd: LR factor of the SGD update those weights get besides (YOLO26: 1.0)
   muon_head_lr_gain: 3.0  # musgd: LR multiplier of the class and semantic branches (YOLO26 boosts them 3x)
   weight_decay: 0.0005  # L2 on conv/linear weights only; BatchNorm weights and all biases get none
-  warmup_epochs: 3.0  # epochs of linear LR warm-up (at least warmup_min_steps steps): avoids early BN/loss blow-ups
-  warmup_min_steps: 100  # optimizer steps of warm-up at least, so tiny datasets still warm up (YOLO: 100)
+  warmup_epochs: 3.0  # epochs of linear LR warm-up (at most epochs - 1, at least warmup_min_steps steps): avoids early BN/loss blow-ups
+  warmup_min_steps: 0  # optimizer steps of warm-up at least (0: off, as ultralytics 8.4; its <= 8.3 used 100, which on a 170-step real-photo run kept the rate high into epoch 6: docs/training.md)
+  warmup_shape: into_decay  # into_decay: the decay runs from step 0 and the warm-up ramps toward it (ultralytics' form) | before_decay: warm up to lr, then decay (harvest <= 0.4; its validation collapsed after the warm-up on real photos, docs/training.md)
   schedule: linear    # linear | cosine | constant decay after warm-up (YOLO11 default: linear)
   final_lr_fraction: 0.01  # LR at the last step as a fraction of the base LR (YOLO11 lrf 0.01)
   ema: true           # keep an exponential moving average of the weights; validated and saved as best

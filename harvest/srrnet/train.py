@@ -15,7 +15,6 @@ makes ``resume`` exact. Under ``torchrun`` the same call trains with DDP (``ddp.
 from __future__ import annotations
 
 import functools
-import math
 import shutil
 import sys
 import tempfile
@@ -62,6 +61,11 @@ def validate_config(cfg: dict) -> None:
         raise HarvestError(f"unknown train.optimizer '{t['optimizer']}'; use {', '.join(OPTIMIZERS)}", "--set")
     if not t["lr"] > 0:
         raise HarvestError(f"train.lr must be positive, got {t['lr']}", "--set")
+    from harvest.engine.schedule import WARMUP_SHAPES
+
+    if t["warmup_shape"] not in WARMUP_SHAPES:
+        raise HarvestError(f"unknown train.warmup_shape '{t['warmup_shape']}'; use {' or '.join(WARMUP_SHAPES)}",
+                           "--set")
     if t["close_mosaic"] < 0:
         raise HarvestError(f"train.close_mosaic must be >= 0, got {t['close_mosaic']}", "--set")
     side = cfg["loss"].get("min_box_side")
@@ -274,11 +278,13 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     accumulate = accumulation(t)
     total_steps = int(t["epochs"]) * steps_per_epoch // accumulate  # optimizer steps
     optimizer = build_optimizer(net, cfg, len(names), total_steps)
-    # warm-up counted in batches (ultralytics counts iterations), converted to optimizer steps
-    warmup = max(int(math.ceil(float(t["warmup_epochs"]) * steps_per_epoch)), int(t["warmup_min_steps"])) \
+    # warm-up counted in batches (ultralytics counts iterations), converted to optimizer steps; at most
+    # epochs - 1 epochs, so the last epoch always trains at the decayed rate (ultralytics 8.4's rule)
+    warm_epochs = min(float(t["warmup_epochs"]), max(int(t["epochs"]) - 1, 0))
+    warmup = max(int(round(warm_epochs * steps_per_epoch)), int(t["warmup_min_steps"])) \
         // accumulate if t["warmup_epochs"] > 0 else 0
     scheduler = build_scheduler(optimizer, total_steps=total_steps, warmup_steps=warmup, kind=t["schedule"],
-                                final_fraction=float(t["final_lr_fraction"]))
+                                final_fraction=float(t["final_lr_fraction"]), warmup_shape=t["warmup_shape"])
     end2end = bool(getattr(net, "end2end", False))
     criterion = (E2ELoss if end2end else SRRLoss).from_config(cfg, len(names), m["variant"], no_ripeness_classes=skip)
     needs_masks = m["variant"] != "det"

@@ -62,7 +62,9 @@ def fitness(results: dict) -> float:
 
 def metrics_row(results: dict) -> dict[str, float]:
     """Flat scalars of the "all" row for ``results.csv``: ``box_P`` … ``mask_mAP50_95``,
-    ``ripeness_MAE`` and ``fitness`` (NaN where undefined)."""
+    ``ripeness_MAE`` and ``fitness`` (NaN where undefined), then each class's ``<class>_box_mAP50_95`` (and
+    mask): with a class of a few val instances (a real export's 2 hands) the all-class mean swings with
+    that class alone, and the per-class curves show which moved."""
     row = {}
     for kind in ("box", "mask"):
         record = results["all"].get(kind)
@@ -74,6 +76,13 @@ def metrics_row(results: dict) -> dict[str, float]:
     mae = results["all"].get("ripeness_MAE")
     row["ripeness_MAE"] = math.nan if mae is None else float(mae)
     row["fitness"] = fitness(results)
+    for name, record in results.items():
+        if name == "all" or not isinstance(record, dict):
+            continue
+        for kind in ("box", "mask"):
+            value = (record.get(kind) or {}).get("mAP50_95")
+            if kind in results["all"]:
+                row[f"{name}_{kind}_mAP50_95"] = math.nan if value is None else float(value)
     return row
 
 

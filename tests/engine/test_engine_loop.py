@@ -121,10 +121,23 @@ def test_rng_capture_restore_roundtrip():
 
 
 def test_schedule_shape():
-    assert lr_factor(0, 100, warmup_steps=4) == pytest.approx(1 / 5)
-    assert lr_factor(4, 100, warmup_steps=4) == pytest.approx(1.0)
+    # the decay runs from step 0; the warm-up ramps toward the decayed factor and meets it at its end
+    assert lr_factor(0, 100, warmup_steps=4, kind="linear", final_fraction=0.0) == pytest.approx(1 / 5)
+    assert lr_factor(3, 100, warmup_steps=4, kind="linear", final_fraction=0.0) == pytest.approx(0.97 * 4 / 5)
+    assert lr_factor(4, 100, warmup_steps=4, kind="linear", final_fraction=0.0) == pytest.approx(0.96)
     assert lr_factor(100, 100, warmup_steps=4, final_fraction=0.01) == pytest.approx(0.01)
-    assert lr_factor(52, 100, warmup_steps=4, kind="linear", final_fraction=0.0) == pytest.approx(0.5)
+    assert lr_factor(50, 100, warmup_steps=4, kind="linear", final_fraction=0.0) == pytest.approx(0.5)
+    assert lr_factor(50, 100, warmup_steps=4, kind="cosine", final_fraction=0.0) == pytest.approx(0.5)
+    assert lr_factor(10, 100, warmup_steps=4, kind="constant") == pytest.approx(1.0)
+
+
+def test_warm_up_never_overshoots_the_decay():
+    """Issue 26: a 100-step warm-up on a 170-step run used to climb to the full rate at step 100 (2x the
+    decayed rate there); the factor must stay at or below the plain decay at every step."""
+    for step in range(170):
+        decay = lr_factor(step, 170, warmup_steps=0, kind="linear")
+        assert lr_factor(step, 170, warmup_steps=100, kind="linear") <= decay + 1e-12
+    assert lr_factor(100, 170, warmup_steps=100, kind="linear") == pytest.approx(1 - 0.99 * 100 / 170)
 
 
 def test_ema_ramp_and_average():

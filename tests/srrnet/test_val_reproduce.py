@@ -38,9 +38,13 @@ def test_fitness_is_yolo_weighted_box_plus_mask():
 def test_metrics_row_names_every_column():
     row = metrics_row(_results())
     assert row["box_mAP50_95"] == 0.6 and row["mask_P"] == 0.5 and row["ripeness_MAE"] == 0.05
+    per_class = {f"{c}_{k}_mAP50_95" for c in ("strawberry", "hand") for k in ("box", "mask")}
     assert set(row) == {f"{k}_{m}" for k in ("box", "mask") for m in ("P", "R", "mAP50", "mAP50_95")} | {
-        "ripeness_MAE", "fitness"}
+        "ripeness_MAE", "fitness"} | per_class
+    assert row["strawberry_box_mAP50_95"] == 0.5 and row["hand_box_mAP50_95"] == 0.7
+    assert row["hand_mask_mAP50_95"] == 0.3
     assert "mask_P" not in metrics_row(_results(with_masks=False))
+    assert "hand_mask_mAP50_95" not in metrics_row(_results(with_masks=False))
 
 
 def test_imgsz_must_be_a_multiple_of_32():

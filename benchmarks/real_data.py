@@ -1,0 +1,286 @@
+"""Does SRR-Net hold on real photos? harvest against ultralytics on the shipped real strawberry photos.
+
+The data: ``data/real/strawberry_coco_1`` (a public Roboflow export, MIT; 324 source photos in three
+exported versions each). This script takes ``--versions`` of each source (default 1: the first by file
+name), imports them with ``harvest data coco --val-fraction`` — which splits **by source photo**
+(Roboflow's ``<source>_jpg.rf.<hash>`` names) — and trains, for every seed, SRR-Net-n seg against
+ultralytics yolo11n-seg and SRR-Net-26-n seg against yolo26n-seg with the same images, split, epochs,
+imgsz, batch, seed and optimizer steps (``nbs`` = batch), CPU. Every run is scored by the toolkit's
+evaluator (``harvest eval srrnet --single-label`` / ``harvest eval detections``, conf 0.001, IoU 0.7) on
+the whole val split; the report gives strawberry and all-class box / mask mAP50-95 as mean ± SD over the
+seeds, and each tool's per-epoch validation curve (its own validator, all-class box mAP50-95) with the
+largest epoch-to-epoch relative drop after the warm-up, in one plot.
+
+    .venv/bin/python benchmarks/real_data.py --work /tmp/real_data --seeds 0,1,2 --results docs/results
+
+The training half is ``compare_ultralytics.py``'s (ultralytics runs in its own venv, ``--ulvenv``).
+Runs already scored in ``--work`` are reused (``--force`` retrains).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import compare_ultralytics as cmp  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+SOURCE = REPO / "data" / "real" / "strawberry_coco_1"
+PAIRS = {"yolo11": ("srrnet-n seg", "yolo11n-seg nbs=batch"), "yolo26": ("srrnet26-n seg", "yolo26n-seg nbs=batch")}
+# the ablation behind the fix: harvest <= 0.4's schedule (warm up to the full rate over >= 100 steps, then decay)
+ABLATION = "srrnet-n seg old warm-up"
+cmp.CONFIGS[ABLATION] = cmp.Config("harvest", "yolo11", "seg",
+                                   sets=("train.warmup_shape=before_decay", "train.warmup_min_steps=100"))
+IMPORT = ["--classes", "R_strawberry=strawberry,people=hand", "--names", "strawberry,hand",
+          "--ripeness-map", "R_strawberry=1.0"]
+
+
+def subset(source: Path, dst: Path, versions: int) -> Path:
+    """A COCO file (and hard-linked images) with the first ``versions`` exported versions of every source photo."""
+    doc = json.loads((source / "_annotations.coco.json").read_text())
+    chosen: dict[str, list[dict]] = {}
+    for image in sorted(doc["images"], key=lambda entry: entry["file_name"]):
+        group = re.sub(r"_jpg\.rf\.[0-9a-f]+\.jpg$", "", image["file_name"])
+        if len(chosen.setdefault(group, [])) < versions:
+            chosen[group].append(image)
+    keep = {image["id"] for images in chosen.values() for image in images}
+    doc["images"] = [image for image in doc["images"] if image["id"] in keep]
+    doc["annotations"] = [a for a in doc["annotations"] if a["image_id"] in keep]
+    if dst.exists():
+        shutil.rmtree(dst)
+    dst.mkdir(parents=True)
+    for image in doc["images"]:
+        cmp_link(source / image["file_name"], dst / image["file_name"])
+    (dst / "_annotations.coco.json").write_text(json.dumps(doc))
+    return dst / "_annotations.coco.json"
+
+
+def cmp_link(src: Path, dst: Path) -> None:
+    try:
+        dst.hardlink_to(src)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
+def make_data(work: Path, args) -> dict:
+    """``work/fault`` (the toolkit's import, split by source) and ``work/fault_ul`` (ultralytics' copy)."""
+    annotations = subset(Path(args.source), work / "source", args.versions)
+    data = work / "fault"
+    if data.exists():
+        shutil.rmtree(data)
+    cmp.run_logged([cmp.harvest_cli(), "data", "coco", str(annotations), "--images", str(annotations.parent),
+                    "--out", str(data), *IMPORT, "--val-fraction", str(args.val_fraction),
+                    "--seed", str(args.split_seed)], work / "import.log")
+    cmp.strip_ripeness(data, work / "fault_ul")
+    counts = {split: len(list((data / "images" / split).iterdir())) for split in ("train", "val")}
+    sources = {split: len({re.sub(r"_jpg\.rf\.[0-9a-f]+$", "", p.stem) for p in (data / "images" / split).iterdir()})
+               for split in ("train", "val")}
+    shared = {re.sub(r"_jpg\.rf\.[0-9a-f]+$", "", p.stem) for p in (data / "images" / "train").iterdir()} & \
+        {re.sub(r"_jpg\.rf\.[0-9a-f]+$", "", p.stem) for p in (data / "images" / "val").iterdir()}
+    if shared:
+        raise SystemExit(f"error: {len(shared)} source photos are on both sides of the split, e.g. {sorted(shared)[0]}")
+    return {"images": counts, "source_photos": sources}
+
+
+def harvest_curve(path: Path) -> list[float]:
+    with open(path, newline="") as fh:
+        return [float(row["val_box_mAP50_95"]) for row in csv.DictReader(fh)]
+
+
+def ultralytics_curve(path: Path) -> list[float]:
+    with open(path, newline="") as fh:
+        rows = [{k.strip(): v for k, v in row.items()} for row in csv.DictReader(fh)]
+    return [float(row["metrics/mAP50-95(B)"]) for row in rows]
+
+
+def warmup_epochs(epochs: int, warmup: float = 3.0) -> int:
+    """Epochs in warm-up: ``min(warmup, epochs - 1)`` rounded up (both trainers' rule)."""
+    return int(math.ceil(min(warmup, max(epochs - 1, 0))))
+
+
+def largest_drop(curve: list[float], after: int) -> dict:
+    """The largest relative fall of the curve from one epoch to the next, for transitions that end after
+    epoch ``after`` (1-based): ``{"drop": (prev - cur) / prev, "epoch": cur's epoch}``."""
+    worst = {"drop": 0.0, "epoch": None}
+    for k in range(max(after, 1), len(curve)):
+        prev, cur = curve[k - 1], curve[k]
+        if prev > 0 and (prev - cur) / prev > worst["drop"]:
+            worst = {"drop": (prev - cur) / prev, "epoch": k + 1}
+    return worst
+
+
+def curves_of(work: Path, name: str, seeds: list[int]) -> dict[int, list[float]]:
+    out = {}
+    for seed in seeds:
+        folder = cmp.run_dir(work, name, seed)
+        if cmp.CONFIGS[name].tool == "harvest":
+            out[seed] = harvest_curve(folder / "train" / "results.csv")
+        else:
+            out[seed] = ultralytics_curve(folder / "train" / "results.csv")
+    return out
+
+
+def plot_curves(curves: dict[str, dict[int, list[float]]], path: Path, setup: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    families = [f for f in PAIRS if all(n in curves for n in PAIRS[f])]
+    fig, axes = plt.subplots(1, len(families), figsize=(6 * len(families), 4), squeeze=False)
+    for ax, family in zip(axes[0], families):
+        shown = list(zip(PAIRS[family], ("tab:red", "tab:blue")))
+        if family == "yolo11" and ABLATION in curves:
+            shown.append((ABLATION, "0.55"))
+        for name, colour in shown:
+            for k, (seed, curve) in enumerate(sorted(curves[name].items())):
+                ax.plot(range(1, len(curve) + 1), curve, color=colour, alpha=0.85, marker="o", markersize=3,
+                        linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name} seed {seed}")
+        ax.axvspan(0.5, warmup_epochs(setup["epochs"]) + 0.5, color="0.9", zorder=0, label="warm-up")
+        ax.set_title(f"{family}: per-epoch validation (each tool's own validator)")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("all-class box mAP50-95")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"real photos: {setup['images']['train']} train / {setup['images']['val']} val images "
+                 f"(split by source photo), imgsz {setup['imgsz']}, batch {setup['batch']}, {setup['epochs']} epochs")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def strawberry(result: dict, kind: str):
+    return (result["measured"].get("strawberry", {}).get(kind) or {}).get("mAP50_95")
+
+
+def summarise(results: list[dict], curves: dict, setup: dict) -> dict:
+    by_name: dict[str, list[dict]] = {}
+    for r in results:
+        by_name.setdefault(r["config"], []).append(r)
+    configs = {}
+    after = warmup_epochs(setup["epochs"])
+    for name, runs in by_name.items():
+        entry = {"seeds": [r["seed"] for r in runs]}
+        for kind in ("box", "mask"):
+            values = [strawberry(r, kind) for r in runs]
+            entry[f"strawberry {kind} mAP50-95"] = dict(zip(("mean", "sd"), cmp.mean_sd(values)), values=values)
+            values = [cmp.figure(r, (kind, "mAP50_95")) for r in runs]
+            entry[f"all {kind} mAP50-95"] = dict(zip(("mean", "sd"), cmp.mean_sd(values)), values=values)
+        drops = {seed: largest_drop(curve, after) for seed, curve in curves[name].items()}
+        entry["largest post-warm-up drop"] = {"max": max(d["drop"] for d in drops.values()),
+                                              "per_seed": {str(s): d for s, d in drops.items()}}
+        entry["curves"] = {str(s): c for s, c in curves[name].items()}
+        entry["train s"] = dict(zip(("mean", "sd"), cmp.mean_sd([r["train_seconds"] for r in runs])))
+        entry["optimizer steps"] = [r["optimizer_steps"] for r in runs]
+        configs[name] = entry
+    gaps = {}
+    for family, (ours, theirs) in PAIRS.items():
+        if ours in configs and theirs in configs:
+            gaps[family] = {key: configs[ours][key]["mean"] - configs[theirs][key]["mean"]
+                            for key in ("strawberry box mAP50-95", "strawberry mask mAP50-95")}
+            gaps[family]["sd excess box"] = configs[ours]["strawberry box mAP50-95"]["sd"] - \
+                configs[theirs]["strawberry box mAP50-95"]["sd"]
+            gaps[family]["sd excess mask"] = configs[ours]["strawberry mask mAP50-95"]["sd"] - \
+                configs[theirs]["strawberry mask mAP50-95"]["sd"]
+    return {"setup": setup, "configs": configs, "gaps": gaps}
+
+
+def report_markdown(summary: dict) -> str:
+    setup = summary["setup"]
+    pm = cmp.pm
+    lines = [f"Real photos: `data/real/strawberry_coco_1` (Roboflow export, MIT), {setup['versions']} exported "
+             f"version(s) of each source photo; imported by `harvest data coco --val-fraction {setup['val_fraction']} "
+             f"--seed {setup['split_seed']}`, split **by source photo**: {setup['images']['train']} train / "
+             f"{setup['images']['val']} val images ({setup['source_photos']['train']} / "
+             f"{setup['source_photos']['val']} source photos, none on both sides). Inputs (the same for every row): "
+             f"imgsz {setup['imgsz']}, batch {setup['batch']}, {setup['epochs']} epochs, a step per batch (ultralytics "
+             f"nbs = batch), CPU, {setup['threads']} thread(s) per training, {setup['jobs']} trainings at a time, "
+             f"training seeds {', '.join(str(s) for s in setup['seeds'])}; every optimizer, schedule and "
+             "augmentation setting each tool's default. Computed: every figure below. Scoring: the toolkit's "
+             "evaluator on the whole val split, conf 0.001, IoU 0.7, single-label NMS (YOLO26: top-k), 300 "
+             "detections; mean ± sample SD over the seeds.",
+             "",
+             "| configuration | seeds | strawberry box mAP50-95 | strawberry mask mAP50-95 | all-class box | "
+             "all-class mask | largest post-warm-up drop of the val curve | train s |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, e in summary["configs"].items():
+        lines.append(f"| {name} | {len(e['seeds'])} | {pm(e['strawberry box mAP50-95'])} | "
+                     f"{pm(e['strawberry mask mAP50-95'])} | {pm(e['all box mAP50-95'])} | "
+                     f"{pm(e['all mask mAP50-95'])} | {100 * e['largest post-warm-up drop']['max']:.0f} % | "
+                     f"{pm(e['train s'], 0)} |")
+    lines += ["", "Gaps (harvest − ultralytics, means over the seeds; SD excess = harvest's SD − ultralytics'):", ""]
+    for family, gap in summary["gaps"].items():
+        lines.append(f"- {family}: strawberry box {gap['strawberry box mAP50-95']:+.3f}, mask "
+                     f"{gap['strawberry mask mAP50-95']:+.3f}; SD excess box {gap['sd excess box']:+.3f}, mask "
+                     f"{gap['sd excess mask']:+.3f}")
+    lines += ["", f"The val curves (`real_data.png`) are each tool's own per-epoch validation (harvest: EMA weights, "
+              f"first {setup['images']['val']} val images, multi-label NMS; ultralytics: its validator), all-class box "
+              f"mAP50-95; the drop is the largest (previous − current) / previous over transitions after the "
+              f"warm-up's {warmup_epochs(setup['epochs'])} epochs, over all seeds.",
+              "Not matched: each tool's augmentation pipeline, its loss code and its validator (the table's "
+              "scores all come from one evaluator)."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", default="/tmp/real_data", help="folder for data, runs and logs")
+    parser.add_argument("--source", default=str(SOURCE), help="the Roboflow COCO export folder")
+    parser.add_argument("--versions", type=int, default=1, help="exported versions of each source photo to use")
+    parser.add_argument("--val-fraction", type=float, default=0.2)
+    parser.add_argument("--split-seed", type=int, default=0)
+    parser.add_argument("--imgsz", type=int, default=256)
+    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--family", default="yolo11,yolo26", help="comma separated subset of yolo11, yolo26")
+    parser.add_argument("--ablation", action="store_true", help=f"also train '{ABLATION}' (harvest's schedule "
+                                                                 "before the fix) for every seed")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--ulvenv", default="/work/ulvenv")
+    parser.add_argument("--set", action="append", default=[], help="extra key=value for every harvest training")
+    parser.add_argument("--force", action="store_true")
+    parser.add_argument("--results", default=None, help="folder for real_data.{json,md,png} (docs/results)")
+    parser.add_argument("--allow-dirty", action="store_true", help="write --results from uncommitted code (marked)")
+    args = parser.parse_args(argv)
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    names = [n for f in args.family.split(",") if f for n in PAIRS[f]] + ([ABLATION] if args.ablation else [])
+    if args.results and not args.allow_dirty:
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "harvest", "benchmarks"], cwd=REPO,
+                               capture_output=True, text=True).stdout.strip()
+        if dirty:
+            raise SystemExit("error: the toolkit or benchmarks have uncommitted changes; commit them first (an "
+                             "artifact must name the code that wrote it) or pass --allow-dirty")
+    work = Path(args.work).resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    split = make_data(work, args)
+    results = cmp.run_matrix(work, names, seeds, args)
+    curves = {name: curves_of(work, name, seeds) for name in names}
+    setup = {k: getattr(args, k) for k in ("versions", "val_fraction", "split_seed", "imgsz", "epochs", "batch",
+                                            "threads", "jobs")}
+    setup.update(split, seeds=seeds, configs=names, harvest_overrides=list(args.set))
+    summary = summarise(results, curves, setup)
+    markdown = report_markdown(summary)
+    print(markdown)
+    if args.results:
+        from common import write_result
+
+        out = Path(args.results)
+        out.mkdir(parents=True, exist_ok=True)
+        plot_curves(curves, out / "real_data.png", setup)
+        write_result(out, "real_data", summary, markdown + "\n\n![val curves](real_data.png)", threads=args.threads)
+        print(f"wrote {out / 'real_data'}.md, .json and .png")
+
+
+if __name__ == "__main__":
+    main()
