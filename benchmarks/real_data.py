@@ -81,6 +81,11 @@ def make_data(work: Path, args) -> dict:
                     "--out", str(data), *IMPORT, "--val-fraction", str(args.val_fraction),
                     "--seed", str(args.split_seed)], work / "import.log")
     cmp.strip_ripeness(data, work / "fault_ul")
+    return split_counts(data)
+
+
+def split_counts(data: Path) -> dict:
+    """Images and source photos per split of an imported dataset; exits if a source is on both sides."""
     counts = {split: len(list((data / "images" / split).iterdir())) for split in ("train", "val")}
     sources = {split: len({re.sub(r"_jpg\.rf\.[0-9a-f]+$", "", p.stem) for p in (data / "images" / split).iterdir()})
                for split in ("train", "val")}
@@ -91,15 +96,25 @@ def make_data(work: Path, args) -> dict:
     return {"images": counts, "source_photos": sources}
 
 
-def harvest_curve(path: Path) -> list[float]:
-    with open(path, newline="") as fh:
-        return [float(row["val_box_mAP50_95"]) for row in csv.DictReader(fh)]
+# each tool's per-epoch validation, as logged by its own validator: (harvest results.csv column, ultralytics one)
+CURVE_COLUMNS = {"box mAP50": ("val_box_mAP50", "metrics/mAP50(B)"),
+                 "box mAP50-95": ("val_box_mAP50_95", "metrics/mAP50-95(B)"),
+                 "mask mAP50": ("val_mask_mAP50", "metrics/mAP50(M)"),
+                 "mask mAP50-95": ("val_mask_mAP50_95", "metrics/mAP50-95(M)")}
 
 
-def ultralytics_curve(path: Path) -> list[float]:
+def read_curves(path: Path, tool: str) -> dict[str, list[float]]:
+    """Per-epoch all-class validation of one run: the four metrics and ``fitness`` = Σ over box and mask of
+    0.1·mAP50 + 0.9·mAP50-95 (the definition both tools select best.pt by), computed the same way for both."""
+    column = 0 if tool == "harvest" else 1
     with open(path, newline="") as fh:
         rows = [{k.strip(): v for k, v in row.items()} for row in csv.DictReader(fh)]
-    return [float(row["metrics/mAP50-95(B)"]) for row in rows]
+    curves = {name: [float(row[cols[column]]) for row in rows] for name, cols in CURVE_COLUMNS.items()}
+    curves["fitness"] = [0.1 * bm + 0.9 * b + 0.1 * mm + 0.9 * m for bm, b, mm, m in
+                         zip(curves["box mAP50"], curves["box mAP50-95"], curves["mask mAP50"], curves["mask mAP50-95"])]
+    if tool == "harvest" and rows and "val_strawberry_box_mAP50_95" in rows[0]:
+        curves["strawberry box mAP50-95"] = [float(row["val_strawberry_box_mAP50_95"]) for row in rows]
+    return curves
 
 
 def warmup_epochs(epochs: int, warmup: float = 3.0) -> int:
@@ -118,15 +133,29 @@ def largest_drop(curve: list[float], after: int) -> dict:
     return worst
 
 
-def curves_of(work: Path, name: str, seeds: list[int]) -> dict[int, list[float]]:
-    out = {}
-    for seed in seeds:
-        folder = cmp.run_dir(work, name, seed)
-        if cmp.CONFIGS[name].tool == "harvest":
-            out[seed] = harvest_curve(folder / "train" / "results.csv")
-        else:
-            out[seed] = ultralytics_curve(folder / "train" / "results.csv")
-    return out
+def curves_of(work: Path, name: str, seeds: list[int]) -> dict[int, dict[str, list[float]]]:
+    tool = cmp.CONFIGS[name].tool
+    return {seed: read_curves(cmp.run_dir(work, name, seed) / "train" / "results.csv", tool) for seed in seeds}
+
+
+def ultralytics_version(args) -> str:
+    python = Path(args.ulvenv) / "bin" / "python"
+    out = subprocess.run([str(python), "-c", "import ultralytics; print(ultralytics.__version__)"],
+                         capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def training_shas(work: Path, names: list[str], seeds: list[int]) -> list[str]:
+    """The git commits recorded by the harvest training runs (their args.yaml): the code that trained."""
+    import yaml
+
+    shas = set()
+    for name in names:
+        for seed in seeds:
+            args = cmp.run_dir(work, name, seed) / "train" / "args.yaml"
+            if cmp.CONFIGS[name].tool == "harvest" and args.is_file():
+                shas.add(str(yaml.safe_load(args.read_text()).get("git_sha")))
+    return sorted(shas)
 
 
 def plot_curves(curves: dict[str, dict[int, list[float]]], path: Path, setup: dict) -> None:
@@ -136,21 +165,27 @@ def plot_curves(curves: dict[str, dict[int, list[float]]], path: Path, setup: di
     import matplotlib.pyplot as plt
 
     families = [f for f in PAIRS if all(n in curves for n in PAIRS[f])]
-    fig, axes = plt.subplots(1, len(families), figsize=(6 * len(families), 4), squeeze=False)
-    for ax, family in zip(axes[0], families):
+    metrics = (("fitness", "val fitness (box + mask)"), ("box mAP50-95", "val box mAP50-95 (all classes)"))
+    fig, axes = plt.subplots(len(metrics), len(families), figsize=(6.5 * len(families), 4 * len(metrics)),
+                             squeeze=False)
+    for col, family in enumerate(families):
         shown = list(zip(PAIRS[family], ("tab:red", "tab:blue")))
         if family == "yolo11" and ABLATION in curves:
             shown.append((ABLATION, "0.55"))
-        for name, colour in shown:
-            for k, (seed, curve) in enumerate(sorted(curves[name].items())):
-                ax.plot(range(1, len(curve) + 1), curve, color=colour, alpha=0.85, marker="o", markersize=3,
-                        linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name} seed {seed}")
-        ax.axvspan(0.5, warmup_epochs(setup["epochs"]) + 0.5, color="0.9", zorder=0, label="warm-up")
-        ax.set_title(f"{family}: per-epoch validation (each tool's own validator)")
-        ax.set_xlabel("epoch")
-        ax.set_ylabel("all-class box mAP50-95")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        for row, (metric, label) in enumerate(metrics):
+            ax = axes[row][col]
+            for name, colour in shown:
+                for k, (seed, logged) in enumerate(sorted(curves[name].items())):
+                    curve = logged[metric]
+                    ax.plot(range(1, len(curve) + 1), curve, color=colour, alpha=0.85, marker="o", markersize=3,
+                            linestyle=("-", "--", ":", "-.")[k % 4], label=f"{name} seed {seed}")
+            ax.axvspan(0.5, warmup_epochs(setup["epochs"]) + 0.5, color="0.9", zorder=0, label="warm-up")
+            ax.set_title(f"{family}: {label}, each tool's own validator", fontsize=10)
+            ax.set_xlabel("epoch")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.legend(fontsize=7)
     fig.suptitle(f"real photos: {setup['images']['train']} train / {setup['images']['val']} val images "
                  f"(split by source photo), imgsz {setup['imgsz']}, batch {setup['batch']}, {setup['epochs']} epochs")
     fig.tight_layout()
@@ -175,9 +210,10 @@ def summarise(results: list[dict], curves: dict, setup: dict) -> dict:
             entry[f"strawberry {kind} mAP50-95"] = dict(zip(("mean", "sd"), cmp.mean_sd(values)), values=values)
             values = [cmp.figure(r, (kind, "mAP50_95")) for r in runs]
             entry[f"all {kind} mAP50-95"] = dict(zip(("mean", "sd"), cmp.mean_sd(values)), values=values)
-        drops = {seed: largest_drop(curve, after) for seed, curve in curves[name].items()}
-        entry["largest post-warm-up drop"] = {"max": max(d["drop"] for d in drops.values()),
-                                              "per_seed": {str(s): d for s, d in drops.items()}}
+        for metric in ("fitness", "box mAP50-95"):
+            drops = {seed: largest_drop(logged[metric], after) for seed, logged in curves[name].items()}
+            entry[f"largest post-warm-up drop, {metric}"] = {"max": max(d["drop"] for d in drops.values()),
+                                                             "per_seed": {str(s): d for s, d in drops.items()}}
         entry["curves"] = {str(s): c for s, c in curves[name].items()}
         entry["train s"] = dict(zip(("mean", "sd"), cmp.mean_sd([r["train_seconds"] for r in runs])))
         entry["optimizer steps"] = [r["optimizer_steps"] for r in runs]
@@ -207,25 +243,31 @@ def report_markdown(summary: dict) -> str:
              f"training seeds {', '.join(str(s) for s in setup['seeds'])}; every optimizer, schedule and "
              "augmentation setting each tool's default. Computed: every figure below. Scoring: the toolkit's "
              "evaluator on the whole val split, conf 0.001, IoU 0.7, single-label NMS (YOLO26: top-k), 300 "
-             "detections; mean ± sample SD over the seeds.",
+             "detections; mean ± sample SD over the seeds. "
+             f"Trained from commit(s) {', '.join(c[:10] for c in setup['training_commits'])} (the harvest runs' "
+             f"args.yaml) against ultralytics {setup['ultralytics_version']}.",
              "",
              "| configuration | seeds | strawberry box mAP50-95 | strawberry mask mAP50-95 | all-class box | "
-             "all-class mask | largest post-warm-up drop of the val curve | train s |",
-             "|---|---|---|---|---|---|---|---|"]
+             "all-class mask | largest post-warm-up drop: val fitness | same: val box mAP50-95 | train s |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, e in summary["configs"].items():
         lines.append(f"| {name} | {len(e['seeds'])} | {pm(e['strawberry box mAP50-95'])} | "
                      f"{pm(e['strawberry mask mAP50-95'])} | {pm(e['all box mAP50-95'])} | "
-                     f"{pm(e['all mask mAP50-95'])} | {100 * e['largest post-warm-up drop']['max']:.0f} % | "
+                     f"{pm(e['all mask mAP50-95'])} | {100 * e['largest post-warm-up drop, fitness']['max']:.0f} % | "
+                     f"{100 * e['largest post-warm-up drop, box mAP50-95']['max']:.0f} % | "
                      f"{pm(e['train s'], 0)} |")
     lines += ["", "Gaps (harvest − ultralytics, means over the seeds; SD excess = harvest's SD − ultralytics'):", ""]
     for family, gap in summary["gaps"].items():
         lines.append(f"- {family}: strawberry box {gap['strawberry box mAP50-95']:+.3f}, mask "
                      f"{gap['strawberry mask mAP50-95']:+.3f}; SD excess box {gap['sd excess box']:+.3f}, mask "
                      f"{gap['sd excess mask']:+.3f}")
-    lines += ["", f"The val curves (`real_data.png`) are each tool's own per-epoch validation (harvest: EMA weights, "
-              f"first {setup['images']['val']} val images, multi-label NMS; ultralytics: its validator), all-class box "
-              f"mAP50-95; the drop is the largest (previous − current) / previous over transitions after the "
-              f"warm-up's {warmup_epochs(setup['epochs'])} epochs, over all seeds.",
+    lines += ["", f"The val curves (`real_data.png`) are each tool's own per-epoch validation of its EMA weights "
+              f"(harvest: its validator on the {setup['images']['val']} val images, multi-label NMS; ultralytics: its "
+              "validator), all classes; fitness = Σ over box and mask of 0.1·mAP50 + 0.9·mAP50-95, computed the same "
+              "way from both tools' logs. A drop is (previous − current) / previous over the epoch-to-epoch transitions "
+              f"after the warm-up's {warmup_epochs(setup['epochs'])} epochs; the column gives the largest over all "
+              "seeds. The val split holds few hand instances (a real export's 'people' class), so the all-class "
+              "curves of both tools swing with that class; harvest's results.csv also logs each class's curve.",
               "Not matched: each tool's augmentation pipeline, its loss code and its validator (the table's "
               "scores all come from one evaluator)."]
     return "\n".join(lines)
@@ -252,6 +294,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--force", action="store_true")
     parser.add_argument("--results", default=None, help="folder for real_data.{json,md,png} (docs/results)")
     parser.add_argument("--allow-dirty", action="store_true", help="write --results from uncommitted code (marked)")
+    parser.add_argument("--report-only", action="store_true", help="train nothing: report the runs already scored "
+                                                                    "in --work (the training commits are recorded)")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     names = [n for f in args.family.split(",") if f for n in PAIRS[f]] + ([ABLATION] if args.ablation else [])
@@ -263,12 +307,18 @@ def main(argv: list[str] | None = None) -> None:
                              "artifact must name the code that wrote it) or pass --allow-dirty")
     work = Path(args.work).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    split = make_data(work, args)
-    results = cmp.run_matrix(work, names, seeds, args)
+    if args.report_only:
+        split = split_counts(work / "fault")
+        results = [json.loads((cmp.run_dir(work, name, seed) / "score.json").read_text())
+                   for seed in seeds for name in names]
+    else:
+        split = make_data(work, args)
+        results = cmp.run_matrix(work, names, seeds, args)
     curves = {name: curves_of(work, name, seeds) for name in names}
     setup = {k: getattr(args, k) for k in ("versions", "val_fraction", "split_seed", "imgsz", "epochs", "batch",
                                             "threads", "jobs")}
-    setup.update(split, seeds=seeds, configs=names, harvest_overrides=list(args.set))
+    setup.update(split, seeds=seeds, configs=names, harvest_overrides=list(args.set),
+                 training_commits=training_shas(work, names, seeds), ultralytics_version=ultralytics_version(args))
     summary = summarise(results, curves, setup)
     markdown = report_markdown(summary)
     print(markdown)
