@@ -24,11 +24,17 @@ def data_synth(
     val: Optional[int] = typer.Option(None, "--val", help="Val images (slip: sequences). Default: paper's size."),
     size: Optional[str] = typer.Option(None, "--size", help="S or WxH pixels (default 640x480; slip 160x120 masks)."),
     seed: int = typer.Option(0, "--seed", help="Same seed, byte-identical files."),
+    depth: bool = typer.Option(False, "--depth", help="fault: also aligned 16-bit depth (depth/<split>/), "
+                               "camera.yaml and ground-truth 3-D points (truth/<split>.jsonl) for 'harvest locate'."),
+    depth_noise: bool = typer.Option(True, "--depth-noise/--no-depth-noise", help="With --depth: D455-like noise, "
+                                     "edge holes and flying pixels (default), or exact planes."),
+    approach: int = typer.Option(0, "--approach", help="With --depth: N gripper-approach sequences (split 'test') "
+                                 "with known x-y offsets, some below and some above the 10 mm tolerance."),
 ) -> None:
     """Generate synthetic FaultData, GraspData, SnapData or SlipData in the paper's formats."""
     from harvest.datasets.synth import generate, summary_table
 
-    emit(summary_table(generate(kind, out, train, val, size, seed)), None)
+    emit(summary_table(generate(kind, out, train, val, size, seed, depth, depth_noise, approach)), None)
 
 
 @data_app.command("check")

@@ -27,7 +27,8 @@ __all__ = ["generate", "summary_table", "render_fault_image", "render_grasp_fram
            "window_labels", "Episode", "FaultImage", "KINDS", "DEFAULT_COUNTS", "DEFAULT_SIZES"]
 
 
-def generate(kind: str, out_dir, train: int | None = None, val: int | None = None, size=None, seed: int = 0) -> dict:
+def generate(kind: str, out_dir, train: int | None = None, val: int | None = None, size=None, seed: int = 0,
+             depth: bool = False, depth_noise: bool = True, approach: int = 0) -> dict:
     """Generate one synthetic dataset into ``out_dir`` (created; must be empty or absent).
 
     Args:
@@ -38,6 +39,9 @@ def generate(kind: str, out_dir, train: int | None = None, val: int | None = Non
             ``slip.csv``; the loader splits by sequence). None = the paper's sizes.
         size: ``S`` | ``"WxH"`` | ``(W, H)``; default 640×480 (slip: 160×120 internal masks).
         seed: same seed → byte-identical files.
+        depth, depth_noise, approach: fault only: aligned 16-bit depth + camera.yaml + ground-truth
+            points, with or without sensor noise, and gripper-approach sequences in split ``test``
+            (see :func:`harvest.datasets.synth.writers.write_fault`).
 
     Returns:
         {"kind", "out", "size", "seed", "splits": {split: counts}, "files": number written}.
@@ -51,6 +55,12 @@ def generate(kind: str, out_dir, train: int | None = None, val: int | None = Non
             raise HarvestError(f"--{split} must be a whole number >= 0, got {counts[split]!r}")
     if counts["train"] + counts["val"] == 0:
         raise HarvestError("--train and --val are both 0: nothing to generate; give e.g. --train 20 --val 5")
+    if (depth or approach) and kind != "fault":
+        raise HarvestError("--depth and --approach apply to 'fault' data only (arm-camera RGB-D frames)")
+    if approach and not depth:
+        raise HarvestError("--approach needs --depth (its sequences are measured against depth ground truth)")
+    if not isinstance(approach, int) or approach < 0:
+        raise HarvestError(f"--approach must be a whole number of sequences >= 0, got {approach!r}")
     width_height = parse_size(size, DEFAULT_SIZES[kind])
     out = Path(out_dir)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
@@ -59,7 +69,8 @@ def generate(kind: str, out_dir, train: int | None = None, val: int | None = Non
     out.mkdir(parents=True, exist_ok=True)
     from harvest.datasets.synth.writers import WRITERS
 
-    summary = WRITERS[kind](out, counts, width_height, int(seed))
+    options = {"depth": depth, "depth_noise": depth_noise, "approach": approach} if depth else {}
+    summary = WRITERS[kind](out, counts, width_height, int(seed), **options)
     return {"kind": kind, "out": str(out), "size": list(width_height), "seed": int(seed), **summary}
 
 

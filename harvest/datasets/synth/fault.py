@@ -160,6 +160,19 @@ def gripper_patch(rng: np.random.Generator, centre_x: float, top_y: float, width
     return Patch(x0, y0, label > 0, colour, HAND, HAND_RIPENESS)
 
 
+@dataclass
+class FaultScene:
+    """The layers of one arm-camera scene before drawing: backdrop, layers (back to front), the
+    fruit (in the order of their layers), whether a gripper is wanted, the lighting."""
+
+    background: np.ndarray
+    layers: list
+    fruits: list
+    with_hand: bool
+    lighting: str
+    scale: float
+
+
 def render_fault_image(rng: np.random.Generator, size: tuple[int, int] = DEFAULT_SIZE,
                        lighting: str | None = None, with_hand: bool | None = None) -> FaultImage:
     """Render one arm-camera image with its visible strawberry and hand instances.
@@ -170,6 +183,23 @@ def render_fault_image(rng: np.random.Generator, size: tuple[int, int] = DEFAULT
         lighting: one of day|overcast|led|night, or None to draw one.
         with_hand: force the gripper in or out of the picture (None: about half the images).
     """
+    scene = fault_scene(rng, size, lighting, with_hand)
+    layers = scene.layers
+    if scene.with_hand and scene.fruits:
+        target = scene.fruits[int(rng.integers(len(scene.fruits)))]
+        tip_x = target.top[0] + np.cos(target.angle) * target.length
+        cover = rng.uniform(0.35, 1.4)  # < 1: the fingers already enclose the fruit's lower part
+        layers = layers + [gripper_patch(rng, tip_x + rng.normal(0, 0.3) * target.half_width,
+                                         target.top[1] + cover * target.length,
+                                         2 * target.half_width * rng.uniform(1.15, 1.7), size[1])]
+    canvas, instances = render_layers(layers, scene.background)
+    image = apply_camera(canvas, rng, scene.lighting)
+    return FaultImage(image, instances, scene.lighting)
+
+
+def fault_scene(rng: np.random.Generator, size: tuple[int, int] = DEFAULT_SIZE,
+                lighting: str | None = None, with_hand: bool | None = None) -> FaultScene:
+    """The scene of :func:`render_fault_image` without its gripper (same random draws, in order)."""
     width, height = size
     scale = min(width / 640.0, height / 480.0)
     if lighting is None:
@@ -211,13 +241,4 @@ def render_fault_image(rng: np.random.Generator, size: tuple[int, int] = DEFAULT
         for leaflet in _leaf(rng, base, rng.uniform(35, 90) * scale, rng.uniform(0.8, 1.15)):
             if rng.random() < 0.6:
                 layers.append(leaflet)
-    if with_hand and fruits:
-        target = fruits[int(rng.integers(len(fruits)))]
-        tip_x = target.top[0] + np.cos(target.angle) * target.length
-        cover = rng.uniform(0.35, 1.4)  # < 1: the fingers already enclose the fruit's lower part
-        layers.append(gripper_patch(rng, tip_x + rng.normal(0, 0.3) * target.half_width,
-                                    target.top[1] + cover * target.length,
-                                    2 * target.half_width * rng.uniform(1.15, 1.7), height))
-    canvas, instances = render_layers(layers, background)
-    image = apply_camera(canvas, rng, lighting)
-    return FaultImage(image, instances, lighting)
+    return FaultScene(background, layers, fruits, with_hand, lighting, scale)

@@ -65,6 +65,7 @@ class Instance:
     x0: int
     y0: int
     mask: np.ndarray
+    layer: int = -1  # index of its layer in the scene (stable across frames of one scene)
 
     def full_mask(self, width: int, height: int) -> np.ndarray:
         """The visible mask as an (H, W) bool image."""
@@ -141,7 +142,8 @@ def render_layers(layers: list, background: np.ndarray) -> tuple[np.ndarray, lis
             if poly is None or _polygon_iou(poly, visible) < MIN_POLYGON_IOU:
                 newly.add(i)
                 continue
-            instances.append(Instance(layer.cls, layer.ripeness, poly + np.array([x0, y0], np.int32), x0, y0, visible))
+            instances.append(Instance(layer.cls, layer.ripeness, poly + np.array([x0, y0], np.int32), x0, y0, visible,
+                                      layer=i))
         if not newly:
             break
         hidden |= newly

@@ -59,8 +59,20 @@ def _data_yaml(out_dir: Path, names: tuple[str, ...]) -> Path:
     return write_data_yaml(out_dir, list(names), "synthetic data written by 'harvest data synth'")
 
 
-def write_fault(out_dir: Path, counts: dict[str, int], size: tuple[int, int], seed: int) -> dict:
-    """Render FaultData-like images and their visible-polygon labels. Returns the summary."""
+def write_fault(out_dir: Path, counts: dict[str, int], size: tuple[int, int], seed: int, depth: bool = False,
+                depth_noise: bool = True, approach: int = 0) -> dict:
+    """Render FaultData-like images and their visible-polygon labels. Returns the summary.
+
+    ``depth``: also aligned 16-bit depth ``depth/<split>/NNNNNN.png``, ``camera.yaml`` and the
+    ground-truth points ``truth/<split>.jsonl`` (:mod:`harvest.datasets.synth.depth`; ``depth_noise``
+    False: exact planes). ``approach``: that many gripper-approach sequences in split ``test``
+    (``images/test/seqSSSS_fFFF.jpg``; needs ``depth``).
+    """
+    if depth:
+        from harvest.datasets.synth import depth as synth_depth
+        from harvest.runtime.camera import camera_yaml
+
+        camera = synth_depth.synthetic_camera(size)
     summary = {"splits": {}, "files": 0}
     bar = _progress(sum(counts.values()), "synth fault")
     for split in SPLITS:
@@ -68,11 +80,21 @@ def write_fault(out_dir: Path, counts: dict[str, int], size: tuple[int, int], se
         img_dir.mkdir(parents=True, exist_ok=True)
         lbl_dir.mkdir(parents=True, exist_ok=True)
         instances, lighting, backgrounds = Counter(), Counter(), 0
+        truth = []
         for i in range(counts[split]):
             result = render_fault_image(image_rng(seed, "fault", split, i), size)
             rows = [label_row(inst.cls, inst.ripeness, inst.polygon, *size) for inst in result.instances]
             write_jpeg(img_dir / f"{i:06d}.jpg", result.image)
             (lbl_dir / f"{i:06d}.txt").write_text("".join(r + "\n" for r in rows))
+            if depth:
+                drng = synth_depth.depth_rng(seed, split, i)
+                depths = synth_depth.instance_depths(drng, result.instances)
+                (out_dir / "depth" / split).mkdir(parents=True, exist_ok=True)
+                synth_depth.write_png16(out_dir / "depth" / split / f"{i:06d}.png",
+                                        synth_depth.render_depth(result.instances, depths, size, camera, drng,
+                                                                 depth_noise))
+                truth.append(synth_depth.truth_record(f"{i:06d}", result.instances, depths, size, camera))
+                summary["files"] += 1
             instances.update("strawberry" if inst.cls == 0 else "hand" for inst in result.instances)
             lighting[result.lighting] += 1
             backgrounds += not result.instances
@@ -81,10 +103,47 @@ def write_fault(out_dir: Path, counts: dict[str, int], size: tuple[int, int], se
                                     "hand": instances["hand"], "backgrounds": backgrounds,
                                     "lighting": dict(sorted(lighting.items()))}
         summary["files"] += 2 * counts[split]
+        if depth:
+            synth_depth.write_json_lines(out_dir / "truth" / f"{split}.jsonl", truth)
+            summary["files"] += 1
     _close(bar)
-    _data_yaml(out_dir, ("strawberry", "hand"))
+    yaml_path = _data_yaml(out_dir, ("strawberry", "hand"))
     summary["files"] += 1
+    if depth:
+        (out_dir / "camera.yaml").write_text(camera_yaml(camera))
+        summary["files"] += 1
+    if approach:
+        summary["splits"]["test"] = _write_approach(out_dir, approach, size, seed, camera, depth_noise)
+        summary["files"] += 3 * summary["splits"]["test"]["images"] + 1
+        with open(yaml_path, "a", encoding="utf-8") as handle:
+            handle.write("test: images/test  # gripper-approach sequences (harvest data synth fault --approach)\n")
     return summary
+
+
+def _write_approach(out_dir: Path, sequences: int, size: tuple[int, int], seed: int, camera, noise: bool) -> dict:
+    """``sequences`` gripper-approach sequences into split ``test`` with depth and truth (offsets cycled)."""
+    from harvest.datasets.synth import depth as synth_depth
+
+    img_dir, lbl_dir, dep_dir = (out_dir / k / "test" for k in ("images", "labels", "depth"))
+    for folder in (img_dir, lbl_dir, dep_dir):
+        folder.mkdir(parents=True, exist_ok=True)
+    truth, frames = [], 0
+    for s in range(sequences):
+        offset = synth_depth.APPROACH_OFFSETS_MM[s % len(synth_depth.APPROACH_OFFSETS_MM)]
+        rng = synth_depth.depth_rng(seed, "test", s)
+        for f, (image, instances, depths, depth) in enumerate(
+                synth_depth.approach_sequence(rng, size, camera, offset, noise=noise)):
+            name = f"seq{s:04d}_f{f:03d}"
+            rows = [label_row(inst.cls, inst.ripeness, inst.polygon, *size) for inst in instances]
+            write_jpeg(img_dir / f"{name}.jpg", image)
+            (lbl_dir / f"{name}.txt").write_text("".join(r + "\n" for r in rows))
+            synth_depth.write_png16(dep_dir / f"{name}.png", depth)
+            record = synth_depth.truth_record(name, instances, depths, size, camera)
+            record.update({"sequence": s, "designed_offset_mm": list(offset)})
+            truth.append(record)
+            frames += 1
+    synth_depth.write_json_lines(out_dir / "truth" / "test.jsonl", truth)
+    return {"images": frames, "sequences": sequences}
 
 
 def split_by_ratio(total: int, ratio: tuple[int, ...]) -> list[int]:
