@@ -82,3 +82,43 @@ def reproduce_success_rate_cmd(
     emit(success_rate_table(trials, seed, overrides or [], weights=weights), out)
 
 
+
+
+@app.command("locate")
+def locate_cmd(
+    camera: Path = typer.Option(..., "--camera", help="camera.yaml: fx, fy, cx, cy (px), optional distortion, "
+                                "depth_scale_mm, T_arm_camera (4x4, camera -> arm, mm)."),
+    depth: Path = typer.Option(..., "--depth", help="Folder of aligned 16-bit depth PNGs named <image stem>.png."),
+    out: Path = typer.Option(..., "--out", help="New, empty folder for frames.jsonl, summary.json, overlays/."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="SRR-Net checkpoint (best.pt); with --source."),
+    source: Optional[Path] = typer.Option(None, "--source", help="Image or folder of images (with --weights)."),
+    data: Optional[Path] = typer.Option(None, "--data", help="Dataset YAML or folder (with --labels)."),
+    split: str = typer.Option("val", "--split", help="Split of --data."),
+    labels: bool = typer.Option(False, "--labels", help="Use the dataset's polygons (class + ripeness) instead of a model."),
+    tolerance: float = typer.Option(10.0, "--tolerance", help="mm; only |error| > tolerance compensates."),
+    kx: float = typer.Option(1.0, "--kx", help="Gain on the x error."),
+    ky: float = typer.Option(0.5, "--ky", help="Gain on the y error."),
+    trigger: str = typer.Option("any", "--trigger", help="any (Table 2) | per_axis (the paper's equations)."),
+    order: str = typer.Option("min_height", "--order", help="min_height (paper's harvest order) | nearest (to the gripper, x-y)."),
+    point: str = typer.Option("centroid", "--point", help="centroid (mask centroid, SPEC decision) | box (box centre)."),
+    ripe_threshold: float = typer.Option(0.8, "--ripe-threshold", help="Ripeness >= this is ripe and tracked "
+                                         "(with --weights: the checkpoint's postprocess.ripe_threshold)."),
+    max_missed: int = typer.Option(30, "--max-missed", help="Frames a track survives without a detection."),
+    device: str = typer.Option("cpu", "--device", help="Where the model runs (auto|cpu|cuda)."),
+    truth: Optional[Path] = typer.Option(None, "--truth", help="Synthetic ground truth (truth/<split>.jsonl of "
+                                         "'harvest data synth fault --depth'): score points and decisions."),
+) -> None:
+    """From RGB-D frames to the relative error: detect, track ripe fruit and the gripper, 3-D points, decision."""
+    from harvest.errors import HarvestError
+    from harvest.locate import run_locate, summary_text
+    from harvest.runtime.locate import LocateSettings
+
+    try:
+        settings = LocateSettings(ripe_threshold=ripe_threshold, order=order, tolerance_mm=tolerance, kx=kx, ky=ky,
+                                  trigger=trigger, point_from=point, max_missed=max_missed)
+    except ValueError as exc:
+        raise HarvestError(f"{exc} (see 'harvest locate --help')") from None
+    if tolerance < 0 or max_missed < 0:
+        raise HarvestError("--tolerance and --max-missed must be >= 0")
+    typer.echo(summary_text(run_locate(camera, depth, out, weights, source, data, split, labels, settings, device,
+                                         truth=truth), out))

@@ -1,0 +1,260 @@
+"""``harvest locate``: run the RGB-D bridge (:mod:`harvest.runtime.locate`) over a folder of frames.
+
+Detections come from a trained SRR-Net (``--weights`` + ``--source``) or from a dataset's label
+polygons (``--data --split --labels``: class and ripeness from the label file, score 1). Depth:
+``DEPTH_DIR/<image stem>.png``, 16-bit, aligned. Writes ``OUT/frames.jsonl`` (one record per frame
+in file-name order), ``OUT/summary.json`` and ``OUT/overlays/<stem>.png``. See docs/locate.md.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Callable, Iterator, Optional
+
+import numpy as np
+
+from harvest.errors import HarvestError
+from harvest.runtime.camera import load_camera
+from harvest.runtime.locate import FrameDetections, LocateSettings, Locator, class_ids, detections_from_srrnet
+from harvest.runtime.points import read_depth
+
+
+def label_detections(image: Path, names: list[str], size: tuple[int, int]) -> FrameDetections:
+    """The label file's instances as detections: masks rasterised as the trainer reads them
+    (pixel centres inside the polygon), boxes = the masks' extents, score 1."""
+    from harvest.datasets.seg_dataset import polygon_masks
+    from harvest.datasets.yolo import label_path_for, read_label_file
+
+    rows, problems = read_label_file(label_path_for(image), names)
+    if problems:
+        raise HarvestError(f"{problems[0].message}; fix the label file or run 'harvest data check'", problems[0].path)
+    h, w = size
+    polygons = [p * np.array([w, h], np.float32) for p in rows.polygons]
+    masks = polygon_masks(polygons, h, w).astype(bool) if polygons else np.zeros((0, h, w), bool)
+    boxes = np.zeros((len(masks), 4))
+    for i, mask in enumerate(masks):
+        ys, xs = np.nonzero(mask)
+        if len(xs):
+            boxes[i] = [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]
+    return FrameDetections(boxes, rows.classes.copy(), np.ones(len(masks)), masks, rows.ripeness.astype(np.float64))
+
+
+def _overlay(image: np.ndarray, record: dict, path: Path) -> None:
+    """Ids, points and the target → gripper error vector drawn on the frame (PNG)."""
+    import cv2
+
+    canvas = np.ascontiguousarray(image[..., ::-1])  # BGR for OpenCV
+    scale = max(0.3, min(canvas.shape[:2]) / 600)
+    for fruit in record["fruits"]:
+        x1, y1, x2, y2 = (int(round(v)) for v in fruit["box"])
+        colour = (40, 40, 230) if fruit["ripe"] else (60, 200, 90)
+        cv2.rectangle(canvas, (x1, y1), (x2, y2), colour, 1)
+        if fruit["track"] is not None:
+            cv2.putText(canvas, f"#{fruit['track']}", (x1, max(y1 - 2, 8)), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1)
+        if fruit["pixel"] is not None:
+            cv2.circle(canvas, tuple(int(round(v)) for v in fruit["pixel"]), 2, colour, -1)
+    grip = record["gripper"]
+    if grip is not None:
+        x1, y1, x2, y2 = (int(round(v)) for v in grip["box"])
+        cv2.rectangle(canvas, (x1, y1), (x2, y2), (230, 110, 40), 1)
+        if grip["pixel"] is not None:
+            cv2.circle(canvas, tuple(int(round(v)) for v in grip["pixel"]), 2, (230, 110, 40), -1)
+    if record["error_mm"] is not None:
+        target = next(f for f in record["fruits"] if f["track"] == record["target"])
+        a = tuple(int(round(v)) for v in grip["pixel"])
+        b = tuple(int(round(v)) for v in target["pixel"])
+        cv2.arrowedLine(canvas, a, b, (0, 220, 255) if record["compensate"] else (255, 255, 255), 1)
+        dx, dy, _ = record["error_mm"]
+        cv2.putText(canvas, f"d=({dx:.0f},{dy:.0f})mm {'comp' if record['compensate'] else 'ok'}", (2, canvas.shape[0] - 4),
+                    cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 220, 255), 1)
+    cv2.imwrite(str(path), canvas)
+
+
+def _frames_from_labels(data: Path, split: str) -> tuple[list[Path], list[str]]:
+    from harvest.datasets.yolo import list_images, load_data_yaml
+
+    spec = load_data_yaml(data)
+    return list_images(spec, split), list(spec.names)
+
+
+SEQUENCE_PATTERN = re.compile(r"^(.*)_f\d+$")  # <sequence>_f<NNN>: frames of one sequence (synth --approach)
+
+
+def sequence_of(stem: str) -> str:
+    """The sequence a frame belongs to: the stem before ``_f<NNN>``; other names form one stream ("")."""
+    match = SEQUENCE_PATTERN.match(stem)
+    return match.group(1) if match else ""
+
+
+def locate_frames(images: list[Path], detector: Callable[[Path, np.ndarray], FrameDetections], names: list[str],
+                  camera_path: Path, depth_dir: Path, out: Path, settings: LocateSettings,
+                  overlays: bool = True, truth: Optional[Path] = None) -> dict:
+    """Run the bridge on ``images`` (sorted by file name) and write OUT (module docstring). Returns the summary.
+
+    Frames named ``<sequence>_f<NNN>`` are sequences: the bridge (tracks, target lock) restarts at
+    each new sequence. ``truth``: a ``truth/<split>.jsonl`` of synthetic data to score against."""
+    from harvest.datasets.images import read_image
+
+    camera = load_camera(camera_path)
+    if not depth_dir.is_dir():
+        raise HarvestError("depth folder not found; give --depth DIR holding <image stem>.png", depth_dir)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise HarvestError("the output folder is not empty; choose a new folder (locate never overwrites)", out)
+    if not images:
+        raise HarvestError("no images to locate in; check --source / --data and --split")
+    try:
+        strawberry, hand = class_ids(names)
+    except ValueError as exc:
+        raise HarvestError(f"{exc}; locate needs a model or dataset with classes strawberry and hand") from None
+    settings = LocateSettings(**{**settings.__dict__, "strawberry_class": strawberry, "hand_class": hand})
+    if truth is not None and not truth.is_file():
+        raise HarvestError("truth file not found (written by 'harvest data synth fault --depth')", truth)
+    locator, sequence = None, None
+    out.mkdir(parents=True, exist_ok=True)
+    if overlays:
+        (out / "overlays").mkdir()
+    counts = {"frames": 0, "no_depth_file": 0, "with_target": 0, "with_gripper": 0, "with_error": 0,
+              "compensate": 0, "fruits": 0, "fruits_without_point": 0}
+    with open(out / "frames.jsonl", "w", encoding="utf-8") as handle:
+        for image_path in sorted(images, key=lambda p: p.name):
+            image = read_image(image_path)
+            size = image.shape[:2]
+            depth_path = depth_dir / f"{image_path.stem}.png"
+            depth: Optional[np.ndarray] = None
+            if depth_path.is_file():
+                depth = read_depth(depth_path, size)
+            else:
+                counts["no_depth_file"] += 1
+                print(f"warning: {depth_path}: no depth file; frame {image_path.name} has no points", file=sys.stderr)
+            if locator is None or sequence_of(image_path.stem) != sequence:
+                locator, sequence = Locator(camera, settings), sequence_of(image_path.stem)
+            record = {"frame": image_path.name, **locator.step(detector(image_path, image), depth)}
+            handle.write(json.dumps(record) + "\n")
+            counts["frames"] += 1
+            counts["with_target"] += record["target"] is not None
+            counts["with_gripper"] += record["gripper"] is not None and record["gripper"]["arm_mm"] is not None
+            counts["with_error"] += record["error_mm"] is not None
+            counts["compensate"] += bool(record["compensate"])
+            counts["fruits"] += len(record["fruits"])
+            counts["fruits_without_point"] += sum(f["arm_mm"] is None for f in record["fruits"])
+            if overlays:
+                _overlay(image, record, out / "overlays" / f"{image_path.stem}.png")
+    summary = {"counts": counts, "settings": {k: v for k, v in settings.__dict__.items()},
+               "camera": str(camera_path), "depth": str(depth_dir)}
+    if truth is not None:
+        summary["truth"] = compare_with_truth(out / "frames.jsonl", truth, settings)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def run_locate(camera: Path, depth: Path, out: Path, weights: Optional[Path] = None, source: Optional[Path] = None,
+               data: Optional[Path] = None, split: str = "val", labels: bool = False,
+               settings: Optional[LocateSettings] = None, device: str = "cpu", conf: Optional[float] = None,
+               truth: Optional[Path] = None) -> dict:
+    """The ``harvest locate`` command: pick the detector, then :func:`locate_frames`."""
+    settings = settings or LocateSettings()
+    if labels:
+        if data is None or weights is not None or source is not None:
+            raise HarvestError("--labels takes --data DATASET [--split S], not --weights/--source")
+        images, names = _frames_from_labels(data, split)
+        detector = lambda path, image: label_detections(path, names, image.shape[:2])  # noqa: E731
+    else:
+        if weights is None or source is None or data is not None:
+            raise HarvestError("give either --weights W --source IMAGES, or --data DATASET --split S --labels")
+        from harvest.datasets.images import is_image_file
+        from harvest.srrnet.predict import Predictor
+
+        if not source.exists():
+            raise HarvestError("source not found", source)
+        images = [source] if source.is_file() else sorted(p for p in source.rglob("*") if p.is_file() and is_image_file(p))
+        predictor = Predictor.from_checkpoint(weights, device=device, conf=conf)
+        names = predictor.names
+        settings = LocateSettings(**{**settings.__dict__, "ripe_threshold": predictor.ripe_threshold})
+        detector = lambda path, image: detections_from_srrnet(predictor(image), names)  # noqa: E731
+    return locate_frames(images, detector, names, camera, depth, out, settings, truth=truth)
+
+
+def summary_text(summary: dict, out: Path) -> str:
+    c = summary["counts"]
+    text = (f"located {c['frames']} frame(s): target in {c['with_target']}, gripper in {c['with_gripper']}, "
+            f"error in {c['with_error']}, compensate in {c['compensate']}; {c['fruits_without_point']} of "
+            f"{c['fruits']} fruit without a point, {c['no_depth_file']} frame(s) without a depth file\n"
+            f"wrote {out / 'frames.jsonl'}, {out / 'summary.json'}, {out / 'overlays'}/")
+    if "truth" in summary:
+        t = summary["truth"]
+        err = t.get("point_error_mm", {})
+        text += (f"\nagainst the truth: {t['instances_paired']} instance(s) paired ({t['instances_unpaired']} not); "
+                 f"3-D point error median {err.get('median', float('nan')):.2f} mm, p90 {err.get('p90', float('nan')):.2f}, "
+                 f"max {err.get('max', float('nan')):.2f}; decision agreement "
+                 + ("n/a" if t["decision_agreement"] is None else f"{t['decision_agreement']:.3f} over {t['decisions']} frame(s)"))
+    return text
+
+
+def iter_records(path: Path) -> Iterator[dict]:
+    for line in Path(path).read_text().splitlines():
+        if line.strip():
+            yield json.loads(line)
+
+
+def _nearest(items: list[dict], pixel, max_px: float = 3.0) -> Optional[dict]:
+    best, best_d = None, max_px
+    for item in items:
+        if item.get("pixel") is None:
+            continue
+        d = float(np.hypot(item["pixel"][0] - pixel[0], item["pixel"][1] - pixel[1]))
+        if d <= best_d:
+            best, best_d = item, d
+    return best
+
+
+def compare_with_truth(frames_path: Path, truth_path: Path, settings: LocateSettings) -> dict:
+    """Score ``frames.jsonl`` against synthetic ground truth (``truth/<split>.jsonl``).
+
+    Each ground-truth instance is paired with the located fruit (or the gripper) whose pixel is within
+    3 px of its true centroid; the error is the 3-D distance of the arm-frame points (mm). Decision
+    agreement: on frames with a target and a gripper, ``compensate()`` of the ground-truth points of the
+    very instances located as target and gripper against the located decision.
+    """
+    from harvest.runtime.compensation import compensate
+
+    truth = {r["image"]: r for r in iter_records(truth_path)}
+    errors, depths, unpaired, agree, decisions, delta_errors = [], [], 0, 0, 0, []
+    for record in iter_records(frames_path):
+        gt = truth.get(Path(record["frame"]).stem)
+        if gt is None:
+            continue
+        pairs = {}
+        for k, inst in enumerate(gt["instances"]):
+            pool = record["fruits"] if inst["cls"] == 0 else ([record["gripper"]] if record["gripper"] else [])
+            found = _nearest(pool, inst["pixel"])
+            if found is None or found.get("arm_mm") is None:
+                unpaired += 1
+                continue
+            pairs[k] = found
+            errors.append(float(np.linalg.norm(np.subtract(found["arm_mm"], inst["arm_mm"]))))
+            depths.append(inst["depth_mm"])
+        if record["error_mm"] is None:
+            continue
+        target = next(f for f in record["fruits"] if f["track"] == record["target"])
+        gt_target = next((gt["instances"][k] for k, f in pairs.items() if f is target), None)
+        gt_hand = next((gt["instances"][k] for k, f in pairs.items() if f is record["gripper"]), None)
+        if gt_target is None or gt_hand is None:
+            continue
+        expected = compensate(gt_target["arm_mm"], gt_hand["arm_mm"], settings.tolerance_mm, settings.kx, settings.ky,
+                              settings.trigger)
+        decisions += 1
+        agree += expected.compensated == record["compensate"]
+        delta_errors.append(float(np.hypot(*(np.subtract(record["error_mm"][:2], expected.error[:2])))))
+    out = {"instances_paired": len(errors), "instances_unpaired": unpaired, "decisions": decisions,
+           "decision_agreement": None if not decisions else agree / decisions}
+    if errors:
+        e = np.array(errors)
+        out.update({"point_error_mm": {"median": float(np.median(e)), "p90": float(np.quantile(e, 0.9)),
+                                       "max": float(e.max())},
+                    "depth_range_mm": [float(min(depths)), float(max(depths))]})
+    if delta_errors:
+        out["delta_xy_error_mm"] = {"median": float(np.median(delta_errors)), "max": float(max(delta_errors))}
+    return out
