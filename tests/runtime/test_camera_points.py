@@ -62,6 +62,10 @@ def test_point_is_median_of_eroded_mask_at_the_centroid():
     point = instance_point(cam, depth, mask)
     assert point.pixel == (50.0, 25.0) and point.depth_mm == 400.0
     assert np.allclose(point.camera_mm, [(50 - 63.5) * 4, (25 - 47.5) * 400 / 110, 400])
+    small = np.zeros((96, 128), bool)
+    small[60:65, 60:65] = True  # 5x5: 16 edge pixels (flying, 700) outnumber the 9 inside (400)
+    depth[61:64, 61:64] = 400
+    assert instance_point(cam, depth, small).depth_mm == 400.0
     box_point = instance_point(cam, depth, mask, box=[40, 20, 61, 31], use="box")
     assert box_point.pixel == (50.0, 25.0)
 
