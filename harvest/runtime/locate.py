@@ -11,9 +11,9 @@ Per frame (:meth:`Locator.step`):
 4. every instance's point (:func:`~harvest.runtime.points.instance_point`): camera and arm frame, mm;
 5. the target: among ripe tracks matched in this frame and having a point, the one with the
    **minimal height** (arm z; the paper's harvest order) — or with ``order="nearest"`` the one
-   nearest to the gripper in arm x–y. Once chosen, the target stays the same track while that
-   track lives (a cycle picks one fruit; re-sorting every frame would jump between two fruit at
-   similar heights);
+   nearest to the gripper in arm x–y. Once chosen, the target stays the same track (a cycle picks
+   one fruit; re-sorting every frame would jump between two fruit at similar heights) until it has
+   gone unseen for more than ``lock_missed`` frames;
 6. with both a target point ``p`` and a gripper point ``e`` in this frame: ``Δ = p − e`` and the
    decision of :func:`~harvest.runtime.compensation.compensate` (tolerance, kx, ky, trigger).
 
@@ -74,6 +74,8 @@ class LocateSettings:
         point_from: ``centroid`` (mask centroid, SPEC Decision) or ``box`` (box centre).
         strawberry_class, hand_class: class ids of the detector.
         high_score, low_score, max_missed: tracker thresholds (see :class:`ByteTracker`).
+        lock_missed: frames the locked target may go unseen (no signal meanwhile) before the next
+            fruit is chosen; its track itself lives ``max_missed`` frames.
     """
 
     ripe_threshold: float = 0.8
@@ -88,6 +90,7 @@ class LocateSettings:
     high_score: float = 0.5
     low_score: float = 0.1
     max_missed: int = 30
+    lock_missed: int = 2
 
     def __post_init__(self):
         if self.order not in ORDERS:
@@ -166,9 +169,9 @@ class Locator:
         return record
 
     def _choose_target(self, points: dict, effector) -> Optional[int]:
-        alive = {t.track_id for t in self.fruit_tracker.tracks}
-        if self.target_track is not None and self.target_track not in alive:
-            self.target_track = None  # the locked fruit is gone for good: choose again
+        missed = {t.track_id: t.missed for t in self.fruit_tracker.tracks}
+        if self.target_track is not None and missed.get(self.target_track, 10 ** 9) > self.settings.lock_missed:
+            self.target_track = None  # the locked fruit is gone: choose again
         if self.target_track is None and points:
             if self.settings.order == "nearest" and effector is not None:
                 key = lambda t: float(np.hypot(*(points[t].arm_mm[:2] - effector[:2])))  # noqa: E731

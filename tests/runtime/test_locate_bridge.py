@@ -69,3 +69,11 @@ def test_no_gripper_or_no_depth_means_no_error():
     assert rec["target"] == 1 and rec["error_mm"] is None and rec["compensate"] is None
     rec = loc.step(frame([(0, 20, 20, 0.9, 0.9), (1, 22, 80, np.nan, 0.8)]), None)
     assert rec["target"] is None and rec["gripper"]["arm_mm"] is None
+
+
+def test_lock_survives_two_misses_then_moves_on():
+    loc = Locator(CAM, LocateSettings(lock_missed=2))
+    both = frame([(0, 20, 20, 0.9, 0.9), (0, 70, 20, 0.95, 0.9)])
+    only_b = frame([(0, 70, 20, 0.95, 0.9)])
+    assert loc.step(both, DEPTH)["target"] == 1
+    assert [loc.step(only_b, DEPTH)["target"] for _ in range(3)] == [None, None, 2]
