@@ -1,7 +1,8 @@
 """``harvest locate``: run the RGB-D bridge (:mod:`harvest.runtime.locate`) over a folder of frames.
 
-Detections come from a trained SRR-Net (``--weights`` + ``--source``) or from a dataset's label
-polygons (``--data --split --labels``: class and ripeness from the label file, score 1). Depth:
+Detections come from a trained SRR-Net (``--weights`` checkpoint ``.pt`` or ONNX export ``.onnx``,
+with ``--source``) or from a dataset's label polygons (``--data --split --labels``: class and
+ripeness from the label file, score 1). Depth:
 ``DEPTH_DIR/<image stem>.png``, 16-bit, aligned. Writes ``OUT/frames.jsonl`` (one record per frame
 in file-name order), ``OUT/summary.json`` and ``OUT/overlays/<stem>.png``. See docs/locate.md.
 """
@@ -150,6 +151,44 @@ def locate_frames(images: list[Path], detector: Callable[[Path, np.ndarray], Fra
     return summary
 
 
+MODEL_SUFFIXES = (".pt", ".onnx")  # weights_only checkpoints and ONNX load from anywhere (docs/CLI conventions)
+
+
+def srrnet_detector(weights: Path, device: str = "cpu", conf: Optional[float] = None
+                    ) -> tuple[Callable[[np.ndarray], FrameDetections], list[str], float]:
+    """SRR-Net as the bridge's detector: ``(rgb -> FrameDetections, class names, ripe threshold)``.
+
+    ``weights``: a harvest checkpoint ``.pt`` (loaded ``weights_only``; runs on ``device``) or an
+    ``.onnx`` file from ``harvest export srrnet --format onnx`` (ONNX Runtime on the CPU; the checkpoint,
+    model code and training stack are not needed). Formats that run code when loaded (TorchScript,
+    ``.pt2``) are refused: the suffix must match the file's content. The detector also serves
+    :class:`~harvest.runtime.locate.PerceptionSource`."""
+    from harvest.export.formats import file_kind
+
+    if not weights.is_file():
+        raise HarvestError("weights not found; pass weights/best.pt from 'harvest train srrnet' or an .onnx file "
+                           "from 'harvest export srrnet --format onnx'", weights)
+    suffix, kind = weights.suffix.lower(), file_kind(weights)
+    expected = {".pt": "checkpoint", ".onnx": "onnx"}.get(suffix)
+    if expected is None or kind != expected:
+        what = f"a {suffix or 'suffix-less'} file" if expected is None else f"a {suffix} file holding {kind}"
+        raise HarvestError(f"locate takes an SRR-Net checkpoint (.pt) or an ONNX export (.onnx), not {what}; "
+                           "TorchScript and .pt2 files run code when loaded — export with --format onnx", weights)
+    if kind == "checkpoint":
+        from harvest.srrnet.predict import Predictor
+
+        predictor = Predictor.from_checkpoint(weights, device=device, conf=conf)
+    else:
+        if device not in ("cpu", "auto"):
+            raise HarvestError(f"--device {device} applies to a checkpoint; an ONNX file runs on the CPU "
+                               "(ONNX Runtime) — drop --device or pass the .pt checkpoint", weights)
+        from harvest.classifiers.adapters import load_srrnet_predictor
+
+        predictor = load_srrnet_predictor(weights, conf=conf)
+    names = list(predictor.names)
+    return (lambda rgb: detections_from_srrnet(predictor(rgb), names)), names, float(predictor.ripe_threshold)
+
+
 def run_locate(camera: Path, depth: Path, out: Path, weights: Optional[Path] = None, source: Optional[Path] = None,
                data: Optional[Path] = None, split: str = "val", labels: bool = False,
                settings: Optional[LocateSettings] = None, device: str = "cpu", conf: Optional[float] = None,
@@ -165,15 +204,13 @@ def run_locate(camera: Path, depth: Path, out: Path, weights: Optional[Path] = N
         if weights is None or source is None or data is not None:
             raise HarvestError("give either --weights W --source IMAGES, or --data DATASET --split S --labels")
         from harvest.datasets.images import is_image_file
-        from harvest.srrnet.predict import Predictor
 
         if not source.exists():
             raise HarvestError("source not found", source)
         images = [source] if source.is_file() else sorted(p for p in source.rglob("*") if p.is_file() and is_image_file(p))
-        predictor = Predictor.from_checkpoint(weights, device=device, conf=conf)
-        names = predictor.names
-        settings = LocateSettings(**{**settings.__dict__, "ripe_threshold": predictor.ripe_threshold})
-        detector = lambda path, image: detections_from_srrnet(predictor(image), names)  # noqa: E731
+        model, names, ripe_threshold = srrnet_detector(weights, device, conf)
+        settings = LocateSettings(**{**settings.__dict__, "ripe_threshold": ripe_threshold})
+        detector = lambda path, image: model(image)  # noqa: E731
     return locate_frames(images, detector, names, camera, depth, out, settings, truth=truth)
 
 

@@ -68,8 +68,9 @@ class LoadedModel:
             layout (boxes xyxy input px, scores, mask_coeffs, protos[, ripeness]).
         kind: ``eager`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``. task: ``grasp`` | ``slip`` | ``srrnet``.
         names: class names (index = class id). imgsz: square input side (None for slip).
-        info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``/``end2end``
-            (True: the module returns top-k detections, :class:`harvest.export.wrappers.SRRNetE2EExport`).
+        info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``/
+            ``ripe_threshold``/``end2end`` (True: the module returns top-k detections,
+            :class:`harvest.export.wrappers.SRRNetE2EExport`) and ``outputs`` (the module's output names, in order).
         path: the file it came from.
     """
 
@@ -102,8 +103,10 @@ def _load_eager(path: Path, task: str) -> LoadedModel:
     imgsz = int(extra.get("imgsz") or config["train"]["imgsz"])
     post = config.get("postprocess") or {}
     info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-            "max_det": int(post.get("max_det", 300)), "end2end": bool(getattr(model, "end2end", False))}
+            "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
+            "end2end": bool(getattr(model, "end2end", False))}
     module = srrnet_export_module(model, imgsz, info["max_det"]).eval()
+    info["outputs"] = list(module.output_names)
     return LoadedModel(module, "eager", task, names, imgsz, info, str(path))
 
 
@@ -138,7 +141,8 @@ def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> Loa
     if task == "srrnet":
         post = meta.get("postprocess") or {}
         info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-                "max_det": int(post.get("max_det", 300)), "end2end": bool(post.get("end2end", False))}
+                "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
+                "end2end": bool(post.get("end2end", False)), "outputs": [o["name"] for o in meta["outputs"]]}
     return LoadedModel(module, kind, task, names, imgsz, info, str(path))
 
 
@@ -379,6 +383,52 @@ def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Op
         raise HarvestError(f"--conf {conf} must be a score in [0, 1], e.g. 0.25")
     return SnapFeatures(module, size, loaded.names, conf=loaded.info["conf"] if conf is None else conf,
                         iou=loaded.info["iou"], end2end=loaded.info.get("end2end", False), precision=precision)
+
+
+class SRRNetOutputs:
+    """An SRR-Net module in the export layout (tuple out: a loaded checkpoint's export wrapper or an
+    exported file) as the model :class:`~harvest.srrnet.predict.Predictor` runs: a dict of its named
+    outputs, which :func:`~harvest.srrnet.postprocess.postprocess` reads as it reads the eager model's.
+
+    The end-to-end layout (top-k rows, ``scores`` (B, k) with ``classes`` (B, k)) is widened to
+    per-row class scores (B, k, C) (zeros but the row's class) and ``ripeness`` to (B, k, 1), so the
+    same top-k selection and ``score > conf`` threshold apply; per-anchor outputs go to the same NMS.
+    """
+
+    def __init__(self, module, output_names: Sequence[str], end2end: bool, num_classes: int):
+        self.module, self.output_names = module, list(output_names)
+        self.end2end, self.num_classes = bool(end2end), int(num_classes)
+
+    def eval(self) -> "SRRNetOutputs":
+        return self
+
+    def __call__(self, images: torch.Tensor) -> dict:
+        out = self.module(images)
+        out = dict(zip(self.output_names, out if isinstance(out, (tuple, list)) else (out,)))
+        if self.end2end:
+            scores = torch.zeros(*out["scores"].shape, self.num_classes, dtype=out["scores"].dtype)
+            out["scores"] = scores.scatter_(-1, out.pop("classes").long()[..., None], out["scores"][..., None])
+            out.pop("anchors", None)
+            if "ripeness" in out:
+                out["ripeness"] = out["ripeness"][..., None]
+        return out
+
+
+def load_srrnet_predictor(path: str | Path, conf: Optional[float] = None):
+    """A :class:`~harvest.srrnet.predict.Predictor` (frame → ``Detections`` in the frame's pixels) over
+    an SRR-Net checkpoint or any exported file, on the CPU: the letterbox, NMS / top-k selection,
+    inverse letterbox and masks are the predictor's own (:class:`SRRNetOutputs`). ``conf`` defaults to
+    the model's ``postprocess.conf``; the ripe threshold is its ``postprocess.ripe_threshold``.
+    Which formats the caller may load (code-running ones need the user's consent) is the caller's rule."""
+    from harvest.srrnet.predict import Predictor
+
+    loaded = load_model(path, "srrnet")
+    if conf is not None and not 0.0 <= float(conf) < 1.0:
+        raise HarvestError(f"--conf {conf} must be a score in [0, 1), e.g. 0.25")
+    info = loaded.info
+    model = SRRNetOutputs(loaded.module, info["outputs"], info["end2end"], len(loaded.names))
+    return Predictor(model, loaded.names, loaded.imgsz, conf=info["conf"] if conf is None else float(conf),
+                     iou=info["iou"], max_det=info["max_det"], ripe_threshold=info["ripe_threshold"])
 
 
 class SlipPath:

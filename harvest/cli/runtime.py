@@ -90,7 +90,8 @@ def locate_cmd(
                                 "depth_scale_mm, T_arm_camera (4x4, camera -> arm, mm)."),
     depth: Path = typer.Option(..., "--depth", help="Folder of aligned 16-bit depth PNGs named <image stem>.png."),
     out: Path = typer.Option(..., "--out", help="New, empty folder for frames.jsonl, summary.json, overlays/."),
-    weights: Optional[Path] = typer.Option(None, "--weights", help="SRR-Net checkpoint (best.pt); with --source."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="SRR-Net checkpoint (best.pt) or ONNX export "
+                                           "(.onnx, runs on the CPU); with --source. TorchScript/.pt2 are refused."),
     source: Optional[Path] = typer.Option(None, "--source", help="Image or folder of images (with --weights)."),
     data: Optional[Path] = typer.Option(None, "--data", help="Dataset YAML or folder (with --labels)."),
     split: str = typer.Option("val", "--split", help="Split of --data."),
