@@ -227,6 +227,11 @@ def summary_text(summary: dict, out: Path) -> str:
                  f"3-D point error median {err.get('median', float('nan')):.2f} mm, p90 {err.get('p90', float('nan')):.2f}, "
                  f"max {err.get('max', float('nan')):.2f}; decision agreement "
                  + ("n/a" if t["decision_agreement"] is None else f"{t['decision_agreement']:.3f} over {t['decisions']} frame(s)"))
+        m = t.get("tracking")
+        if m is not None and m["mota"] is not None:
+            text += (f"\ntracking over {m['frames']} sequence frame(s): {m['id_switches']} ID switch(es) "
+                     f"({m['id_switches_per_100_frames']:.2f} per 100 frames), MOTA {m['mota']:.3f}, "
+                     f"IDF1 {m['idf1']:.3f}, FN {m['fn']}, FP {m['fp']} of {m['gt']} object instance(s)")
     return text
 
 
@@ -286,7 +291,8 @@ def compare_with_truth(frames_path: Path, truth_path: Path, settings: LocateSett
         agree += expected.compensated == record["compensate"]
         delta_errors.append(float(np.hypot(*(np.subtract(record["error_mm"][:2], expected.error[:2])))))
     out = {"instances_paired": len(errors), "instances_unpaired": unpaired, "decisions": decisions,
-           "decision_agreement": None if not decisions else agree / decisions}
+           "decision_agreement": None if not decisions else agree / decisions,
+           "tracking": tracking_against_truth(frames_path, truth, settings)}
     if errors:
         e = np.array(errors)
         out.update({"point_error_mm": {"median": float(np.median(e)), "p90": float(np.quantile(e, 0.9)),
@@ -295,3 +301,34 @@ def compare_with_truth(frames_path: Path, truth_path: Path, settings: LocateSett
     if delta_errors:
         out["delta_xy_error_mm"] = {"median": float(np.median(delta_errors)), "max": float(max(delta_errors))}
     return out
+
+
+def tracking_against_truth(frames_path: Path, truth: dict, settings: LocateSettings) -> Optional[dict]:
+    """CLEAR-MOT / IDF1 (:func:`harvest.track_metrics.tracking_scores`) of the located tracks on the
+    frames that belong to a ground-truth sequence (``--approach``; other frames are independent scenes).
+
+    Objects: ground-truth ripe fruit (ripeness ≥ the ripe threshold) and the gripper, identity = the
+    instance's layer in its sequence, box = its visible mask's box. Tracks: located fruit with a track
+    id and the gripper. None when no located frame is in a sequence or the truth has no boxes (written
+    before boxes were added: regenerate it)."""
+    from harvest.track_metrics import Box, tracking_scores
+
+    sequences: list[list] = []
+    current = None
+    for record in iter_records(frames_path):
+        stem = Path(record["frame"]).stem
+        gt = truth.get(stem)
+        if gt is None or "sequence" not in gt:
+            continue
+        if any("box" not in inst for inst in gt["instances"]):
+            return None
+        if sequence_of(stem) != current:
+            current = sequence_of(stem)
+            sequences.append([])
+        objects = [Box(inst["layer"], inst["cls"], tuple(inst["box"])) for inst in gt["instances"]
+                   if inst["cls"] == 1 or (inst["ripeness"] or 0.0) >= settings.ripe_threshold]
+        tracks = [Box((0, f["track"]), 0, tuple(f["box"])) for f in record["fruits"] if f["track"] is not None]
+        if record["gripper"] is not None:
+            tracks.append(Box((1, record["gripper"]["track"]), 1, tuple(record["gripper"]["box"])))
+        sequences[-1].append((objects, tracks))
+    return tracking_scores(sequences) if sequences else None

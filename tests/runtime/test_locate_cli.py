@@ -70,6 +70,10 @@ def test_default_noise_median_error_at_most_5_mm(rgbd, tmp_path):
         # polygon differs from its mask) stays unpaired; rare
         assert truth["instances_unpaired"] <= max(1, 0.05 * (truth["instances_paired"] + truth["instances_unpaired"]))
         assert truth["point_error_mm"]["median"] <= 5.0, truth
+        # tracking is scored on the approach sequences only; label boxes on a static scene keep their ids
+        tracking = truth["tracking"]
+        assert tracking is None if split == "val" else (tracking["frames"] == 12 and tracking["gt"] >= 24
+                                                         and tracking["id_switches"] == 0 and tracking["fn"] == 0)
     assert truth["decisions"] > 0 and truth["decision_agreement"] >= 0.8
 
 

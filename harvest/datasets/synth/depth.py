@@ -11,8 +11,9 @@ holes (0) on half of the pixels along depth edges and "flying pixels" (a mix of 
 the rest. ``noise=False`` leaves the planes exact: no noise, no holes, no flying pixels.
 
 Ground truth per instance (``truth/<split>.jsonl``, one line per image, instances in label-row
-order): the centroid pixel of its *visible* mask (the renderer's, before polygon tracing), its plane
-depth and the deprojected point in the camera and the arm frame (mm).
+order): the centroid pixel of its *visible* mask (the renderer's, before polygon tracing), that
+mask's box (xyxy px, end exclusive), its layer (the instance's identity across the frames of an
+approach sequence), its plane depth and the deprojected point in the camera and the arm frame (mm).
 """
 
 from __future__ import annotations
@@ -94,7 +95,9 @@ def truth_record(name: str, instances, depths: dict[int, int], size: tuple[int, 
         zmm = float(depths[inst.layer])
         cam = camera.deproject(u, v, zmm)
         items.append({"cls": int(inst.cls), "ripeness": None if inst.cls != 0 else float(inst.ripeness),
-                      "layer": int(inst.layer), "pixel": [round(u, 4), round(v, 4)], "depth_mm": zmm,
+                      "layer": int(inst.layer), "pixel": [round(u, 4), round(v, 4)],
+                      "box": [int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1],
+                      "depth_mm": zmm,
                       "camera_mm": [round(float(c), 4) for c in cam],
                       "arm_mm": [round(float(c), 4) for c in camera.to_arm(cam)]})
     return {"image": name, "instances": items}
