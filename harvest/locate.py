@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import warnings
 from pathlib import Path
 from typing import Callable, Iterator, Optional
 
@@ -332,3 +333,101 @@ def tracking_against_truth(frames_path: Path, truth: dict, settings: LocateSetti
             tracks.append(Box((1, record["gripper"]["track"]), 1, tuple(record["gripper"]["box"])))
         sequences[-1].append((objects, tracks))
     return tracking_scores(sequences) if sequences else None
+
+
+def rendered_detections(instances, size: tuple[int, int]) -> FrameDetections:
+    """A rendered frame's true instances as detections (the ``--labels`` detector before polygon
+    tracing): visible masks, their boxes, class, ripeness (NaN for the hand), score 1."""
+    width, height = size
+    masks = np.array([inst.full_mask(width, height) for inst in instances], bool).reshape(-1, height, width)
+    boxes = np.zeros((len(masks), 4))
+    for i, mask in enumerate(masks):
+        ys, xs = np.nonzero(mask)
+        if len(xs):
+            boxes[i] = [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]
+    classes = np.array([inst.cls for inst in instances], np.int64)
+    ripeness = np.array([inst.ripeness if inst.cls == 0 else np.nan for inst in instances], np.float64)
+    return FrameDetections(boxes, classes, np.ones(len(masks)), masks, ripeness)
+
+
+class RenderedApproach:
+    """Simulator plug (:data:`harvest.runtime.simulator.ApproachFn`): the compensation signal measured
+    from rendered RGB-D frames instead of the scenario's exact points.
+
+    Per cycle: an approach sequence (:func:`harvest.datasets.synth.depth.approach_sequence`) is rendered
+    with the designed x–y offset ``Δ = pick − effector`` of the scenario, then every ``target()`` /
+    ``gripper()`` pair reads the next frame through ``detector`` (default: the true instances,
+    :func:`rendered_detections`), the tracker, the depth and the camera model
+    (:class:`~harvest.runtime.locate.PerceptionSource`); after the last frame the last one repeats
+    (the gripper waits there). The rendered scene lies elsewhere in the arm frame than the scenario's
+    fruit, so the measured points are shifted rigidly by one vector per cycle, chosen so the first
+    measured target lands on the scenario's picking point: the measured ``Δ`` is what the controller
+    gets. No reading before the scenario's latency has passed.
+
+    Args:
+        size: (W, H) of the rendered frames. noise: D455-like depth noise (False: exact planes).
+        detector: ``(rgb, instances) -> FrameDetections``; a model ignores ``instances``.
+        settings: the bridge's rules (:class:`LocateSettings`); default ``order="nearest"``.
+    """
+
+    def __init__(self, size: tuple[int, int] = (160, 120), noise: bool = True,
+                 detector: Optional[Callable] = None, settings: Optional[LocateSettings] = None):
+        self.size, self.noise = tuple(size), bool(noise)
+        self.detector = detector or (lambda rgb, instances: rendered_detections(instances, self.size))
+        # the arm was sent to one fruit: in the compensation stage the target is the ripe fruit nearest the
+        # gripper (min-height order would pick another ripe fruit of the rendered scene)
+        self.settings = settings or LocateSettings(order="nearest")
+        self.measured: list[list] = []  # per cycle: [designed Δ x-y, first measured Δ x-y | None]
+        self.redrawn = 0  # scenes drawn again because approach_sequence could not place the gripper
+
+    def __call__(self, world, rng, seen: Callable[[], bool], now: Callable[[], float]):
+        from harvest.datasets.synth.depth import approach_sequence, synthetic_camera
+        from harvest.runtime.locate import PerceptionSource
+        from harvest.runtime.perception import Reading
+
+        camera = synthetic_camera(self.size)
+        offset = (float(world.pick[0] - world.effector[0]), float(world.pick[1] - world.effector[1]))
+        frames = []
+        for _ in range(5):  # a scene whose gripper patch would leave the image fails to place it: draw another
+            render_rng = np.random.default_rng(int(rng.integers(2 ** 63)))
+            try:
+                with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    frames = list(approach_sequence(render_rng, self.size, camera, offset, noise=self.noise))
+                break
+            except ValueError:
+                self.redrawn += 1
+        state = {"next": 0, "shift": None}
+        self.measured.append([offset, None])
+        cycle = self.measured[-1]
+
+        def grab():  # the "rgb" handed to the detector is (image, instances): the perfect detector reads the latter
+            if not seen() or not frames:
+                return None
+            image, instances, _, depth = frames[min(state["next"], len(frames) - 1)]
+            state["next"] += 1
+            return (image, instances), depth, now()
+
+        source = PerceptionSource(grab, lambda frame: self.detector(*frame), Locator(camera, self.settings))
+        pending = {"target": None}
+
+        def target():
+            reading = source.target()
+            if reading is None:
+                return None
+            if state["shift"] is None:
+                state["shift"] = np.subtract(world.pick, reading.value)
+            pending["target"] = reading
+            return Reading(tuple(float(v) for v in np.add(reading.value, state["shift"])), reading.stamp)
+
+        def gripper():
+            reading = source.gripper()
+            if reading is None or state["shift"] is None:
+                return None
+            if cycle[1] is None and pending["target"] is not None and pending["target"].stamp == reading.stamp:
+                delta = np.subtract(pending["target"].value, reading.value)[:2]
+                cycle[1] = (float(delta[0]), float(delta[1]))
+            return Reading(tuple(float(v) for v in np.add(reading.value, state["shift"])), reading.stamp)
+
+        return target, gripper
+

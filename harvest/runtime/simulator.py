@@ -20,6 +20,11 @@ simulated, on a :class:`ManualClock` (nothing waits):
   true class (``scenario.grasp_truth()`` / ``scenario.slip_truth(frame_index)``). A real
   model plugs in by returning its output for a frame of the same kind (e.g. a recorded
   micro-camera sequence of that scenario).
+- The compensation signal: by default the scenario's exact picking point and gripper position,
+  visible after a drawn latency. ``approach`` (an :data:`ApproachFn`, e.g.
+  :class:`harvest.locate.RenderedApproach`) replaces both readings by measured ones: rendered
+  RGB-D approach frames through a detector, the tracker and the camera model (the same latency
+  gates when the first frame is seen). None keeps the default.
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ from harvest.runtime.perception import Perception, Reading
 from harvest.runtime.settings import SCENARIOS, SimSettings
 
 FrameFn = Callable[["SimScenario", int, np.random.Generator], Any]
+# (scenario, rng, seen: () -> bool, now: () -> s) -> (target(), gripper()) callables returning Reading | None
+ApproachFn = Callable[["SimScenario", np.random.Generator, Callable[[], bool], Callable[[], float]], tuple]
 
 MISALIGNED = ("misaligned", "misaligned_slipping")
 SLIPPING = ("slipping", "misaligned_slipping")
@@ -250,7 +257,8 @@ def default_frames(sim: SimSettings):
 
 
 def run_simulated_cycle(name: str, sim: SimSettings, controller: ControllerSettings, rng: np.random.Generator,
-                        grasp_frame: Optional[FrameFn] = None, slip_frame: Optional[FrameFn] = None) -> CycleRecord:
+                        grasp_frame: Optional[FrameFn] = None, slip_frame: Optional[FrameFn] = None,
+                        approach: Optional[ApproachFn] = None) -> CycleRecord:
     """Simulate one cycle of scenario ``name`` through the real :class:`CycleController`."""
     default_grasp, default_slip = default_frames(sim)
     grasp_frame = grasp_frame or default_grasp
@@ -269,8 +277,12 @@ def run_simulated_cycle(name: str, sim: SimSettings, controller: ControllerSetti
     def frames(fn: FrameFn):
         return lambda: Reading(fn(world, robot.frame_index, rng), clock.now())
 
-    perception = Perception(target=visible(world.pick), gripper=visible(world.effector),
-                            grasp=frames(grasp_frame), slip=frames(slip_frame))
+    if approach is None:
+        target, gripper = visible(world.pick), visible(world.effector)
+    else:
+        target, gripper = approach(world, rng, lambda: clock.now() - robot.approach_done_at >= world.latency_s,
+                                   clock.now)
+    perception = Perception(target=target, gripper=gripper, grasp=frames(grasp_frame), slip=frames(slip_frame))
     return CycleController(robot, perception, clock, controller).run_cycle(world.pick, scenario=name)
 
 
@@ -284,8 +296,8 @@ def draw_scenarios(sim: SimSettings, cycles: int, rng: np.random.Generator) -> L
 
 def simulate(sim: SimSettings, controller: ControllerSettings, cycles: int, seed: int,
              scenarios: Optional[Sequence[str]] = None, grasp_frame: Optional[FrameFn] = None,
-             slip_frame: Optional[FrameFn] = None) -> List[CycleRecord]:
+             slip_frame: Optional[FrameFn] = None, approach: Optional[ApproachFn] = None) -> List[CycleRecord]:
     """Simulate ``cycles`` cycles (scenarios drawn by weight unless given), reproducible by ``seed``."""
     rng = np.random.default_rng(seed)
     names = list(scenarios) if scenarios is not None else draw_scenarios(sim, cycles, rng)
-    return [run_simulated_cycle(n, sim, controller, rng, grasp_frame, slip_frame) for n in names]
+    return [run_simulated_cycle(n, sim, controller, rng, grasp_frame, slip_frame, approach) for n in names]
