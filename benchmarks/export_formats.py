@@ -37,7 +37,7 @@ def format_candidates(task: str, ckpt: Path, imgsz: int | None, folder: Path, th
             start = time.perf_counter()
             path = export_model(task, ckpt, fmt, out=folder / f"{task}{SUFFIX[fmt]}", imgsz=imgsz).path
             seconds[fmt] = time.perf_counter() - start
-            runner = load_exported_file(path).module
+            runner = load_exported_file(path, trust_code=True).module
             out[fmt] = lambda runner=runner: runner(x)
     if "onnx-int8" in formats:
         if task == "slip":

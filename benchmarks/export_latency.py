@@ -81,7 +81,7 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
     out = {"eager": lambda: module(x)}
     if "torchscript" in formats:
         ts_path = export_model(task, ckpt, "torchscript", out=folder / f"{key}.torchscript", imgsz=imgsz).path
-        ts = load_torchscript(ts_path)[0]
+        ts = load_torchscript(ts_path, trust_code=True)[0]
         out["torchscript"] = lambda: ts(x)
     if "onnx" in formats:
         onnx_path = export_model(task, ckpt, "onnx", out=folder / f"{key}.onnx", imgsz=imgsz).path

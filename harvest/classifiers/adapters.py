@@ -2,7 +2,7 @@
 
 The runtime is torch-free and takes plain callables; this module builds them from files:
 
-    grasp = load_grasp("grasp/best.pt")          # or an exported .torchscript file
+    grasp = load_grasp("grasp/best.pt")          # or an ONNX export (TorchScript/.pt2: trust_code=True)
     probs = grasp(image)                          # (H, W, 3) uint8 RGB -> (3,) probabilities
     snap = load_snap_features("snap/best.pt")     # SnapData-fine-tuned SRR-Net
     features = snap(image)                        # -> (7,) SlipData features of this frame
@@ -19,7 +19,9 @@ makes its intermediate tensors (PyTorch's allocator recycles them).
 An eager harvest checkpoint (``weights/best.pt``, loaded with ``weights_only``) and every file
 ``harvest export`` writes (TorchScript, ExportedProgram ``.pt2``, AOTInductor ``.aoti.pt2``, ONNX,
 INT8 ONNX) are accepted; the file's kind is read from its content, not from its name
-(:func:`harvest.export.formats.file_kind`). Eager SRR-Net runs through the same decoding wrapper as
+(:func:`harvest.export.formats.file_kind`). The formats that run code when loaded (TorchScript,
+``.pt2``, ``.aoti.pt2``) load only with ``trust_code=True`` (the CLI's ``--trust-code``): every
+``load_*`` here passes it to :func:`harvest.engine.trust.check_trust` before torch opens the file. Eager SRR-Net runs through the same decoding wrapper as
 the export (:class:`harvest.export.wrappers.SRRNetExport`), so all kinds share one post-processing
 path; an exported file's module takes and returns torch tensors whatever runs it (ONNX Runtime
 included, :class:`harvest.export.formats.OnnxRunner`).
@@ -107,13 +109,13 @@ def _load_eager(path: Path, task: str) -> LoadedModel:
     return LoadedModel(module, "eager", task, names, imgsz, info, str(path))
 
 
-def _load_exported(path: Path, task: str, kind: str) -> LoadedModel:
+def _load_exported(path: Path, task: str, kind: str, trust_code: bool) -> LoadedModel:
     from harvest.export.formats import load_exported_file
 
     label = {"torchscript": "TorchScript", "exported": "ExportedProgram", "aoti": "AOTInductor",
              "onnx": "ONNX"}[kind]
     try:
-        loaded = load_exported_file(path)
+        loaded = load_exported_file(path, trust_code=trust_code)
     except HarvestError as exc:  # the reason, with this task's export command as the fix
         raise HarvestError(f"{exc.message.split('; ')[0]}; re-export it with 'harvest export {task} --format {kind}'",
                            path) from None
@@ -142,20 +144,24 @@ def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> Loa
     return LoadedModel(module, kind, task, names, imgsz, info, str(path))
 
 
-def load_model(path: str | Path, task: str) -> LoadedModel:
+def load_model(path: str | Path, task: str, trust_code: bool = False) -> LoadedModel:
     """Load a harvest checkpoint or any exported file of ``task`` for inference on the CPU.
 
+    ``trust_code``: allow TorchScript / ``.pt2`` / ``.aoti.pt2`` files, which run code when loaded.
+
     Raises:
-        HarvestError: missing file, unsafe or foreign checkpoint, or a model of another task.
+        HarvestError: missing file, a code-running format without ``trust_code``, unsafe or foreign
+            checkpoint, or a model of another task.
     """
     path = Path(path)
     if not path.is_file():
         raise HarvestError(f"{task} model not found; pass weights/best.pt from 'harvest train {task}' or a "
                            f"file from 'harvest export {task}'", path)
-    from harvest.export.formats import FORMATS, file_kind
+    from harvest.engine.trust import check_trust
+    from harvest.export.formats import FORMATS
 
-    kind = file_kind(path)
-    return _load_exported(path, task, kind) if kind in FORMATS else _load_eager(path, task)
+    kind = check_trust(path, trust_code)  # before torch opens it; its refusal is the message as is
+    return _load_exported(path, task, kind, trust_code) if kind in FORMATS else _load_eager(path, task)
 
 
 def _precision(loaded: "LoadedModel", dtype: Optional[str], half: bool) -> Precision:
@@ -220,10 +226,11 @@ class GraspClassifier:
         return self.probs
 
 
-def load_grasp(path: str | Path, dtype: Optional[str] = None, half: bool = False) -> GraspClassifier:
+def load_grasp(path: str | Path, dtype: Optional[str] = None, half: bool = False,
+               trust_code: bool = False) -> GraspClassifier:
     """A :class:`GraspClassifier` from a grasp checkpoint or any exported file (TorchScript, .pt2, .aoti.pt2, ONNX);
-    ``dtype`` / ``half``: the precision of a checkpoint's forward pass."""
-    loaded = load_model(path, "grasp")
+    ``dtype`` / ``half``: the precision of a checkpoint's forward pass; ``trust_code``: see :func:`load_model`."""
+    loaded = load_model(path, "grasp", trust_code)
     return GraspClassifier(loaded.module, loaded.imgsz, precision=_precision(loaded, dtype, half))
 
 
@@ -242,11 +249,12 @@ class _Logits:
         return _first(self.module(x))
 
 
-def load_slip(path: str | Path):
-    """A :class:`harvest.classifiers.slip.SlipPredictor` from a slip checkpoint or any exported file."""
+def load_slip(path: str | Path, trust_code: bool = False):
+    """A :class:`harvest.classifiers.slip.SlipPredictor` from a slip checkpoint or any exported file
+    (``trust_code``: see :func:`load_model`)."""
     from harvest.classifiers.slip import SlipPredictor
 
-    loaded = load_model(path, "slip")
+    loaded = load_model(path, "slip", trust_code)
     return SlipPredictor(_Logits(loaded.module), loaded.info["mean"], loaded.info["std"], loaded.info["window"])
 
 
@@ -355,14 +363,15 @@ class SnapFeatures:
 
 
 def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Optional[int] = None,
-                       dtype: Optional[str] = None, half: bool = False) -> SnapFeatures:
+                       dtype: Optional[str] = None, half: bool = False, trust_code: bool = False) -> SnapFeatures:
     """A :class:`SnapFeatures` from a SnapData SRR-Net checkpoint or any exported file.
 
     ``conf`` defaults to the model's ``postprocess.conf`` (0.25); ``imgsz`` to its training size
     (an eager checkpoint only: an exported file is fixed to the size it was traced at);
-    ``dtype`` / ``half``: the precision of a checkpoint's forward pass (bf16 on the CPU).
+    ``dtype`` / ``half``: the precision of a checkpoint's forward pass (bf16 on the CPU);
+    ``trust_code``: see :func:`load_model`.
     """
-    loaded = load_model(path, "srrnet")
+    loaded = load_model(path, "srrnet", trust_code)
     precision = _precision(loaded, dtype, half)
     size = loaded.imgsz
     module = loaded.module

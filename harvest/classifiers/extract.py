@@ -179,30 +179,35 @@ def _progress(frames: list[FrameRef]):
 
 def extract_slip_features(weights: str | Path, source: str | Path, out: str | Path, imgsz: Optional[int] = None,
                           conf: Optional[float] = None, truth: str | Path | None = None, dtype: Optional[str] = None,
-                          half: bool = False):
+                          half: bool = False, trust_code: bool = False):
     """Run the snap SRR-Net over every frame of ``source``, write SlipData to ``out``, return a Table.
 
     Args:
-        weights: SnapData SRR-Net (harvest checkpoint or exported TorchScript).
+        weights: SnapData SRR-Net (harvest checkpoint or any exported file).
         source: the sequences folder. out: the SlipData CSV to write (atomically).
         imgsz, conf: network input side (default: training size) and detection threshold (0.25).
         truth: SlipData CSV of ground-truth features of the same frames (default: ``slip.csv`` in
             ``source`` when it exists and is not ``out``).
         dtype, half: the SRR-Net forward pass's precision (bf16 on the CPU; a checkpoint only).
+        trust_code: allow an exported TorchScript / .pt2 / .aoti.pt2 SRR-Net (they run code when loaded).
     """
     from harvest.classifiers.adapters import load_snap_features
     from harvest.engine.tables import Table, atomic_write_text
 
+    from harvest.engine.trust import check_trust
+
     out = Path(out)
     if out.suffix.lower() != ".csv":
         raise HarvestError("--out is the SlipData file; use a name ending in .csv", out)
+    if Path(weights).is_file():
+        check_trust(weights, trust_code)  # a file that runs code is refused before anything else happens
     frames = find_frames(source)
     if truth is None:
         default = Path(source) / TRUTH_FILE
         truth = default if default.is_file() and default.resolve() != out.resolve() else None
     elif not Path(truth).is_file():
         raise HarvestError("ground-truth SlipData CSV not found; check --truth", truth)
-    extractor = load_snap_features(weights, conf=conf, imgsz=imgsz, dtype=dtype, half=half)
+    extractor = load_snap_features(weights, conf=conf, imgsz=imgsz, dtype=dtype, half=half, trust_code=trust_code)
     features = np.zeros((len(frames), len(FEATURES)), np.float64)
     detections = 0
     start = time.perf_counter()

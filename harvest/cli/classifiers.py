@@ -7,8 +7,8 @@ from typing import List, Optional
 
 import typer
 
-from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, emit, eval_app, extract_app, info_app,
-                                reproduce_app, train_app)
+from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, TrustCodeOption, emit, eval_app,
+                                extract_app, info_app, reproduce_app, train_app)
 from harvest.errors import HarvestError
 
 # -- slip (classifiers/slip.py, train_slip.py, eval_slip.py) --
@@ -72,7 +72,8 @@ def info_slip_cmd(out: Optional[Path] = OutOption) -> None:
 
 @extract_app.command("slip-features")
 def extract_slip_features_cmd(
-    weights: Path = typer.Option(..., "--weights", help="SRR-Net fine-tuned on SnapData (best.pt or .torchscript)."),
+    weights: Path = typer.Option(..., "--weights", help="SRR-Net fine-tuned on SnapData (best.pt or an "
+                                 "ONNX export; TorchScript/.pt2 only with --trust-code)."),
     source: Path = typer.Option(..., "--source", help="Sequences folder: states.csv (as 'data synth snap' "
                                                       "writes), <seq>_f<frame>.jpg files, or one folder per sequence."),
     out: Path = typer.Option(..., "--out", help="SlipData CSV to write."),
@@ -83,6 +84,7 @@ def extract_slip_features_cmd(
     table_out: Optional[Path] = typer.Option(None, "--report", help="Also write the report table (.json/.csv/.md)."),
     half: bool = HalfOption,
     dtype: Optional[str] = DtypeOption,
+    trust_code: bool = TrustCodeOption,
 ) -> None:
     """Per frame: SRR-Net masks -> the 7 SlipData features; write SlipData, compare with ground truth."""
     from harvest.classifiers.extract import extract_slip_features
@@ -90,7 +92,8 @@ def extract_slip_features_cmd(
 
     if table_out is not None:
         check_out_path(table_out)
-    emit(extract_slip_features(weights, source, out, imgsz=imgsz, conf=conf, truth=truth, dtype=dtype, half=half),
+    emit(extract_slip_features(weights, source, out, imgsz=imgsz, conf=conf, truth=truth, dtype=dtype, half=half,
+                               trust_code=trust_code),
          table_out)
 
 

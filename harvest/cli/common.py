@@ -12,6 +12,7 @@ import typer
 from typer.core import TyperGroup
 
 from harvest import __version__
+from harvest.engine.trust import TRUST_HELP
 from harvest.errors import HarvestError
 
 # OpenMP threads that spin while waiting stall 10-40x when the CPU is shared (a robot PC running
@@ -111,9 +112,12 @@ HalfOption = typer.Option(False, "--half", help="Half precision: bf16 on the CPU
 DtypeOption = typer.Option(None, "--dtype", help="Forward-pass precision: fp32 (default), bf16 (CPU or GPU) or "
                                                  "fp16 (GPU).")
 
-GraspWeightsOption = typer.Option(None, "--grasp-weights", help="Grasp model (best.pt or .torchscript): "
-                                  "decide on synthetic deflating frames instead of the configured confusion.")
-SlipWeightsOption = typer.Option(None, "--slip-weights", help="Slip LSTM (best.pt or .torchscript): decide on "
-                                 "synthetic snap-off episodes instead of the configured confusion.")
+GraspWeightsOption = typer.Option(None, "--grasp-weights", help="Grasp model (best.pt or an ONNX export; "
+                                  "TorchScript/.pt2 only with --trust-code): decide on synthetic deflating "
+                                  "frames instead of the configured confusion.")
+SlipWeightsOption = typer.Option(None, "--slip-weights", help="Slip LSTM (best.pt or an ONNX export; "
+                                 "TorchScript/.pt2 only with --trust-code): decide on synthetic snap-off "
+                                 "episodes instead of the configured confusion.")
+TrustCodeOption = typer.Option(False, "--trust-code", help=TRUST_HELP)
 SnapWeightsOption = typer.Option(None, "--snap-weights", help="SnapData SRR-Net: extract the slip features from "
                                  "the rendered frames (default: the episodes' ground-truth features).")

@@ -7,8 +7,8 @@ from typing import List, Optional
 
 import typer
 
-from harvest.cli.common import (GraspWeightsOption, OutOption, SetOption, SlipWeightsOption, SnapWeightsOption, app, emit,
-                                reproduce_app)
+from harvest.cli.common import (GraspWeightsOption, OutOption, SetOption, SlipWeightsOption, SnapWeightsOption,
+                                TrustCodeOption, app, emit, reproduce_app)
 
 @app.command("simulate")
 def simulate_cmd(
@@ -19,12 +19,13 @@ def simulate_cmd(
     grasp_weights: Optional[Path] = GraspWeightsOption,
     slip_weights: Optional[Path] = SlipWeightsOption,
     snap_weights: Optional[Path] = SnapWeightsOption,
+    trust_code: bool = TrustCodeOption,
 ) -> None:
     """Simulate harvesting cycles through the real controller; print a per-scenario summary."""
     from harvest.runtime.models import ModelWeights
     from harvest.runtime.reproduce_cycles import simulate_report
 
-    weights = ModelWeights(grasp_weights, slip_weights, snap_weights)
+    weights = ModelWeights(grasp_weights, slip_weights, snap_weights, trust_code)
     emit(simulate_report(cycles, seed, overrides or [], out, weights=weights), None)
 
 
@@ -70,6 +71,7 @@ def reproduce_success_rate_cmd(
     grasp_weights: Optional[Path] = GraspWeightsOption,
     slip_weights: Optional[Path] = SlipWeightsOption,
     snap_weights: Optional[Path] = SnapWeightsOption,
+    trust_code: bool = TrustCodeOption,
 ) -> None:
     """Field success of the recovery responses (configured confusions or real models), beside the paper."""
     from harvest.engine.tables import check_out_path
@@ -78,7 +80,7 @@ def reproduce_success_rate_cmd(
 
     if out is not None:
         check_out_path(out)
-    weights = ModelWeights(grasp_weights, slip_weights, snap_weights)
+    weights = ModelWeights(grasp_weights, slip_weights, snap_weights, trust_code)
     emit(success_rate_table(trials, seed, overrides or [], weights=weights), out)
 
 

@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.images import MAX_PIXELS
+from harvest.datasets.images import pixel_limit
 from harvest.datasets.polygons import join_parts, mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
@@ -181,7 +181,7 @@ def _image_entries(doc: dict, path: Path) -> dict:
         if not ok:
             raise HarvestError(f"images entry {k}: needs 'id', 'file_name' and positive integer 'width', 'height'",
                                path)
-        if img["width"] * img["height"] > MAX_PIXELS:
+        if img["width"] * img["height"] > pixel_limit():
             raise HarvestError(f"images entry {k}: {img['width']}x{img['height']} is larger than any image "
                                "harvest reads", path)
         if img["id"] in out:

@@ -2,14 +2,19 @@
 
 Images are read as bytes and decoded with ``cv2.imdecode`` (no path-encoding surprises, one
 read per file). Before decoding, the pixel count is read from the file header (JPEG, PNG, BMP,
-WebP, GIF) and compared with ``MAX_PIXELS``, so a decompression bomb (a tiny file that claims a
-huge image) is refused without allocating it. JPEG and PNG files are also checked for their end
+WebP, GIF, TIFF; other formats through Pillow's lazy ``Image.open``, which reads the header only)
+and compared with the pixel limit, so a decompression bomb (a tiny file that claims a huge image)
+is refused without allocating it. The limit is ``MAX_PIXELS`` (~179 megapixels, 13k x 13k) unless
+the environment variable ``HARVEST_MAX_PIXELS`` sets another (:func:`pixel_limit`); every reader of
+images (import, check, train, eval, predict) goes through this module. JPEG and PNG files are also checked for their end
 marker: OpenCV decodes a truncated JPEG with a grey bottom and only a warning, which would
 silently train on half an image.
 """
 
 from __future__ import annotations
 
+import io
+import os
 import stat
 import struct
 from dataclasses import dataclass
@@ -24,6 +29,27 @@ from harvest.errors import HarvestError
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff", ".gif")
 MAX_PIXELS = 178_956_970  # ~ 13k x 13k; far above any camera frame, far below a bomb's claim
 MAX_FILE_BYTES = 512 * 2**20  # an image (or label) file larger than this is refused before it is read
+PIXELS_ENV = "HARVEST_MAX_PIXELS"
+
+
+def pixel_limit(max_pixels: int | None = None) -> int:
+    """The pixel limit in force: ``max_pixels`` if given, else ``$HARVEST_MAX_PIXELS``, else ``MAX_PIXELS``.
+
+    Raises:
+        HarvestError: ``HARVEST_MAX_PIXELS`` is not a positive integer.
+    """
+    if max_pixels is not None:
+        return int(max_pixels)
+    text = os.environ.get(PIXELS_ENV, "").strip()
+    if not text:
+        return MAX_PIXELS
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise HarvestError(f"{PIXELS_ENV}={text!r} must be a positive integer (pixels per image, e.g. {MAX_PIXELS})")
+    return value
 
 
 def not_a_regular_file(path: Path, max_bytes: int = MAX_FILE_BYTES) -> str | None:
@@ -46,7 +72,7 @@ class ImageInfo:
 
     Attributes:
         width, height: pixels (0 when the header could not be read).
-        format: 'jpeg', 'png', 'bmp', 'webp', 'gif' or 'other'.
+        format: 'jpeg', 'png', 'bmp', 'webp', 'gif', 'tiff' or 'other'.
     """
 
     width: int
@@ -84,12 +110,54 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
+def _tiff_size(data: bytes) -> tuple[int, int] | None:
+    """ImageWidth (tag 256) and ImageLength (257) of a classic TIFF's first IFD; (w, h) or None."""
+    order = "<" if data[:2] == b"II" else ">"
+    if len(data) < 8:
+        return None
+    (offset,) = struct.unpack(order + "I", data[4:8])
+    if offset + 2 > len(data):
+        return None
+    (count,) = struct.unpack(order + "H", data[offset:offset + 2])
+    size = {}
+    for k in range(count):
+        entry = data[offset + 2 + 12 * k: offset + 14 + 12 * k]
+        if len(entry) < 12:
+            return None
+        tag, kind = struct.unpack(order + "HH", entry[:4])
+        if tag in (256, 257):
+            if kind == 3:  # SHORT
+                (size[tag],) = struct.unpack(order + "H", entry[8:10])
+            elif kind == 4:  # LONG
+                (size[tag],) = struct.unpack(order + "I", entry[8:12])
+            else:
+                return None
+    return (size[256], size[257]) if 256 in size and 257 in size else None
+
+
+def _pillow_size(data: bytes) -> tuple[int, int] | None:
+    """(w, h) from Pillow's lazy open (the header only, nothing decoded); None if Pillow cannot tell."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return None
+    try:
+        with Image.open(io.BytesIO(data)) as image:  # lazy: reads the header, decodes nothing
+            return image.size
+    except Exception:  # noqa: BLE001 - any Pillow failure means "size unknown", decided by OpenCV below
+        return None
+
+
 def probe_bytes(data: bytes) -> ImageInfo:
     """Read format and size from the first bytes of an image file (no decoding).
 
     Returns width = height = 0 when the format is recognised but its header is broken, and
-    format 'other' (size 0) for formats whose header is not parsed here (TIFF).
+    format 'other' for other formats: their size from Pillow's header reader where it knows the
+    format, else 0.
     """
+    if data[:4] in (b"II*\x00", b"MM\x00*"):
+        size = _tiff_size(data)
+        return ImageInfo(*(size or (0, 0)), "tiff")
     if data[:3] == b"\xff\xd8\xff":
         size = _jpeg_size(data)
         return ImageInfo(*(size or (0, 0)), "jpeg")
@@ -119,7 +187,7 @@ def probe_bytes(data: bytes) -> ImageInfo:
         if chunk == b"VP8X":
             return ImageInfo(int.from_bytes(data[24:27], "little") + 1,
                              int.from_bytes(data[27:30], "little") + 1, "webp")
-    return ImageInfo(0, 0, "other")
+    return ImageInfo(*(_pillow_size(data) or (0, 0)), "other")
 
 
 def _truncated(data: bytes, fmt: str) -> bool:
@@ -131,12 +199,13 @@ def _truncated(data: bytes, fmt: str) -> bool:
     return False
 
 
-def inspect_image(path: str | Path, max_pixels: int = MAX_PIXELS,
+def inspect_image(path: str | Path, max_pixels: int | None = None,
                   decode: bool = False) -> tuple[ImageInfo | None, list[Problem]]:
     """Check one image file without trusting it.
 
     Reads the header and the end of the file; with ``decode=True`` also decodes it (slow,
-    catches corrupt image data that a valid header and end marker hide).
+    catches corrupt image data that a valid header and end marker hide). ``max_pixels``: the
+    limit (None: :func:`pixel_limit`).
 
     Returns:
         (info, problems): ``info`` is None when the file cannot be used; every problem skips the image.
@@ -153,11 +222,12 @@ def inspect_image(path: str | Path, max_pixels: int = MAX_PIXELS,
     return inspect_bytes(data, str(path), max_pixels, decode)
 
 
-def inspect_bytes(data: bytes, where: str, max_pixels: int = MAX_PIXELS,
+def inspect_bytes(data: bytes, where: str, max_pixels: int | None = None,
                   decode: bool = False) -> tuple[ImageInfo | None, list[Problem]]:
     """Like :func:`inspect_image` on bytes already read; ``where`` names the file in messages."""
     if len(data) == 0:
         return None, [Problem("zero_size_image", where, "image file is empty (0 bytes); re-export or remove it")]
+    max_pixels = pixel_limit(max_pixels)
     info = probe_bytes(data)
     if info.format != "other" and (info.width == 0 or info.height == 0):
         return None, [Problem("unreadable_image", where,
@@ -165,7 +235,7 @@ def inspect_bytes(data: bytes, where: str, max_pixels: int = MAX_PIXELS,
     if info.width * info.height > max_pixels:
         return None, [Problem("image_too_large", where,
                               f"header claims {info.width}x{info.height} pixels (> {max_pixels}); "
-                              f"refusing to decode a possible decompression bomb; resize the image")]
+                              f"refusing to decode a possible decompression bomb; resize the image (or raise {PIXELS_ENV})")]
     if _truncated(data, info.format):
         return None, [Problem("truncated_image", where,
                               f"{info.format} file is truncated (no end marker); re-copy or re-export it")]
@@ -187,7 +257,7 @@ def _decode(data: bytes) -> np.ndarray | None:
     return image
 
 
-def read_image(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+def read_image(path: str | Path, max_pixels: int | None = None) -> np.ndarray:
     """Read an image file as RGB.
 
     Returns:
@@ -207,7 +277,7 @@ def read_image(path: str | Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
     return decode_image_bytes(data, str(path), max_pixels)
 
 
-def decode_image_bytes(data: bytes, where: str, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+def decode_image_bytes(data: bytes, where: str, max_pixels: int | None = None) -> np.ndarray:
     """Decode image bytes to (H, W, 3) uint8 RGB after the header checks; HarvestError naming ``where``."""
     info, problems = inspect_bytes(data, where, max_pixels, decode=False)
     if problems:

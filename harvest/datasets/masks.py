@@ -78,12 +78,17 @@ def read_id_png(path: Path) -> np.ndarray:
     Raises:
         HarvestError: missing, not a regular file or not decodable.
     """
-    from harvest.datasets.images import not_a_regular_file
+    from harvest.datasets.images import PIXELS_ENV, not_a_regular_file, pixel_limit, probe_bytes
 
     refused = not_a_regular_file(path) if path.exists() else "label PNG not found"
     if refused:
         raise HarvestError(f"{refused}; every image needs LABEL_DIR/<its name>.png", path)
-    array = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
+    data = path.read_bytes()
+    info = probe_bytes(data)  # the header's size, before anything is decoded
+    if info.width * info.height > pixel_limit():
+        raise HarvestError(f"header claims {info.width}x{info.height} pixels (> {pixel_limit()}); refusing to decode "
+                           f"a possible decompression bomb (raise {PIXELS_ENV} if the label is real)", path)
+    array = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if array is None or array.ndim not in (2, 3) or array.size == 0:
         raise HarvestError("cannot decode this instance-ID PNG; it must be a PNG whose pixel values are "
                            "instance ids", path)

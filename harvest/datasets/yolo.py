@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from harvest.datasets.images import MAX_PIXELS, ImageInfo, inspect_image, is_image_file, not_a_regular_file
+from harvest.datasets.images import ImageInfo, inspect_image, is_image_file, not_a_regular_file
 from harvest.datasets.problems import Problem
 from harvest.errors import HarvestError
 
@@ -349,7 +349,7 @@ class ImageEntry:
 
 
 def scan_entry(image: Path, names: list[str], decode: bool = False,
-               max_pixels: int = MAX_PIXELS) -> ImageEntry:
+               max_pixels: int | None = None) -> ImageEntry:
     """Inspect one image (header, end marker; decoded with ``decode``) and parse its label."""
     label = label_path_for(image)
     info, problems = inspect_image(image, max_pixels, decode)

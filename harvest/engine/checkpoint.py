@@ -97,6 +97,12 @@ def _torch_load(path: Path) -> Any:
     if size == 0:
         raise HarvestError("empty file (0 bytes), not a checkpoint; the write was probably interrupted — "
                            "use another checkpoint (e.g. weights/last.pt)", path)
+    from harvest.engine.trust import CODE_ON_LOAD, check_trust
+
+    kind = check_trust(path, trust_code=True)  # an archive entry escaping its folder is refused here
+    if kind in CODE_ON_LOAD:  # never handed to torch.load: checkpoints are weights only
+        raise HarvestError(f"this is {CODE_ON_LOAD[kind]}, not a checkpoint; pass a weights/best.pt or "
+                           "last.pt from a harvest run", path)
     with open(path, "rb") as fh:
         magic = fh.read(4)
     try:

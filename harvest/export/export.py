@@ -175,10 +175,14 @@ def write_onnx(module: torch.nn.Module, example: torch.Tensor, meta: dict, path:
         onnx.save(proto, str(tmp))
 
 
-def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict]:
-    """(module, metadata) of an exported TorchScript file (plain ``torch.jit.load``)."""
+def load_torchscript(path: str | Path, trust_code: bool = False) -> tuple[torch.jit.ScriptModule, dict]:
+    """(module, metadata) of an exported TorchScript file (plain ``torch.jit.load``); its code runs
+    when loaded, so only with ``trust_code`` (:func:`harvest.engine.trust.check_trust`)."""
     import json
 
+    from harvest.engine.trust import check_trust
+
+    check_trust(path, trust_code, loader="torchscript")
     extra = {META_FILE: ""}
     with quiet_torchscript():
         module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
@@ -227,7 +231,7 @@ def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor)
         eager = _as_list(module(x))
     from harvest.export.formats import load_exported_file
 
-    exported = load_exported_file(path).numpy(x)
+    exported = load_exported_file(path, trust_code=True).numpy(x)  # the file this export just wrote
     if len(exported) != len(eager):
         raise RuntimeError(f"{path} returns {len(exported)} outputs, the eager model {len(eager)}")
     if hasattr(module, "align_rows"):  # end-to-end SRR-Net: match detections by (anchor, class) first

@@ -17,11 +17,16 @@ The AOTInductor kernels are generated for the torch thread count at export time 
 ``#pragma omp parallel num_threads(N)`` with that N): export on the robot's thread budget
 (``torch.set_num_threads`` / ``--threads``); ``meta.json`` records it as ``compiled_threads``.
 
-:func:`file_kind` tells the formats apart by their bytes, not their names: a TorchScript archive
-holds ``code/``, an ExportedProgram archive ``models/model.json``, an AOTInductor package
-``data/aotinductor/``, a harvest checkpoint ``data.pkl``, an ONNX file is a protobuf (not a zip)
-whose first field is the IR version. :func:`load_exported_file` returns any exported file as one
-callable (torch tensor in, tuple of torch tensors out) with its metadata.
+:func:`file_kind` (:mod:`harvest.engine.trust`) tells the formats apart by their bytes, not their
+names: a TorchScript archive holds ``code/`` and ``constants.pkl``, an ExportedProgram archive
+``archive_format`` and ``models/model.json``, an AOTInductor package ``data/aotinductor/``, a
+harvest checkpoint ``data.pkl``, an ONNX file is a protobuf (not a zip) whose first field is the IR
+version. :func:`load_exported_file` returns any exported file as one callable (torch tensor in,
+tuple of torch tensors out) with its metadata.
+
+Trust: TorchScript, ``.pt2`` and ``.aoti.pt2`` files run code when loaded, so every loader here
+takes ``trust_code`` and refuses them without it (:func:`harvest.engine.trust.check_trust`, called
+before torch opens the file); ONNX loads from anywhere.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import numpy as np
 import torch
 
 from harvest.engine.durable import durable_file, durable_path
+from harvest.engine.trust import check_trust, file_kind  # noqa: F401  (file_kind: this module's API too)
 from harvest.errors import HarvestError
 from harvest.export.metadata import META_FILE, dumps
 
@@ -60,33 +66,6 @@ def quiet_torchscript() -> Iterator[None]:
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=_JIT_DEPRECATION, category=FutureWarning)
         yield
-
-
-# ------------------------------------------------------------------------------------------ kind
-
-def file_kind(path: str | Path) -> str:
-    """``checkpoint`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx`` | ``unknown``, from the
-    file's content (see the module docstring)."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            names = archive.namelist()
-    except (zipfile.BadZipFile, OSError):
-        try:
-            with open(path, "rb") as fh:
-                head = fh.read(2)
-        except OSError:
-            return "unknown"
-        # ONNX ModelProto: field 1 (ir_version, varint) first, written as tag byte 0x08
-        return "onnx" if head[:1] == b"\x08" and len(head) == 2 else "unknown"
-    if any("/code/" in n for n in names):
-        return "torchscript"
-    if any("/data/aotinductor/" in n for n in names):
-        return "aoti"
-    if any(n.endswith("/models/model.json") for n in names):
-        return "exported"
-    if any(n.endswith("data.pkl") for n in names):
-        return "checkpoint"
-    return "unknown"
 
 
 # ---------------------------------------------------------------------------------------- writing
@@ -245,39 +224,47 @@ class ExportedFile:
         return [t.numpy() for t in self(x)]
 
 
-def load_exported_program(path: str | Path) -> tuple[ProgramRunner, dict]:
-    """(runner, metadata) of a ``.pt2`` ExportedProgram (``torch.export.load``)."""
+def load_exported_program(path: str | Path, trust_code: bool = False) -> tuple[ProgramRunner, dict]:
+    """(runner, metadata) of a ``.pt2`` ExportedProgram (``torch.export.load``); it can run code when
+    loaded, so only with ``trust_code`` (:func:`harvest.engine.trust.check_trust`)."""
+    check_trust(path, trust_code, loader="exported")
     extra = {META_FILE: ""}
     with _quiet_export():
         program = torch.export.load(str(path), extra_files=extra)
     return ProgramRunner(program.module()), json.loads(extra[META_FILE])
 
 
-def load_aoti(path: str | Path) -> tuple[ProgramRunner, dict]:
-    """(runner, metadata) of an AOTInductor package (``torch._inductor.aoti_load_package``)."""
+def load_aoti(path: str | Path, trust_code: bool = False) -> tuple[ProgramRunner, dict]:
+    """(runner, metadata) of an AOTInductor package (``torch._inductor.aoti_load_package``); it loads
+    native code, so only with ``trust_code`` (:func:`harvest.engine.trust.check_trust`)."""
+    check_trust(path, trust_code, loader="aoti")
     model = torch._inductor.aoti_load_package(str(path))
     return ProgramRunner(model), json.loads(model.get_metadata()[META_FILE])
 
 
-def load_exported_file(path: str | Path, threads: int | None = None, allow_spinning: bool | None = None) -> ExportedFile:
+def load_exported_file(path: str | Path, threads: int | None = None, allow_spinning: bool | None = None,
+                       trust_code: bool = False) -> ExportedFile:
     """Any file written by ``harvest export``, recognised by its content (:func:`file_kind`).
 
     Args:
         threads, allow_spinning: ONNX Runtime session options (see :func:`harvest.export.export.load_onnx`).
+        trust_code: allow the formats that run code when loaded (TorchScript, .pt2, .aoti.pt2).
 
     Raises:
-        HarvestError: not an exported file (a checkpoint, or something else), or no readable
-            ``meta.json``.
+        HarvestError: a code-running format without ``trust_code``, not an exported file (a
+            checkpoint, or something else), or no readable ``meta.json``.
     """
     from harvest.export.export import load_onnx, load_torchscript
 
     path = Path(path)
-    kind = file_kind(path)
+    kind = check_trust(path, trust_code)
     if kind not in FORMATS:
         what = "a training checkpoint" if kind == "checkpoint" else "not a file harvest export writes"
         raise HarvestError(f"this is {what} ({kind}); expected a TorchScript, ExportedProgram (.pt2), "
                            "AOTInductor (.aoti.pt2) or ONNX file from 'harvest export'", path)
-    loaders = {"torchscript": load_torchscript, "exported": load_exported_program, "aoti": load_aoti,
+    loaders = {"torchscript": lambda p: load_torchscript(p, trust_code=trust_code),
+               "exported": lambda p: load_exported_program(p, trust_code=trust_code),
+               "aoti": lambda p: load_aoti(p, trust_code=trust_code),
                "onnx": lambda p: load_onnx(p, threads=threads, allow_spinning=allow_spinning)}
     try:
         handle, meta = loaders[kind](path)

@@ -172,13 +172,15 @@ def _emptied(episode):
 class ModelWeights:
     """Model files for a simulation on real models (any may be None: the config's confusion is used).
 
-    grasp: grasp checkpoint or TorchScript. slip: slip checkpoint or TorchScript.
+    grasp: grasp checkpoint or exported file. slip: slip checkpoint or exported file.
     snap: SnapData SRR-Net (needs ``slip``); without it the slip model reads ground-truth features.
+    trust_code: allow TorchScript / .pt2 / .aoti.pt2 files, which run code when loaded (``--trust-code``).
     """
 
     grasp: Optional[Path] = None
     slip: Optional[Path] = None
     snap: Optional[Path] = None
+    trust_code: bool = False
 
     @property
     def any(self) -> bool:
@@ -213,11 +215,11 @@ def frame_functions(weights: ModelWeights, sim) -> Tuple[Optional[Callable], Opt
 
     grasp_frame = slip_frame = None
     if weights.grasp is not None:
-        classifier = adapters.load_grasp(weights.grasp)
+        classifier = adapters.load_grasp(weights.grasp, trust_code=weights.trust_code)
         grasp_frame = RenderedGraspFrames(classifier, frame_size_for(classifier.imgsz))
     if weights.slip is not None:
-        predictor = adapters.load_slip(weights.slip)
-        extract = adapters.load_snap_features(weights.snap) if weights.snap is not None else None
+        predictor = adapters.load_slip(weights.slip, trust_code=weights.trust_code)
+        extract = adapters.load_snap_features(weights.snap, trust_code=weights.trust_code) if weights.snap is not None else None
         stage = math.floor(sim.timing["snap_off"][0] / sim.slip_frame_period_s + 1e-9)
         size = frame_size_for(extract.imgsz) if extract is not None else (160, 120)
         slip_frame = RenderedSlipFrames(predictor.push, predictor.reset, stage, extract, size)

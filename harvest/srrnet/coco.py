@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from harvest.errors import HarvestError
-from harvest.datasets.images import MAX_PIXELS
+from harvest.datasets.images import pixel_limit
 from harvest.srrnet.rle import polygons_to_mask, rle_decode, rle_encode, rle_runs
 
 ENTRY_KEYS = ("image_id", "category_id", "bbox", "score")
@@ -167,9 +167,9 @@ def _check_segmentation(segmentation, fail) -> None:
             height, width, _ = rle_runs(segmentation)  # validated without decoding the mask
         except ValueError as exc:
             fail(f"'segmentation' is not a valid RLE ({exc})")
-        if height * width > MAX_PIXELS:
+        if height * width > pixel_limit():
             fail(f"'segmentation' RLE size {height}x{width} is larger than any image harvest reads "
-                 f"({MAX_PIXELS} pixels); masks must be at the image's resolution")
+                 f"({pixel_limit()} pixels); masks must be at the image's resolution")
         return
     if isinstance(segmentation, list):
         parts = segmentation if segmentation and isinstance(segmentation[0], list) else [segmentation]

@@ -80,10 +80,10 @@ def test_eager_and_torchscript_agree(ckpts, tmp_path):
     grasp_ts = export_model("grasp", ckpts["grasp"], "torchscript", out=tmp_path / "grasp.torchscript").path
     slip_ts = export_model("slip", ckpts["slip"], "torchscript", out=tmp_path / "slip.torchscript").path
     assert adapters.is_torchscript(grasp_ts) and not adapters.is_torchscript(ckpts["grasp"])
-    eager, scripted = adapters.load_grasp(ckpts["grasp"]), adapters.load_grasp(grasp_ts)
+    eager, scripted = adapters.load_grasp(ckpts["grasp"]), adapters.load_grasp(grasp_ts, trust_code=True)
     for image in frames(3):
         np.testing.assert_allclose(eager(image), scripted(image), atol=1e-4)
-    slip_eager, slip_scripted = adapters.load_slip(ckpts["slip"]), adapters.load_slip(slip_ts)
+    slip_eager, slip_scripted = adapters.load_slip(ckpts["slip"]), adapters.load_slip(slip_ts, trust_code=True)
     rng = np.random.default_rng(1)
     for i in range(8):
         features = rng.random(7)

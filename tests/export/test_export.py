@@ -55,7 +55,7 @@ def test_exported_outputs_match_eager_model(exported, checkpoints, task, fmt):
     assert result.path.is_file() and result.parity_ok, result.max_rel_error
     # independent check on a third input, against the plain (unfused, unwrapped) eager model
     x = example_input(task, 64, batch=2, seed=7)
-    loaded = load_exported_file(result.path)
+    loaded = load_exported_file(result.path, trust_code=True)
     assert loaded.kind == fmt.split("-")[0]  # recognised by content: every file is named .<fmt> here
     got = loaded.numpy(x)
     want = _eager_reference(task, checkpoints[task], x)
@@ -68,7 +68,7 @@ def test_exported_outputs_match_eager_model(exported, checkpoints, task, fmt):
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_batch_dimension_is_free(exported, fmt):
     result = exported[("srrnet", fmt)]
-    loaded = load_exported_file(result.path)
+    loaded = load_exported_file(result.path, trust_code=True)
     x = example_input("srrnet", 64, batch=3, seed=3)
     whole = loaded.numpy(x)
     single = loaded.numpy(x[1:2])
@@ -93,11 +93,11 @@ def test_srrnet_metadata_carries_what_a_consumer_needs(exported):
 
 def test_every_format_carries_the_same_metadata(exported):
     for task in TASKS:
-        from_ts = load_torchscript(exported[(task, "torchscript")].path)[1]
+        from_ts = load_torchscript(exported[(task, "torchscript")].path, trust_code=True)[1]
         from_onnx = load_onnx(exported[(task, "onnx")].path)[1]
         assert from_ts == from_onnx == json.loads(json.dumps(exported[(task, "onnx")].metadata))
         for fmt in ("exported", "onnx-legacy"):
-            assert load_exported_file(exported[(task, fmt)].path).meta == from_ts
+            assert load_exported_file(exported[(task, fmt)].path, trust_code=True).meta == from_ts
 
 
 def test_slip_metadata_has_the_standardisation(exported, checkpoints):
@@ -120,7 +120,7 @@ def test_grasp_metadata_has_imagenet_normalisation(exported):
 def test_slip_predictor_runs_the_exported_module(exported, checkpoints):
     from harvest.classifiers.slip import SlipPredictor
 
-    module, meta = load_torchscript(exported[("slip", "torchscript")].path)
+    module, meta = load_torchscript(exported[("slip", "torchscript")].path, trust_code=True)
     eager = SlipPredictor.from_checkpoint(checkpoints["slip"])
     scripted = SlipPredictor(module, meta["mean"], meta["std"], meta["window"])
     frames = np.random.default_rng(0).random((8, 7)).astype(np.float32)
@@ -190,6 +190,6 @@ def test_srrnet_variants_export_their_own_outputs(tmp_path, checkpoint_factory, 
 @pytest.mark.parametrize("task", TASKS)
 def test_torchscript_graph_has_no_cpu_only_constants(exported, task):
     # a tensor created on a fixed device inside the graph would break map_location="cuda"
-    module, _ = load_torchscript(exported[(task, "torchscript")].path)
+    module, _ = load_torchscript(exported[(task, "torchscript")].path, trust_code=True)
     code = "\n".join(sub.code for _, sub in module.named_modules() if hasattr(sub, "code"))
     assert 'torch.device("cpu")' not in code

@@ -65,7 +65,7 @@ def test_exported_rows_match_eager_by_anchor_and_class(e2e, fmt):
     path = e2e["results"][fmt].path
     if fmt == "torchscript":
         with torch.no_grad():
-            got = [t.numpy() for t in load_torchscript(path)[0](x)]
+            got = [t.numpy() for t in load_torchscript(path, trust_code=True)[0](x)]
     else:
         got = load_onnx(path)[0].run(None, {"images": x.numpy()})
     wrapper = srrnet_export_module(build_from_checkpoint(load_checkpoint(e2e["ckpt"]), e2e["ckpt"]), 64)
@@ -142,7 +142,7 @@ def test_consumer_examples_read_the_end_to_end_layout(e2e, tmp_path, fmt):
 def test_snap_features_eager_equals_exported_end_to_end(tmp_path):
     ckpt = e2e_checkpoint(tmp_path / "snap26.pt", names=("strawberry", "background"))
     exported = export_model("srrnet", ckpt, "torchscript", out=tmp_path / "snap26.torchscript").path
-    eager, scripted = load_snap_features(ckpt, conf=0.0), load_snap_features(exported, conf=0.0)
+    eager, scripted = load_snap_features(ckpt, conf=0.0), load_snap_features(exported, conf=0.0, trust_code=True)
     assert eager.end2end and scripted.end2end
     rng = np.random.default_rng(3)
     for _ in range(2):

@@ -43,14 +43,14 @@ def _frames(n, size=(96, 72), seed=0):
 
 @pytest.mark.parametrize("fmt", [*TORCH_FORMATS, "onnx"])
 def test_grasp_adapter_runs_every_format_like_eager(files, fmt):
-    eager, other = adapters.load_grasp(files[("grasp", "checkpoint")]), adapters.load_grasp(files[("grasp", fmt)])
+    eager, other = adapters.load_grasp(files[("grasp", "checkpoint")]), adapters.load_grasp(files[("grasp", fmt)], trust_code=True)
     for image in _frames(3):
         np.testing.assert_allclose(other(image), eager(image), atol=1e-5)
 
 
 @pytest.mark.parametrize("fmt", [*TORCH_FORMATS, "onnx"])
 def test_slip_adapter_runs_every_format_like_eager(files, fmt):
-    eager, other = adapters.load_slip(files[("slip", "checkpoint")]), adapters.load_slip(files[("slip", fmt)])
+    eager, other = adapters.load_slip(files[("slip", "checkpoint")]), adapters.load_slip(files[("slip", fmt)], trust_code=True)
     rng = np.random.default_rng(1)
     for i in range(7):
         features = rng.random(7)
@@ -63,8 +63,8 @@ def test_slip_adapter_runs_every_format_like_eager(files, fmt):
 @pytest.mark.parametrize("fmt", [*TORCH_FORMATS, "onnx"])
 def test_snap_features_run_every_format_like_eager(files, fmt):
     eager = adapters.load_snap_features(files[("srrnet", "checkpoint")], conf=0.0)
-    other = adapters.load_snap_features(files[("srrnet", fmt)], conf=0.0)
-    assert adapters.load_model(files[("srrnet", fmt)], "srrnet").kind == fmt
+    other = adapters.load_snap_features(files[("srrnet", fmt)], conf=0.0, trust_code=True)
+    assert adapters.load_model(files[("srrnet", fmt)], "srrnet", trust_code=True).kind == fmt
     for image in _frames(2):
         a, b = eager(image).copy(), other(image).copy()
         # outputs agree to ~1e-5 (the parity tests); at conf 0 an NMS tie among near-equal random
@@ -72,7 +72,7 @@ def test_snap_features_run_every_format_like_eager(files, fmt):
         assert eager.detections > 0 and abs(other.detections - eager.detections) <= 1
         np.testing.assert_allclose(b, a, atol=0.02)
     with pytest.raises(HarvestError, match="fixed to imgsz 64"):
-        adapters.load_snap_features(files[("srrnet", fmt)], imgsz=96)
+        adapters.load_snap_features(files[("srrnet", fmt)], imgsz=96, trust_code=True)
 
 
 def test_file_kind_reads_the_content_not_the_name(files, tmp_path):
@@ -92,12 +92,12 @@ def test_exported_file_without_meta_is_a_user_error(tmp_path):
     program = torch.export.export(torch.nn.Linear(7, 3).eval(), (torch.zeros(2, 7),))
     torch.export.save(program, str(tmp_path / "foreign.pt2"))
     with pytest.raises(HarvestError, match=r"foreign\.pt2.*no readable meta\.json.*harvest export slip --format exported"):
-        adapters.load_slip(tmp_path / "foreign.pt2")
+        adapters.load_slip(tmp_path / "foreign.pt2", trust_code=True)
 
 
 def test_wrong_task_exported_file_is_refused(files):
     with pytest.raises(HarvestError, match="exported model is for task 'grasp', expected 'slip'"):
-        adapters.load_slip(files[("grasp", "exported")])
+        adapters.load_slip(files[("grasp", "exported")], trust_code=True)
 
 
 def test_our_torchscript_calls_show_no_deprecation_notice(files, tmp_path, checkpoint_factory):
@@ -105,8 +105,8 @@ def test_our_torchscript_calls_show_no_deprecation_notice(files, tmp_path, check
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         path = export_model("grasp", ckpt, "torchscript", out=tmp_path / "g.torchscript").path
-        adapters.load_grasp(path)(_frames(1)[0])
-        load_exported_file(files[("slip", "torchscript")])
+        adapters.load_grasp(path, trust_code=True)(_frames(1)[0])
+        load_exported_file(files[("slip", "torchscript")], trust_code=True)
     assert not [w for w in caught if "deprecated" in str(w.message)], [str(w.message) for w in caught]
     # the notice torch itself shows outside our code is still there (we only filter our own calls)
     with warnings.catch_warnings(record=True) as caught:
@@ -127,7 +127,7 @@ def _aoti_case(task, checkpoint_factory, tmp_path):
     # loadable with torch alone, metadata inside the package; the batch stays free
     package = torch._inductor.aoti_load_package(str(result.path))
     assert json.loads(package.get_metadata()["meta.json"]) == result.metadata
-    eager = load_exported_file(result.path)
+    eager = load_exported_file(result.path, trust_code=True)
     x = example_input(task, 64, batch=3, seed=5)
     whole, single = eager.numpy(x), eager.numpy(x[2:3])
     for a, b in zip(whole, single):
@@ -137,7 +137,7 @@ def _aoti_case(task, checkpoint_factory, tmp_path):
 
 def test_aoti_slip_package_runs_in_the_slip_adapter(checkpoint_factory, tmp_path):
     ckpt, path = _aoti_case("slip", checkpoint_factory, tmp_path)
-    eager, compiled = adapters.load_slip(ckpt), adapters.load_slip(path)
+    eager, compiled = adapters.load_slip(ckpt), adapters.load_slip(path, trust_code=True)
     for features in np.random.default_rng(2).random((6, 7)):
         a, b = eager.push(features), compiled.push(features)
         if a is not None:
@@ -149,9 +149,9 @@ def test_aoti_slip_package_runs_in_the_slip_adapter(checkpoint_factory, tmp_path
 def test_aoti_image_models_run_in_their_adapters(checkpoint_factory, tmp_path, task):
     ckpt, path = _aoti_case(task, checkpoint_factory, tmp_path)
     if task == "grasp":
-        eager, compiled = adapters.load_grasp(ckpt), adapters.load_grasp(path)
+        eager, compiled = adapters.load_grasp(ckpt), adapters.load_grasp(path, trust_code=True)
     else:
-        eager, compiled = adapters.load_snap_features(ckpt, conf=0.0), adapters.load_snap_features(path, conf=0.0)
+        eager, compiled = adapters.load_snap_features(ckpt, conf=0.0), adapters.load_snap_features(path, conf=0.0, trust_code=True)
     for image in _frames(2):
         np.testing.assert_allclose(compiled(image), eager(image), atol=2e-3)
 

@@ -720,3 +720,47 @@ cases:
     make: [{fixture: labelme_image, path: img/a.png}, {fixture: text_file, path: label/a.png}]
     argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
     error: ["{case}/label/a.png", "cannot decode this instance-ID PNG"]
+
+  # -- model files that run code when loaded: refused without --trust-code (issue 21) ----------------
+  - id: trust-torchscript-setstate-payload
+    input: TorchScript file whose __setstate__ creates tmp/PWNED when torch.jit.load runs it
+    make: [{fixture: torchscript_payload, path: grasp.torchscript}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "refused: this is a TorchScript file", "runs when it is loaded", "--trust-code"]
+    subprocess: true
+  - id: trust-torchscript-named-pt
+    input: the same TorchScript payload named slip.pt (the kind comes from the bytes, not the suffix)
+    make: [{fixture: torchscript_payload, path: slip.pt}]
+    argv: [reproduce, success-rate, --trials, "1", --slip-weights, "{case}/slip.pt"]
+    error: ["{case}/slip.pt", "refused: this is a TorchScript file", "--trust-code"]
+  - id: trust-torchscript-as-checkpoint
+    input: the TorchScript payload given to a checkpoint-only loader (never opened, even by torch.load)
+    make: [grasp_base, {fixture: torchscript_payload, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "TorchScript file", "not a checkpoint"]
+  - id: trust-pt2-pickle-payload
+    input: torch.export .pt2 archive holding a pickle that would run `touch PWNED`
+    make: [{fixture: pt2_payload, path: slip.pt2}]
+    argv: [simulate, --cycles, "1", --slip-weights, "{case}/slip.pt2"]
+    error: ["{case}/slip.pt2", "refused: this is a torch.export .pt2 file", "--trust-code"]
+  - id: trust-extract-pt2-payload
+    input: extract slip-features given the .pt2 payload (refused before the frames are even listed)
+    make: [{fixture: pt2_payload, path: snap.pt2}]
+    argv: [extract, slip-features, --weights, "{case}/snap.pt2", --source, "{case}", --out, "{tmp}/slip.csv"]
+    error: ["{case}/snap.pt2", "torch.export .pt2", "--trust-code"]
+  - id: trust-aoti-without-flag
+    input: AOTInductor package (native .so code) without --trust-code
+    make: [{fixture: aoti_traversal, path: grasp.aoti.pt2}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.aoti.pt2"]
+    error: ["{case}/grasp.aoti.pt2", "refused: archive entry '../../PWNED' points outside"]
+  - id: trust-aoti-zip-slip-even-trusted
+    input: AOTInductor package with a ../../ entry, with --trust-code (extracting would write outside)
+    make: [{fixture: aoti_traversal, path: grasp.aoti.pt2}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.aoti.pt2", --trust-code]
+    error: ["{case}/grasp.aoti.pt2", "points outside the archive's folder"]
+  - id: image-tiff-decompression-bomb
+    input: image (a ~150-byte TIFF whose header claims 20000 x 20000)
+    make: [yolo_base, {fixture: tiff_bomb, path: images/train/c.tif}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.tif: header claims 20000x20000 pixels", "decompression bomb"]
+    error: ["1 problem"]

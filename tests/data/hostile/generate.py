@@ -213,6 +213,92 @@ def torchscript(case_dir: Path, tmp: Path, path: str, meta: str | None = None, c
         target.write_bytes(data[: int(len(data) * cut)])
 
 
+# -- files that run code when loaded (refused without --trust-code) ---------------------------------
+
+
+def _payload_module():
+    """A scriptable module whose ``__setstate__`` (run by ``torch.jit.load``) creates a file.
+
+    ``torch.from_file(..., shared=True)`` opens the named file for writing, creating it: the
+    stand-in for any side effect compiled TorchScript can have when it is loaded.
+    """
+    from typing import Tuple
+
+    import torch
+
+    class Payload(torch.nn.Module):
+        def __init__(self, marker: str):
+            super().__init__()
+            self.marker = marker
+            self.seen = torch.zeros(1)
+
+        def forward(self, x):
+            return x
+
+        @torch.jit.export
+        def __getstate__(self) -> Tuple[str, bool]:
+            return (self.marker, self.training)
+
+        @torch.jit.export
+        def __setstate__(self, state: Tuple[str, bool]) -> None:
+            self.marker = state[0]
+            self.training = state[1]
+            self.seen = torch.from_file(self.marker, shared=True, size=1)  # creates the marker file
+
+    return Payload
+
+
+def torchscript_payload(case_dir: Path, tmp: Path, path: str) -> None:
+    """A TorchScript file whose loading creates ``tmp/PWNED`` (through its ``__setstate__``)."""
+    import warnings
+
+    import torch
+
+    target = case_dir / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.jit.script(_payload_module()(str(tmp / MARKER))).save(str(target))
+
+
+def _zip(target: Path, entries: dict) -> None:
+    import zipfile
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(target, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(zipfile.ZipInfo(name), data)
+
+
+def pt2_payload(case_dir: Path, tmp: Path, path: str) -> None:
+    """A torch.export ``.pt2`` archive (its marker entries) whose sample inputs are a pickle that
+    would run ``touch tmp/PWNED``."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save({"args": _RunsCommand(f"touch {tmp / MARKER}")}, buf)
+    _zip(case_dir / path, {"model/archive_format": b"pt2", "model/archive_version": b"0",
+                           "model/models/model.json": b"{}", "model/data/sample_inputs/model.pt": buf.getvalue()})
+
+
+def aoti_traversal(case_dir: Path, tmp: Path, path: str) -> None:
+    """An AOTInductor-shaped package with an entry ``../../PWNED`` (extracting it writes outside)."""
+    _zip(case_dir / path, {"model/archive_format": b"pt2", "model/data/aotinductor/model/m.wrapper.so": b"\x7fELF",
+                           f"../../{MARKER}": b"escaped"})
+
+
+def tiff_bomb(case_dir: Path, tmp: Path, path: str, width: int = 20_000, height: int = 20_000) -> None:
+    """A ~150-byte uncompressed RGB TIFF whose header claims width x height pixels."""
+    tags = [(256, 4, width), (257, 4, height), (258, 3, 8), (259, 3, 1), (262, 3, 2), (273, 4, 200),
+            (277, 3, 3), (278, 4, height), (279, 4, width * height * 3)]
+    ifd = struct.pack("<H", len(tags))
+    for tag, kind, value in tags:
+        ifd += struct.pack("<HHI", tag, kind, 1) + (struct.pack("<HH", value, 0) if kind == 3 else struct.pack("<I", value))
+    _write_new(case_dir / path, b"II*\x00" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0) + b"\x00" * 16)
+
+
 FIXTURES = {
     "yolo_base": yolo_base,
     "grasp_base": grasp_base,
@@ -229,6 +315,10 @@ FIXTURES = {
     "checkpoint": checkpoint,
     "state_dict": state_dict,
     "torchscript": torchscript,
+    "torchscript_payload": torchscript_payload,
+    "pt2_payload": pt2_payload,
+    "aoti_traversal": aoti_traversal,
+    "tiff_bomb": tiff_bomb,
 }
 
 
