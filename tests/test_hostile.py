@@ -100,7 +100,15 @@ def check_nothing_written(case: dict, before: dict, after: dict) -> None:
 
 @pytest.fixture
 def isolated(tmp_path, monkeypatch):
-    """The user cache redirected into tmp_path, so a stray cache write shows in the listing."""
+    """The user cache redirected into tmp_path, so a stray cache write shows in the listing.
+
+    onnxruntime is imported first: its import writes a device id into the user cache
+    (``Microsoft/DeveloperTools/.onnxruntime``), a side effect of that library, not of the input.
+    """
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        pass
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     monkeypatch.delenv("HARVEST_DEBUG", raising=False)
     return tmp_path

@@ -131,6 +131,12 @@ def _load_exported(path: Path, task: str, kind: str, trust_code: bool) -> Loaded
 
 
 def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> LoadedModel:
+    from harvest.export.metadata import meta_problems
+
+    problems = meta_problems(meta, task)  # before any buffer is sized from these fields
+    if problems:
+        raise HarvestError(f"meta.json refused: {'; '.join(problems)}; re-export it with "
+                           f"'harvest export {task} --format {kind}'", path)
     names = list(meta.get("names") or [])
     if task == "slip":
         info = {"mean": meta["mean"], "std": meta["std"], "window": int(meta.get("window", 5))}

@@ -45,6 +45,63 @@ FORMAT = "harvest-checkpoint"
 FORMAT_VERSION = 1
 _PRIMITIVES = (str, int, float, bool, type(None))
 
+# model_kwargs a checkpoint may carry, with (type, low, high): checked before anything is built, so
+# an edited file cannot ask for a 10^9-unit LSTM. Keys not listed must still be plain scalars.
+MODEL_KWARGS = {
+    "num_classes": (int, 1, 1000), "num_features": (int, 1, 1024), "hidden": (int, 1, 4096),
+    "num_layers": (int, 1, 16), "num_masks": (int, 1, 256), "reg_max": (int, 1, 64),
+    "proto_hidden": (int, 1, 1024), "dropout": (float, 0.0, 1.0), "lstm_dropout": (float, 0.0, 1.0),
+    "bn_momentum": (float, 0.0, 1.0), "ripeness_max": (float, 0.0, 10.0), "variant": (str, None, None),
+    "scale": (str, None, None),
+}
+_ANY_INT = (0, 65536)  # bounds for an int kwarg not listed above
+
+
+def _finite(value) -> bool:
+    """False for NaN, inf and numbers too large for a float (a JSON/pickle int of 400 digits)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _kwarg_problem(key: str, value: Any) -> str | None:
+    """Why ``model_kwargs[key] = value`` is refused, or None."""
+    if key in MODEL_KWARGS:
+        kind, low, high = MODEL_KWARGS[key]
+    elif type(value) in (bool, str) and len(str(value)) <= 64:  # not one harvest writes: a plain scalar
+        return None
+    else:
+        kind, (low, high) = (int, _ANY_INT) if type(value) is int else (float, (-1e6, 1e6))
+    if kind is str:
+        return None if type(value) is str and 0 < len(value) <= 64 else f"'{key}' must be a short string, got {value!r:.40}"
+    if kind is int and type(value) is not int:
+        return f"'{key}' must be an integer, got {type(value).__name__} {value!r:.40}"
+    if kind is float and type(value) not in (int, float):
+        return f"'{key}' must be a number, got {type(value).__name__} {value!r:.40}"
+    if not (_finite(value) and low <= value <= high):
+        return f"'{key}' is {value!r:.40}, outside [{low}, {high}]"
+    return None
+
+
+def validate_contents(obj: dict, path: str | Path) -> None:
+    """Refuse a checkpoint whose ``format_version`` or ``model_kwargs`` are not what harvest writes,
+    before any model is built (one line naming every bad field)."""
+    problems = []
+    version = obj.get("format_version", FORMAT_VERSION)
+    if type(version) is not int:
+        problems.append(f"format_version must be an integer, got {type(version).__name__} {version!r:.40}")
+    kwargs = obj.get("model_kwargs")
+    if not isinstance(kwargs, dict):
+        problems.append(f"model_kwargs must be a mapping of constructor arguments, got {type(kwargs).__name__}")
+    else:
+        problems += [p for p in (_kwarg_problem(str(k), v) for k, v in kwargs.items()) if p]
+    if not isinstance(obj.get("model"), str):
+        problems.append(f"model must be a registry name (a string), got {type(obj.get('model')).__name__}")
+    if problems:
+        raise HarvestError(f"checkpoint contents refused: {'; '.join(problems)}; the file was edited or is not "
+                           "from harvest — use a weights/best.pt or last.pt written by 'harvest train'", path)
+
 
 def _check_plain(obj: Any, where: str = "checkpoint") -> None:
     """Raise TypeError if ``obj`` holds anything weights_only loading would refuse (a bug, not user input)."""
@@ -146,12 +203,13 @@ def load_checkpoint(path: str | Path, expect: dict | None = None) -> dict:
         raise HarvestError("not a harvest checkpoint (no 'format: harvest-checkpoint' entry); pass a "
                            "weights/last.pt or weights/best.pt from a harvest run (plain state dicts go "
                            "to --weights for initialisation)", path)
-    if int(obj.get("format_version", 0)) > FORMAT_VERSION:
-        raise HarvestError(f"checkpoint format version {obj.get('format_version')} is newer than this "
-                           f"harvest understands ({FORMAT_VERSION}); upgrade harvest", path)
     for key in ("task", "model", "model_kwargs", "state_dict"):
         if key not in obj:
             raise HarvestError(f"checkpoint lacks '{key}'; it is incomplete — use another checkpoint", path)
+    validate_contents(obj, path)
+    if obj.get("format_version", 0) > FORMAT_VERSION:
+        raise HarvestError(f"checkpoint format version {obj.get('format_version')} is newer than this "
+                           f"harvest understands ({FORMAT_VERSION}); upgrade harvest", path)
     for key, wanted in (expect or {}).items():
         if key == "num_classes":
             found = obj["model_kwargs"].get("num_classes", len(obj.get("names") or []))
@@ -206,7 +264,13 @@ def build_from_checkpoint(ckpt: dict, path: str | Path, use_ema: bool = True) ->
     """
     from harvest.engine.registry import build_model
 
-    model = build_model(ckpt["model"], **ckpt["model_kwargs"])
+    validate_contents(ckpt, path)
+    try:
+        model = build_model(ckpt["model"], **ckpt["model_kwargs"])
+    except (TypeError, ValueError) as exc:  # an argument the constructor does not take, or a bad value
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"checkpoint model_kwargs do not fit model '{ckpt['model']}' ({first[:200]}); the file "
+                           "was edited or comes from another harvest version", path) from None
     ema = ckpt.get("ema")
     state = ema["state_dict"] if (use_ema and ema) else ckpt["state_dict"]
     try:

@@ -11,7 +11,9 @@ Every writer goes the same way:
    platform cannot open a folder, e.g. Windows).
 
 If anything fails before the rename — an exception in the writer, a full disk, ``KeyboardInterrupt``
-— the temporary file is removed and the error propagates; ``path`` is untouched. Only a process
+— the temporary file is removed and the error propagates; ``path`` is untouched. A failure the user
+can fix (ENOSPC, EDQUOT, EACCES, EPERM, EROFS, EFBIG) propagates as :class:`WriteError`, a
+``HarvestError`` (one ``error:`` line naming the file) that is still an ``OSError``. Only a process
 killed outright (SIGKILL, power loss) can leave a temporary file behind, and then ``path`` still
 holds the old complete file.
 
@@ -26,12 +28,36 @@ Three ways in, for three kinds of writer:
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import secrets
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["durable_file", "durable_path", "durable_write_bytes", "durable_write_text"]
+from harvest.errors import HarvestError
+
+__all__ = ["WriteError", "durable_file", "durable_path", "durable_write_bytes", "durable_write_text"]
+
+# failures the user can fix (space, quota, permissions, a read-only mount): a HarvestError naming the file
+_USER_ERRNOS = {errno.ENOSPC: "free disk space or write elsewhere", errno.EDQUOT: "free quota or write elsewhere",
+                errno.EACCES: "check the folder's permissions or write elsewhere",
+                errno.EPERM: "check the folder's permissions or write elsewhere",
+                errno.EROFS: "the filesystem is read-only: write elsewhere",
+                errno.EFBIG: "the file is too large for this filesystem: write elsewhere"}
+
+
+class WriteError(HarvestError, OSError):
+    """A write failed for a reason the user can fix (full disk, no permission); still an OSError."""
+
+
+def _user_write_error(exc: OSError, path: Path) -> WriteError | None:
+    hint = _USER_ERRNOS.get(exc.errno)
+    if hint is None:
+        return None
+    name = errno.errorcode.get(exc.errno, str(exc.errno))
+    error = WriteError(f"cannot write ({exc.strerror or name}, {name}); {hint}; nothing was written", path)
+    error.errno = exc.errno
+    return error
 
 
 def _temp_name(path: Path) -> Path:
@@ -41,7 +67,7 @@ def _temp_name(path: Path) -> Path:
 def _remove_quietly(tmp: Path) -> None:
     try:
         tmp.unlink()
-    except FileNotFoundError:
+    except OSError:  # already gone, or the folder forbids it: the original error matters more
         pass
 
 
@@ -67,13 +93,22 @@ def durable_path(path: str | Path) -> Iterator[Path]:
     Any exception (including ``KeyboardInterrupt``) removes the temporary file and propagates.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise (_user_write_error(exc, path.parent) or exc) from None
     tmp = _temp_name(path)
     try:
         yield tmp
         with open(tmp, "r+b") as fh:  # writable handle: Windows refuses fsync on a read-only one
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        _remove_quietly(tmp)
+        error = _user_write_error(exc, path)
+        if error is None:
+            raise
+        raise error from None
     except BaseException:
         _remove_quietly(tmp)
         raise

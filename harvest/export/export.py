@@ -199,6 +199,7 @@ def load_onnx(path: str | Path, threads: int | None = None, allow_spinning: bool
     """
     import json
 
+    check_onnx_file(path)  # before onnxruntime is imported (importing it writes a device id to the user cache)
     _, ort = _require_onnx()
     options = ort.SessionOptions()
     if threads:
@@ -206,8 +207,46 @@ def load_onnx(path: str | Path, threads: int | None = None, allow_spinning: bool
         options.inter_op_num_threads = 1
     if allow_spinning is not None:
         options.add_session_config_entry("session.intra_op.allow_spinning", "1" if allow_spinning else "0")
-    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    try:
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # noqa: BLE001 - ONNX Runtime's own types (InvalidProtobuf, Fail, InvalidGraph, ...)
+        if not type(exc).__module__.startswith("onnxruntime"):
+            raise
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"ONNX Runtime cannot load this file ({type(exc).__name__}: {first[:200]}); it is "
+                           "damaged or not an ONNX model — re-export it with 'harvest export'", path) from None
     return session, json.loads(session.get_modelmeta().custom_metadata_map[META_FILE])
+
+
+def check_onnx_file(path: str | Path) -> None:
+    """Parse ``path`` as an ONNX model without its external data and refuse what must not be opened.
+
+    Raises:
+        HarvestError: not a parseable ONNX protobuf (garbage, truncated), or a tensor whose external
+            data file is absolute or lies outside the model's folder (``../``, a link out of it).
+    """
+    try:
+        import onnx
+    except ImportError:
+        raise HarvestError(f"loading ONNX files needs the 'export' extra (onnx is not installed): {EXTRA_HINT}") from None
+    path = Path(path)
+    try:
+        proto = onnx.load(str(path), load_external_data=False)
+    except Exception as exc:  # noqa: BLE001 - protobuf's DecodeError and friends: the file is not ONNX
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"not a readable ONNX model ({type(exc).__name__}: {first[:160]}); the file is truncated "
+                           "or damaged — re-export it with 'harvest export'", path) from None
+    folder = path.resolve().parent
+    tensors = list(proto.graph.initializer)
+    tensors += [a.t for n in proto.graph.node for a in n.attribute if a.HasField("t")]
+    for tensor in tensors:
+        if tensor.data_location != onnx.TensorProto.EXTERNAL:
+            continue
+        location = {e.key: e.value for e in tensor.external_data}.get("location", "")
+        target = (folder / location).resolve()
+        if Path(location).is_absolute() or not target.is_relative_to(folder):
+            raise HarvestError(f"refused: tensor '{tensor.name}' keeps its data in '{location}', outside the model's "
+                               "folder; an ONNX file may only use external data beside it", path)
 
 
 def _as_list(out) -> list[np.ndarray]:

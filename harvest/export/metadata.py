@@ -25,6 +25,7 @@ Inputs: the model's input is what its eager ``forward`` takes; ``value_scale``, 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from harvest.engine.config import default_config
@@ -33,6 +34,63 @@ from harvest.srrnet.val import no_ripeness_classes
 FORMAT = "harvest-export"
 FORMAT_VERSION = 1
 META_FILE = "meta.json"  # TorchScript extra-file name and ONNX metadata_props key
+
+MAX_IMGSZ = 4096  # the largest square input side an exported file may declare
+
+
+def _number(value, low: float, high: float, integer: bool = False) -> bool:
+    """True when ``value`` is a JSON number (not a string or bool) within [low, high]."""
+    if type(value) not in ((int,) if integer else (int, float)):
+        return False
+    try:
+        return math.isfinite(value) and low <= value <= high
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def meta_problems(meta: dict, task: str) -> list[str]:
+    """What is wrong with the fields of ``meta.json`` that the runtime uses, one entry per bad field.
+
+    Checked before anything is allocated from them: ``input.shape`` (an image task's side S a
+    positive multiple of the largest stride, at most ``MAX_IMGSZ``), ``names``, slip ``window``,
+    ``mean``/``std`` (one finite number per feature, std > 0), SRR-Net ``postprocess`` thresholds.
+    """
+    problems = []
+    names = meta.get("names")
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names) and len(names) <= 1000):
+        problems.append("'names' must be a list of 1-1000 class-name strings")
+    shape = (meta.get("input") or {}).get("shape") if isinstance(meta.get("input"), dict) else None
+    if not (isinstance(shape, list) and 3 <= len(shape) <= 4 and all(_number(s, 1, 2**20, True) for s in shape)):
+        problems.append(f"'input.shape' must be a list of 3-4 positive integers, got {shape!r:.60}")
+        shape = None
+    if task == "slip":
+        features = meta.get("features")
+        count = len(features) if isinstance(features, list) and features else 7
+        if not _number(meta.get("window", 5), 1, 1000, True):
+            problems.append(f"'window' must be an integer in [1, 1000], got {meta.get('window')!r:.40}")
+        for key, low in (("mean", -1e12), ("std", 1e-12)):
+            value = meta.get(key)
+            if not (isinstance(value, list) and len(value) == count and all(_number(v, low, 1e12) for v in value)):
+                problems.append(f"'{key}' must be a list of {count} finite numbers{' > 0' if key == 'std' else ''}, "
+                                f"got {value!r:.60}")
+        return problems
+    post = meta.get("postprocess") if isinstance(meta.get("postprocess"), dict) else {}
+    strides = post.get("strides", [32]) if task == "srrnet" else [1]
+    if not (isinstance(strides, list) and strides and all(_number(s, 1, 256, True) for s in strides)):
+        problems.append(f"'postprocess.strides' must be a list of positive integers, got {strides!r:.40}")
+        strides = [32]
+    if shape is not None:
+        side, stride = shape[-1], max(strides)
+        if shape[-2] != side or side > MAX_IMGSZ or side % stride:
+            problems.append(f"input side {shape[-2]}x{side} must be square, a positive multiple of {stride} and "
+                            f"at most {MAX_IMGSZ}")
+    if task == "srrnet":
+        for key, low, high, integer in (("conf", 0, 1, False), ("iou", 0, 1, False), ("max_det", 1, 10000, True)):
+            if key in post and not _number(post[key], low, high, integer):
+                problems.append(f"'postprocess.{key}' must be {'an integer' if integer else 'a number'} in "
+                                f"[{low}, {high}], got {post[key]!r:.40}")
+    return problems
+
 
 # uint8 pixel → model input, per task (grasp: ImageNet statistics, as the classifier was trained)
 IMAGENET_MEAN = [0.485, 0.456, 0.406]

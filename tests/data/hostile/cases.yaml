@@ -604,36 +604,36 @@ cases:
     argv: [reproduce, compensation, --out, "{tmp}/table.txt"]
     error: ["{tmp}/table.txt"]
 
-  # -- exported files (TorchScript) given to the simulator's real-model path ----------------------
+  # -- exported files (TorchScript, trusted with --trust-code) given to the simulator's real-model path
   - id: exported-for-another-task
     input: exported TorchScript (a slip model given as the grasp model)
     make: [{fixture: torchscript, path: slip.torchscript, meta: '{"task": "slip", "names": ["normal", "slipping", "slipped"]}'}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/slip.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/slip.torchscript", --trust-code]
     error: ["{case}/slip.torchscript", "exported model is for task 'slip', expected 'grasp'"]
   - id: exported-without-metadata
     input: exported TorchScript without meta.json
     make: [{fixture: torchscript, path: grasp.torchscript}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-metadata-not-json
     input: exported TorchScript with a broken meta.json
     make: [{fixture: torchscript, path: grasp.torchscript, meta: "{task: grasp"}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-metadata-a-list
     input: exported TorchScript whose meta.json is not an object
     make: [{fixture: torchscript, path: grasp.torchscript, meta: "[1, 2]"}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-metadata-without-input
     input: exported TorchScript whose meta.json lacks the input shape
     make: [{fixture: torchscript, path: grasp.torchscript, meta: '{"task": "grasp", "names": ["ripe", "empty", "unripe"]}'}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-truncated
     input: exported TorchScript cut in half
     make: [{fixture: torchscript, path: grasp.torchscript, meta: '{"task": "grasp"}', cut: 0.5}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "truncated or corrupt"]
   - id: exported-model-missing
     input: model file path
@@ -764,3 +764,53 @@ cases:
     argv: [data, check, "{case}", --strict]
     output: ["images/train/c.tif: header claims 20000x20000 pixels", "decompression bomb"]
     error: ["1 problem"]
+
+  # -- contents validated before use: checkpoint model_kwargs, format_version, export meta.json -----
+  - id: ckpt-model-kwargs-huge-lstm
+    input: checkpoint asking for a 10^9-unit LSTM (would allocate terabytes)
+    make: [{fixture: checkpoint, path: w.pt, task: slip, model: slip_lstm, model_kwargs: {hidden: 1000000000, num_layers: "5"}}]
+    argv: [export, slip, --weights, "{case}/w.pt", --format, exported, --out, "{tmp}/slip.pt2"]
+    error: ["{case}/w.pt", "'hidden' is 1000000000, outside [1, 4096]", "'num_layers' must be an integer"]
+  - id: ckpt-model-kwargs-a-list
+    input: checkpoint whose model_kwargs is a list
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, model_kwargs: [3]}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "model_kwargs must be a mapping"]
+  - id: ckpt-format-version-string
+    input: checkpoint whose format_version is the string "1"
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, format_version: "1"}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "format_version must be an integer"]
+  - id: meta-imgsz-not-a-number
+    input: ONNX grasp export whose meta.json gives the input side as a string
+    make: [{fixture: onnx_model, path: grasp.onnx, meta: '{"format": "harvest-export", "task": "grasp", "names": ["a", "b", "c"], "input": {"shape": [1, 3, "64", 64]}}'}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx", "meta.json refused", "'input.shape' must be a list of 3-4 positive integers"]
+  - id: meta-imgsz-huge
+    input: ONNX grasp export declaring a 1000000 x 1000000 input
+    make: [{fixture: onnx_model, path: grasp.onnx, meta: '{"format": "harvest-export", "task": "grasp", "names": ["a", "b", "c"], "input": {"shape": [1, 3, 1000000, 1000000]}}'}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx", "at most 4096"]
+  - id: meta-slip-window-and-std
+    input: ONNX slip export with window 0, a 3-number std and a mean overflowing float
+    make: [{fixture: onnx_model, path: slip.onnx, meta: '{"format": "harvest-export", "task": "slip", "names": ["n", "s", "d"], "input": {"shape": [1, 5, 7]}, "window": 0, "mean": [1e999, 0, 0, 0, 0, 0, 0], "std": [1, 1, 1]}'}]
+    argv: [simulate, --cycles, "1", --slip-weights, "{case}/slip.onnx"]
+    error: ["{case}/slip.onnx", "'window' must be an integer in [1, 1000]", "'mean' must be a list of 7 finite numbers", "'std' must be a list of 7"]
+  - id: meta-json-integer-overflows-float
+    input: ONNX slip export whose std holds a 400-digit integer
+    make: [{fixture: onnx_model, path: slip.onnx, meta: '{"format": "harvest-export", "task": "slip", "names": ["n", "s", "d"], "input": {"shape": [1, 5, 7]}, "window": 5, "mean": [0, 0, 0, 0, 0, 0, 0], "std": [1000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000, 1, 1, 1, 1, 1, 1]}'}]
+    argv: [simulate, --cycles, "1", --slip-weights, "{case}/slip.onnx"]
+    error: ["{case}/slip.onnx", "'std' must be a list of 7 finite numbers > 0"]
+
+  # -- one error path for every loader: damaged ONNX, external data outside its folder ---------------
+  - id: onnx-garbage
+    input: ONNX file of garbage bytes (starts like a protobuf)
+    make: [{fixture: text_file, path: grasp.onnx, text: "\u0008\u0007garbage that is not a protobuf \u00ff\u00ff\u00ff", encoding: latin-1}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx"]
+    subprocess: true
+  - id: onnx-external-data-outside
+    input: ONNX model whose initializer reads ../../etc/passwd as external data
+    make: [{fixture: onnx_model, path: grasp.onnx, external: ../../etc/passwd, meta: '{"task": "grasp"}'}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx", "refused: tensor 'w' keeps its data in '../../etc/passwd', outside the model's folder"]

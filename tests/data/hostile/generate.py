@@ -160,9 +160,10 @@ def malicious_pickle(case_dir: Path, tmp: Path, path: str, container: str = "tor
 
 def checkpoint(case_dir: Path, tmp: Path, path: str, task: str = "grasp", model: str = "grasp_mobilenet_v3_small",
                num_classes: int | None = 3, format: str = "harvest-checkpoint", format_version: int = 1,
-               weights: str = "tiny", cut: float | None = None, drop: tuple = ()) -> None:
+               weights: str = "tiny", cut: float | None = None, drop: tuple = (), model_kwargs=None) -> None:
     """A harvest-format checkpoint dict with the given facts.
 
+    ``model_kwargs``: stored as given instead of ``{"num_classes": num_classes}`` (any YAML value).
     ``weights``: "tiny" (one made-up tensor), "model" (the registry model's real weights) or "none".
     ``cut``: keep only this share of the file's bytes (a truncated write). ``drop``: keys to leave out.
     """
@@ -176,7 +177,7 @@ def checkpoint(case_dir: Path, tmp: Path, path: str, task: str = "grasp", model:
     else:
         tensors = {"features.0.weight": torch.zeros(2, 2)} if weights == "tiny" else {}
     obj = {"format": format, "format_version": format_version, "task": task, "model": model,
-           "model_kwargs": kwargs, "names": ["ripe", "empty", "unripe"], "state_dict": tensors,
+           "model_kwargs": kwargs if model_kwargs is None else model_kwargs, "names": ["ripe", "empty", "unripe"], "state_dict": tensors,
            "ema": None, "config": {"train": {"imgsz": 32}}, "extra": {}}
     for key in drop:
         obj.pop(key)
@@ -299,6 +300,32 @@ def tiff_bomb(case_dir: Path, tmp: Path, path: str, width: int = 20_000, height:
     _write_new(case_dir / path, b"II*\x00" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0) + b"\x00" * 16)
 
 
+def onnx_model(case_dir: Path, tmp: Path, path: str, meta: str | None = None, external: str | None = None) -> None:
+    """A tiny ONNX model (Identity of 'images') with ``meta`` as its meta.json; ``external``: an
+    initializer whose data lives in that file (e.g. ``../../etc/passwd``)."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph([helper.make_node("Identity", ["images"], ["logits"])], "g",
+                              [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3])],
+                              [helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, 3])])
+    if external is not None:
+        weight = helper.make_tensor("w", TensorProto.FLOAT, [1], [0.0])
+        weight.ClearField("float_data")
+        weight.data_location = TensorProto.EXTERNAL
+        entry = weight.external_data.add()
+        entry.key, entry.value = "location", external
+        graph.initializer.append(weight)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    if meta is not None:
+        prop = model.metadata_props.add()
+        prop.key, prop.value = "meta.json", meta
+    target = case_dir / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(model.SerializeToString())
+
+
 FIXTURES = {
     "yolo_base": yolo_base,
     "grasp_base": grasp_base,
@@ -319,6 +346,7 @@ FIXTURES = {
     "pt2_payload": pt2_payload,
     "aoti_traversal": aoti_traversal,
     "tiff_bomb": tiff_bomb,
+    "onnx_model": onnx_model,
 }
 
 
