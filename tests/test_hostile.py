@@ -153,3 +153,30 @@ def test_hostile_case_in_a_real_process(case, isolated):
                           cwd=isolated / "cwd", env=env, timeout=120)
     check_outcome(case, proc.returncode, proc.stdout, proc.stderr, values)
     check_nothing_written(case, before, tree(isolated))
+
+
+@pytest.mark.parametrize("errno_name, text", [("ENOSPC", "No space left on device"), ("EACCES", "Permission denied")])
+def test_full_disk_or_no_permission_is_one_error_line(isolated, monkeypatch, errno_name, text):
+    """A write that fails with ENOSPC / EACCES (patched into the one durable write) ends with one
+    error line naming the file, exit 2, and leaves no temporary file or partial output behind."""
+    import errno
+
+    from harvest.engine import durable
+
+    code = getattr(errno, errno_name)
+
+    def fail(fd):
+        raise OSError(code, os.strerror(code))
+
+    out = isolated / "tmp" / "table.json"
+    out.parent.mkdir()
+    monkeypatch.chdir(isolated)
+    before = tree(isolated)
+    monkeypatch.setattr(durable.os, "fsync", fail)  # the data never reaches the disk
+    result = CliRunner().invoke(app, ["reproduce", "compensation", "--out", str(out)])
+    monkeypatch.undo()
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    case = {"error": [str(out), text, errno_name, "nothing was written"]}
+    check_outcome(case, result.exit_code, result.stdout, result.stderr, {})
+    assert tree(isolated) == before, "a partial or temporary file was left behind"

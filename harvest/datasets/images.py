@@ -66,6 +66,28 @@ def not_a_regular_file(path: Path, max_bytes: int = MAX_FILE_BYTES) -> str | Non
     return None
 
 
+def outside_folder(root: Path, path: Path, name: str | None = None) -> str | None:
+    """Why ``path`` must not be read as part of the input folder ``root``, or None.
+
+    ``name`` is the path as the label file wrote it (checked for being absolute or climbing out
+    with ``..``); ``path`` itself is then resolved, so a symbolic link leading out of ``root`` is
+    refused as such.
+    """
+    if name is not None:
+        posix = name.replace("\\", "/")
+        if posix.startswith("/") or (len(posix) > 1 and posix[1] == ":"):
+            return f"'{name[:80]}' is an absolute path; image paths must be relative to the label file's folder"
+    base = Path(os.path.normpath(root.absolute()))
+    written = Path(os.path.normpath(path.absolute()))
+    if written != base and base not in written.parents:
+        return f"'{(name or str(path))[:80]}' points outside {root}; image paths must stay inside the input folder"
+    real_root, real = root.resolve(), path.resolve()
+    if real != real_root and real_root not in real.parents:
+        return (f"'{(name or str(path))[:80]}' is a symbolic link (or lies under one) pointing outside {root}, to "
+                f"{str(real)[:80]}; copy the file into the folder instead")
+    return None
+
+
 @dataclass(frozen=True)
 class ImageInfo:
     """What the header says about an image file.

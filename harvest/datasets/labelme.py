@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.images import inspect_bytes
+from harvest.datasets.images import inspect_bytes, outside_folder
 from harvest.datasets.problems import Problem
 from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check_val_fraction, compile_group, require_new_folder, split_note,
                                      unique_names, write_dataset)
@@ -190,6 +190,9 @@ class LabelmeReport:
 
 def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, list[Problem]]:
     where = str(path)
+    escape = outside_folder(src, path)
+    if escape:  # a JSON that is a link out of SRC_DIR is not read
+        return None, [Problem("path_outside", where, f"label file {escape}; file left out")]
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -202,6 +205,9 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, lis
     ext = ""
     if isinstance(image_path, str) and image_path:
         candidate = path.parent / image_path.replace("\\", "/")
+        escape = outside_folder(src, candidate, image_path)
+        if escape:  # never read, and no imageData fallback: the file is refused as a whole
+            return None, [Problem("path_outside", where, f"imagePath {escape}; file left out")]
         ext = candidate.suffix.lower()
         try:
             data = candidate.read_bytes() if candidate.is_file() else None

@@ -814,3 +814,20 @@ cases:
     make: [{fixture: onnx_model, path: grasp.onnx, external: ../../etc/passwd, meta: '{"task": "grasp"}'}]
     argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
     error: ["{case}/grasp.onnx", "refused: tensor 'w' keeps its data in '../../etc/passwd', outside the model's folder"]
+
+  # -- paths stay inside their folder ----------------------------------------------------------------
+  - id: labelme-imagepath-escapes
+    input: Labelme JSON whose imagePath climbs out of SRC_DIR (the image there exists)
+    make: [{fixture: labelme_image, path: ../outside.png}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "imagePath '../outside.png' points outside", "must stay inside the input folder"]
+  - id: labelme-imagepath-absolute
+    input: Labelme JSON whose imagePath is absolute
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "imagePath '/etc/hostname' is an absolute path"]
+  - id: labelme-json-link-outside
+    input: a .json in SRC_DIR that is a symbolic link to a Labelme file outside it
+    make: [labelme_image, {fixture: text_file, path: ../outside.json, text: '{"imagePath": "a.png", "shapes": []}'},
+           {fixture: symlink, path: a.json, to: ../outside.json}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "symbolic link", "pointing outside"]
