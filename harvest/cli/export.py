@@ -24,13 +24,15 @@ Int8 = typer.Option(False, "--int8", help="ONNX only: static INT8 quantization (
 CalibData = typer.Option(None, "--data", help="With --int8: the training dataset (SRR-Net: dataset YAML or folder; "
                          "grasp: GRASP_DIR): calibration images from train, evaluation on val.")
 Calib = typer.Option(100, "--calib", help="With --int8: calibration images (from the train split).")
+Overwrite = typer.Option(False, "--overwrite", help="Replace --out even when it is not an earlier export of "
+                         "this model (an earlier export of the same checkpoint is replaced without it).")
 Threads = typer.Option(None, "--threads", help="torch threads while exporting; an aoti package's kernels are "
                        "generated for this count (default: torch's, one per core).")
 
 
 def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Optional[int],
             onnx_exporter: Optional[str] = None, int8: bool = False, data: Optional[Path] = None,
-            calib: int = 100, threads: Optional[int] = None) -> None:
+            calib: int = 100, threads: Optional[int] = None, overwrite: bool = False) -> None:
     import torch
 
     from harvest.export.export import export_model, summary_lines
@@ -40,7 +42,7 @@ def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Opti
             raise HarvestError(f"--threads {threads} must be >= 1")
         torch.set_num_threads(threads)
     result = export_model(task, weights, fmt, out=out, imgsz=imgsz, onnx_exporter=onnx_exporter, int8=int8,
-                          data=data, calib=calib, log=lambda m: typer.echo(m, err=True))
+                          data=data, calib=calib, log=lambda m: typer.echo(m, err=True), overwrite=overwrite)
     for line in summary_lines(result):
         typer.echo(line)
     if not result.parity_ok:
@@ -53,9 +55,9 @@ def export_srrnet_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, ou
                       imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side, multiple "
                                                           "of 32 (default: the run's train.imgsz)."),
                       onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
-                      calib: int = Calib, threads: Optional[int] = Threads) -> None:
+                      calib: int = Calib, threads: Optional[int] = Threads, overwrite: bool = Overwrite) -> None:
     """SRR-Net -> per-anchor decoded boxes, scores, mask coefficients, ripeness + prototypes."""
-    _export("srrnet", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads)
+    _export("srrnet", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads, overwrite)
 
 
 @export_app.command("grasp")
@@ -63,18 +65,18 @@ def export_grasp_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out
                      imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side "
                                                          "(default: the run's train.imgsz)."),
                      onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
-                     calib: int = Calib, threads: Optional[int] = Threads) -> None:
+                     calib: int = Calib, threads: Optional[int] = Threads, overwrite: bool = Overwrite) -> None:
     """Grasp classifier -> logits (3 classes); ImageNet normalisation in the metadata."""
-    _export("grasp", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads)
+    _export("grasp", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads, overwrite)
 
 
 @export_app.command("slip")
 def export_slip_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out: Optional[Path] = ExportOut,
                     imgsz: Optional[int] = typer.Option(None, "--imgsz", hidden=True),
                     onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
-                    calib: int = Calib, threads: Optional[int] = Threads) -> None:
+                    calib: int = Calib, threads: Optional[int] = Threads, overwrite: bool = Overwrite) -> None:
     """Slip LSTM -> logits (3 classes); feature mean/std and window length in the metadata."""
-    _export("slip", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads)
+    _export("slip", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads, overwrite)
 
 
 # -- demo, reproduce all / grasp / slip (harvest/demo.py, harvest/reproduce_all.py) --

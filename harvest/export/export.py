@@ -294,7 +294,7 @@ def _check_options(task: str, fmt: str, onnx_exporter: str | None, int8: bool, d
 
 def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | None = None,
                  imgsz: int | None = None, onnx_exporter: str | None = None, int8: bool = False,
-                 data: str | Path | None = None, calib: int = 100, log=None) -> ExportResult:
+                 data: str | Path | None = None, calib: int = 100, log=None, overwrite: bool = False) -> ExportResult:
     """Export the checkpoint ``weights`` of ``task`` to ``fmt`` and check it against the eager model.
 
     Args:
@@ -306,6 +306,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
         int8: ONNX only: static INT8 quantization calibrated on ``calib`` training images of
             ``data`` and evaluated on its val split (:func:`harvest.export.quantize.quantize_export`).
         log: progress messages (callable taking a str), e.g. ``typer.echo``; None: quiet.
+        overwrite: replace an existing ``out`` even when it is not an earlier export of this model.
 
     Raises:
         HarvestError: bad checkpoint, wrong task, bad imgsz, unknown format or option, ONNX extra
@@ -330,6 +331,9 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
                           end2end=getattr(module, "end2end", False))
+    from harvest.export.formats import check_replace
+
+    check_replace(path, meta, overwrite)
     if int8:
         from harvest.export.quantize import quantize_export
 

@@ -68,6 +68,55 @@ def quiet_torchscript() -> Iterator[None]:
         yield
 
 
+# ------------------------------------------------------------------------------- replacing a file
+
+def stored_meta(path: str | Path) -> dict | None:
+    """The ``meta.json`` an existing exported file carries, read without loading the model (zip
+    entries or the ONNX protobuf only: nothing is unpickled or run); None when there is none."""
+    import zipfile
+
+    from harvest.engine.trust import zip_entries
+
+    path = Path(path)
+    names = zip_entries(path)
+    texts = []
+    try:
+        if names is not None:
+            with zipfile.ZipFile(path) as archive:
+                for name in names:
+                    if name.endswith("/extra/" + META_FILE):
+                        texts.append(archive.read(name).decode("utf-8"))
+                    elif name.endswith("wrapper_metadata.json"):  # AOTInductor: the package metadata
+                        texts.append(json.loads(archive.read(name)).get(META_FILE, ""))
+        elif file_kind(path) == "onnx":
+            import onnx
+
+            proto = onnx.load(str(path), load_external_data=False)
+            texts += [p.value for p in proto.metadata_props if p.key == META_FILE]
+    except Exception:  # noqa: BLE001 - an unreadable file is simply not a previous export
+        return None
+    for text in texts:
+        try:
+            meta = json.loads(text)
+        except (json.JSONDecodeError, TypeError):
+            continue
+        if isinstance(meta, dict):
+            return meta
+    return None
+
+
+def check_replace(path: Path, meta: dict, overwrite: bool) -> None:
+    """Refuse to replace an existing ``path`` that is not an earlier export of the same model
+    (same ``format``, ``task``, ``model`` and source checkpoint name) unless ``overwrite``."""
+    if overwrite or not path.exists():
+        return
+    old = stored_meta(path) if path.is_file() else None
+    same = old is not None and all(old.get(k) == meta.get(k) for k in ("format", "task", "model", "source"))
+    if not same:
+        raise HarvestError("--out exists and is not an earlier export of this model; refusing to replace it — "
+                           "choose another --out, or pass --overwrite", path)
+
+
 # ---------------------------------------------------------------------------------------- writing
 
 @contextlib.contextmanager

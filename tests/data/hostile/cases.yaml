@@ -831,3 +831,8 @@ cases:
            {fixture: symlink, path: a.json, to: ../outside.json}]
     argv: [data, labelme, "{case}", --out, "{tmp}/out"]
     error: ["{case}/a.json", "symbolic link", "pointing outside"]
+  - id: export-out-replaces-a-foreign-file
+    input: export --out naming an existing file that is not an earlier export of this model
+    make: [{fixture: checkpoint, path: w.pt, weights: model}, {fixture: text_file, path: keep.pt2, text: "my notes"}]
+    argv: [export, grasp, --weights, "{case}/w.pt", --format, exported, --out, "{case}/keep.pt2"]
+    error: ["{case}/keep.pt2", "not an earlier export of this model", "--overwrite"]
