@@ -36,7 +36,7 @@ from typing import IO, Iterator
 
 from harvest.errors import HarvestError
 
-__all__ = ["WriteError", "durable_file", "durable_path", "durable_write_bytes", "durable_write_text"]
+__all__ = ["WriteError", "durable_file", "durable_path", "durable_write_bytes", "durable_write_text", "write_error"]
 
 # failures the user can fix (space, quota, permissions, a read-only mount): a HarvestError naming the file
 _USER_ERRNOS = {errno.ENOSPC: "free disk space or write elsewhere", errno.EDQUOT: "free quota or write elsewhere",
@@ -50,18 +50,22 @@ class WriteError(HarvestError, OSError):
     """A write failed for a reason the user can fix (full disk, no permission); still an OSError."""
 
 
-def _user_write_error(exc: OSError, path: Path) -> WriteError | None:
+def write_error(exc: OSError, path: Path) -> WriteError | None:
+    """``exc`` as a :class:`WriteError` naming ``path`` when the user can fix it (full disk, permissions),
+    else None. A WriteError raised for a temporary file is named again for ``path``."""
     hint = _USER_ERRNOS.get(exc.errno)
     if hint is None:
         return None
     name = errno.errorcode.get(exc.errno, str(exc.errno))
     error = WriteError(f"cannot write ({exc.strerror or name}, {name}); {hint}; nothing was written", path)
-    error.errno = exc.errno
+    error.errno, error.strerror = exc.errno, exc.strerror
     return error
 
 
-def _temp_name(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+def _temp_name(path: Path, keep_suffix: bool = False) -> Path:
+    # keep_suffix: readers that look at the name (torch's .pt2 loader warns otherwise) see the real suffix
+    tail = path.suffix if keep_suffix else ""
+    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp{tail}")
 
 
 def _remove_quietly(tmp: Path) -> None:
@@ -85,19 +89,22 @@ def _fsync_folder(folder: Path) -> None:
 
 
 @contextlib.contextmanager
-def durable_path(path: str | Path) -> Iterator[Path]:
+def durable_path(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` for a writer that needs a file name; when the block
     ends without an exception, the file there is fsynced and renamed over ``path``.
 
-    The writer must leave a file at the yielded path (it may create, truncate or rewrite it).
-    Any exception (including ``KeyboardInterrupt``) removes the temporary file and propagates.
+    The writer must leave a file at the yielded path (it may create, truncate or rewrite it); the
+    block may also read it back and check it first (``harvest export`` runs its parity check there,
+    so a file that never passed it never gets the final name). Any exception (including
+    ``KeyboardInterrupt``) removes the temporary file and propagates. ``keep_suffix``: the temporary
+    name ends with ``path``'s suffix too (``.x.pt2.<pid>.<random>.tmp.pt2``), for readers that look at it.
     """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise (_user_write_error(exc, path.parent) or exc) from None
-    tmp = _temp_name(path)
+        raise (write_error(exc, path.parent) or exc) from None
+    tmp = _temp_name(path, keep_suffix)
     try:
         yield tmp
         with open(tmp, "r+b") as fh:  # writable handle: Windows refuses fsync on a read-only one
@@ -105,7 +112,7 @@ def durable_path(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     except OSError as exc:
         _remove_quietly(tmp)
-        error = _user_write_error(exc, path)
+        error = write_error(exc, path)
         if error is None:
             raise
         raise error from None

@@ -13,23 +13,29 @@ with ``onnx_exporter="legacy"`` through the TorchScript-based one (opset 17). ON
 JSON in ``metadata_props["meta.json"]``; ``int8=True`` quantizes the ONNX model
 (:mod:`harvest.export.quantize`) and records its measured accuracy drop there.
 
-Parity: after writing, the file is loaded back (``torch.jit.load`` / ONNX Runtime) and run on a
-fixed batch of 2 inputs other than the tracing input; each output's relative error
+Parity: the file is written under a temporary name beside ``out``
+(:func:`harvest.engine.durable.durable_path`), loaded back from there (``torch.jit.load`` / ONNX
+Runtime / ...) and run on a fixed batch of 2 inputs other than the tracing input; each output's relative error
 max|exported − eager| / max|eager| must be within 1e-4 (every fp32 format). An INT8 model is
-judged by its evaluation on the validation split instead.
+judged by its evaluation on the validation split instead. Only then is the file renamed to
+``out``: an export killed or failing while writing or checking leaves no file at ``out`` (an
+earlier one stays as it was) and, unless killed outright (SIGKILL), no temporary file. A file whose
+parity exceeds the tolerance is still written, with the warning ``harvest export`` prints.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import torch
 
-from harvest.engine.durable import durable_path
+from harvest.engine.durable import durable_path, write_error
 from harvest.errors import HarvestError
 from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, quiet_torchscript, write_program_format
 from harvest.export.metadata import META_FILE, build_metadata, dumps
@@ -337,27 +343,44 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     if int8:
         from harvest.export.quantize import quantize_export
 
-        errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
-                                         onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
+        with _writing(path):  # quantize_export writes and checks in a temporary folder, --out last
+            errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
+                                             onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
         return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record)
-    write_file(fmt, module, task, imgsz, window, meta, path, onnx_exporter or "dynamo")
-    errors = check_parity(module, path, fmt, _example(task, imgsz, window, batch=2, seed=1))
+    # written under a temporary name beside --out, checked there, renamed last: an export killed or
+    # failing while its file is written or checked leaves no file at --out (an earlier one stays)
+    # and no temporary file (it is removed on every exception)
+    with _writing(path), durable_path(path, keep_suffix=True) as staging:
+        write_file(fmt, module, task, imgsz, window, meta, staging, onnx_exporter or "dynamo")
+        errors = check_parity(module, staging, fmt, _example(task, imgsz, window, batch=2, seed=1))
     return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start)
+
+
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """Any write failure inside the block becomes one error naming ``path`` (--out), not the temporary
+    file it happened in: a :class:`~harvest.engine.durable.WriteError` (full disk, permissions) with
+    its hint, any other OSError with 'choose another --out'."""
+    try:
+        yield
+    except OSError as exc:
+        error = write_error(exc, path)
+        if error is not None:
+            raise error from None
+        raise HarvestError(f"cannot write the exported file ({exc.strerror or exc}); choose another --out",
+                           path) from None
 
 
 def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, window: int, meta: dict,
                path: Path, onnx_exporter: str = "dynamo") -> None:
     """Write ``module`` as ``fmt`` to ``path`` (TorchScript traced on a batch of 1, the
     ``torch.export`` formats on a batch of 2, so their batch stays free)."""
-    try:
-        if fmt == "torchscript":
-            write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
-        elif fmt == "onnx" and onnx_exporter == "legacy":
-            write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
-        else:
-            write_program_format(fmt, module, _example(task, imgsz, window, batch=2, seed=0), meta, path)
-    except OSError as exc:
-        raise HarvestError(f"cannot write the exported file ({exc.strerror}); choose another --out", path) from None
+    if fmt == "torchscript":
+        write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
+    elif fmt == "onnx" and onnx_exporter == "legacy":
+        write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
+    else:
+        write_program_format(fmt, module, _example(task, imgsz, window, batch=2, seed=0), meta, path)
 
 
 def summary_lines(result: ExportResult) -> list[str]:
