@@ -25,7 +25,7 @@ import numpy as np
 
 from harvest.datasets.problems import Problem
 from harvest.datasets.yolo import (LOADER_VERSION, DatasetSpec, ImageEntry, LabelRows, label_path_for,
-                                   list_images, orphan_labels, scan_entry)
+                                   list_images, orphan_labels, scan_entries)
 from harvest.engine.durable import durable_file
 
 CACHE_SUFFIX = ".harvest-cache.npz"
@@ -180,7 +180,7 @@ def load_split(spec: DatasetSpec, split: str, cache: bool = True, decode: bool =
     """
     images = list_images(spec, split)
     if not cache or decode:
-        entries = [scan_entry(p, spec.names, decode) for p in images]
+        entries = scan_entries(spec, split, images, decode)
         return SplitScan(entries, orphan_labels(spec, split, images))
     stamp = fingerprint(spec, split, images)
     candidates = cache_candidates(spec, split)
@@ -190,7 +190,7 @@ def load_split(spec: DatasetSpec, split: str, cache: bool = True, decode: bool =
             scan = _decode(spec, arrays)
             scan.cache_path, scan.from_cache = path, True
             return scan
-    entries = [scan_entry(p, spec.names) for p in images]
+    entries = scan_entries(spec, split, images)
     scan = SplitScan(entries, orphan_labels(spec, split, images))
     arrays = _encode(spec, scan, stamp)
     for path in candidates:

@@ -32,8 +32,8 @@ Import (CVAT, Roboflow, LaboroTomato style)::
   LaboroTomato ship one JSON per split); otherwise a seeded ``--val-fraction`` of the images.
 
 Every input is checked before anything is written: bad input (broken JSON, an unknown image or
-category, an RLE whose size disagrees with the image, an image that is missing or whose size
-disagrees with its entry) stops with one error naming the file and the entry, and --out stays
+category, an RLE whose size disagrees with the image, an image that is missing, a symbolic link out
+of --images, or whose size disagrees with its entry) stops with one error naming the file and the entry, and --out stays
 untouched.
 
 Export writes ``annotations/<split>.json`` per split: ``file_name`` relative to the dataset root,
@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.images import pixel_limit
+from harvest.datasets.images import outside_folder, pixel_limit
 from harvest.datasets.polygons import join_parts, mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
@@ -300,6 +300,9 @@ def _image_path(images_dir: Path, file_name: str, where: str, path: Path) -> Pat
         if root not in candidate.parents:
             raise HarvestError(f"{where}: file_name '{file_name[:80]}' points outside --images", path)
         if candidate.is_file():
+            escape = outside_folder(images_dir, candidate, candidate.relative_to(root).as_posix())
+            if escape:  # a link out of --images is never read
+                raise HarvestError(f"{where}: image {escape}", path)
             return candidate
     raise HarvestError(f"{where}: image '{file_name[:80]}' not found in {images_dir} (nor by its base name); "
                        "check --images", path)

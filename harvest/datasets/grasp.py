@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, WeightedRandomSampler
 
-from harvest.datasets.images import inspect_image, is_image_file, read_image
+from harvest.datasets.images import inspect_image, is_image_file, outside_folder, read_image
 from harvest.datasets.problems import Problem
 from harvest.errors import HarvestError
 
@@ -49,7 +49,7 @@ def scan_split(root: str | Path, split: str, decode: bool = False) -> GraspSplit
     """List ``root/split`` class folders and check every image (header, size, truncation).
 
     Problems (never raised, returned): ``missing_split``, ``unknown_folder``, ``missing_class``,
-    ``empty_class``, ``not_an_image``, and the image problems of ``harvest.datasets.images``.
+    ``empty_class``, ``not_an_image``, ``path_outside`` (a symbolic link out of its class folder), and the image problems of ``harvest.datasets.images``.
     Unusable images are left out of ``files``.
     """
     root = Path(root)
@@ -82,6 +82,10 @@ def scan_split(root: str | Path, split: str, decode: bool = False) -> GraspSplit
             if not is_image_file(path):
                 problems.append(Problem("not_an_image", str(path), "not an image file (by extension); "
                                         "remove it or convert it to JPEG/PNG"))
+                continue
+            escape = outside_folder(entry, path, path.relative_to(entry).as_posix())
+            if escape:  # a link out of the class folder is never read
+                problems.append(Problem("path_outside", str(path), f"{escape}; file left out"))
                 continue
             info, image_problems = inspect_image(path, decode=decode)
             if image_problems:

@@ -20,7 +20,8 @@ The rows carry no ripeness (the PNGs hold none; masked out of the ripeness loss)
 placeholder 2 of classes without ripeness (hand).
 
 Every image and PNG is checked before anything is written: a missing or unreadable PNG, one of
-another size than its image, or an unmapped id stops with one error naming the file (and id).
+another size than its image, a file that is a symbolic link out of IMG_DIR or LABEL_DIR, or an
+unmapped id stops with one error naming the file (and id).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from harvest.datasets.images import is_image_file
+from harvest.datasets.images import is_image_file, outside_folder
 from harvest.datasets.polygons import mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
@@ -151,6 +152,10 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
     for image in images:
         rel = image.relative_to(img_dir)
         label = label_dir / rel.with_suffix(".png")
+        for folder, file in ((img_dir, image), (label_dir, label)):
+            escape = outside_folder(folder, file, file.relative_to(folder).as_posix())
+            if escape:  # a link out of IMG_DIR / LABEL_DIR is never read
+                raise HarvestError(escape, file)
         ids = read_id_png(label)
         data, width, height, ext = read_source_image(image)
         if ids.shape != (height, width):

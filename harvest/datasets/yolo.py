@@ -15,7 +15,9 @@ to [0, 1]. An odd number of values after ``cls`` means the first one is the ripe
 format); an even number is a plain ultralytics polygon whose ripeness is unknown (NaN). Classes
 without ripeness (``hand``, ``background``) carry the placeholder 2, read as NaN. A missing label
 file is a background image. The YAML is read with ``yaml.safe_load`` and nothing in it is ever
-downloaded or run (a ``download`` key is ignored).
+downloaded or run (a ``download`` key is ignored). An image in a split folder that is a symbolic
+link leading out of that folder (or a label that is one out of its label folder) is a problem
+(``path_outside``, the image skipped) and is never read: copy the file into the dataset instead.
 """
 
 from __future__ import annotations
@@ -28,11 +30,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from harvest.datasets.images import ImageInfo, inspect_image, is_image_file, not_a_regular_file
+from harvest.datasets.images import ImageInfo, inspect_image, is_image_file, not_a_regular_file, outside_folder
 from harvest.datasets.problems import Problem
 from harvest.errors import HarvestError
 
-LOADER_VERSION = 1  # bump when parsing or checking changes: label caches built by older code are rebuilt
+LOADER_VERSION = 2  # bump when parsing or checking changes: label caches built by older code are rebuilt
 COORD_TOLERANCE = 0.01  # vertices up to 1 % outside the image are annotation slop: clipped, not reported
 RIPENESS_RANGE = (0.0, 1.1)  # the paper's ripeness score range
 NO_RIPENESS_CLASSES = ("hand", "background", "gripper")  # their ripeness column is a placeholder (2)
@@ -348,14 +350,40 @@ class ImageEntry:
         return not any(p.skips_image for p in self.problems)
 
 
+def _link_out(folder: Path, path: Path) -> Problem | None:
+    """A ``path_outside`` problem when ``path`` (found in ``folder``) is a symbolic link leading out of it."""
+    try:
+        name = path.relative_to(folder).as_posix()
+    except ValueError:  # not found by walking ``folder`` (a nested images/ folder): nothing to compare with
+        return None
+    escape = outside_folder(folder, path, name)
+    return None if escape is None else Problem("path_outside", str(path), f"{escape}; file left out")
+
+
 def scan_entry(image: Path, names: list[str], decode: bool = False,
-               max_pixels: int | None = None) -> ImageEntry:
-    """Inspect one image (header, end marker; decoded with ``decode``) and parse its label."""
+               max_pixels: int | None = None, folder: Path | None = None) -> ImageEntry:
+    """Inspect one image (header, end marker; decoded with ``decode``) and parse its label.
+
+    ``folder``: the split's image folder ``image`` was found in; an image that is a symbolic link out
+    of it, or a label that is one out of the matching label folder, is refused unread (``path_outside``).
+    """
     label = label_path_for(image)
-    info, problems = inspect_image(image, max_pixels, decode)
-    rows, label_problems = read_label_file(label, names)
+    image_out = label_out = None
+    if folder is not None:
+        image_out = _link_out(folder, image)
+        label_out = _link_out(label_path_for(folder / "x.jpg").parent, label)
+    info, problems = (None, [image_out]) if image_out else inspect_image(image, max_pixels, decode)
+    rows, label_problems = (LabelRows(), [label_out]) if label_out else read_label_file(label, names)
     info = info or ImageInfo(0, 0, "other")
     return ImageEntry(image, label, info.width, info.height, rows, problems + label_problems)
+
+
+def scan_entries(spec: DatasetSpec, split: str, images: list[Path], decode: bool = False) -> list[ImageEntry]:
+    """:func:`scan_entry` for every image of ``split``, each with the split folder it was found in
+    (an image named by a .txt list has none: the list names it explicitly)."""
+    folders = [s for s in spec.splits[split] if s.is_dir()]
+    return [scan_entry(p, spec.names, decode, folder=next((f for f in folders if _inside(p, f)), None))
+            for p in images]
 
 
 def orphan_labels(spec: DatasetSpec, split: str, images: list[Path]) -> list[Problem]:
@@ -377,8 +405,7 @@ def orphan_labels(spec: DatasetSpec, split: str, images: list[Path]) -> list[Pro
 def scan_split(spec: DatasetSpec, split: str, decode: bool = False) -> tuple[list[ImageEntry], list[Problem]]:
     """Every image of ``split`` with its label (no cache), plus the split-level problems (orphan labels)."""
     images = list_images(spec, split)
-    entries = [scan_entry(p, spec.names, decode) for p in images]
-    return entries, orphan_labels(spec, split, images)
+    return scan_entries(spec, split, images, decode), orphan_labels(spec, split, images)
 
 
 def __getattr__(name: str):

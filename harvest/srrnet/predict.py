@@ -210,6 +210,16 @@ def _sources(source: Path) -> tuple[list[Path], list[Path]]:
     return images, videos
 
 
+def _refuse_link_out(source: Path, path: Path) -> None:
+    """A file found in the --source folder that is a symbolic link out of it is not read."""
+    from harvest.datasets.images import outside_folder
+
+    if source.is_dir():
+        escape = outside_folder(source, path, path.relative_to(source).as_posix())
+        if escape:
+            raise HarvestError(escape, path)
+
+
 def _unique_stems(paths: Sequence[Path]) -> None:
     seen: dict[str, Path] = {}
     for p in paths:
@@ -225,7 +235,8 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     """Predict every image / video frame of ``source``; see the module docstring for the outputs.
     ``dtype`` / ``half``: the forward pass's precision (bf16 on the CPU, fp16 on CUDA).
 
-    Unreadable images inside a folder are skipped with a warning; a single unreadable image is an error.
+    Unreadable images inside a folder, and files that are symbolic links out of it, are skipped with
+    a warning (a video that is such a link is an error); a single unreadable image is an error.
     """
     from harvest.datasets.images import read_image
     from harvest.engine.run import new_run_dir
@@ -241,6 +252,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     start = time.perf_counter()
     for path in images:
         try:
+            _refuse_link_out(source, path)
             image = read_image(path)
         except HarvestError as exc:
             if len(images) == 1 and not videos:
@@ -259,6 +271,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
         summary.images += 1
         summary.detections += len(det)
     for path in videos:
+        _refuse_link_out(source, path)
         _predict_video(predictor, path, out_dir, summary, coco if save_coco else None)
     summary.seconds = time.perf_counter() - start
     if save_coco:

@@ -132,3 +132,14 @@ def test_bad_sources_are_harvest_errors(untrained, tmp_path):
         predict_srrnet(untrained, tmp_path / "notes.txt", out=tmp_path / "o2")
     with pytest.raises(HarvestError, match="multiple of 32"):
         predict_srrnet(untrained, tmp_path / "notes.txt", out=tmp_path / "o3", imgsz=50)
+
+
+def test_image_linking_out_of_the_source_folder_is_skipped_unread(untrained, tmp_path, capsys):
+    outside = _write_images(tmp_path / "elsewhere", 1)[0]
+    _write_images(tmp_path / "src", 1)
+    (tmp_path / "src" / "linked.png").symlink_to(outside)
+    summary = predict_srrnet(untrained, tmp_path / "src", out=tmp_path / "out", conf=0.5)
+    assert summary.images == 1 and summary.skipped == [str(tmp_path / "src" / "linked.png")]
+    assert not (tmp_path / "out" / "linked.json").exists()
+    warning = capsys.readouterr().err
+    assert "'linked.png' is a symbolic link" in warning and "copy the file into the folder instead" in warning

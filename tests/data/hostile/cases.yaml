@@ -156,7 +156,7 @@ cases:
     input: label file that is a symbolic link to /dev/zero (reading it never ends)
     make: [{fixture: symlink, path: labels/train/a.txt}, yolo_base]
     argv: [data, check, "{case}", --strict]
-    output: ["labels/train/a.txt: not a regular file"]
+    output: ["labels/train/a.txt: 'a.txt' is a symbolic link (or lies under one) pointing outside", "to /dev/zero"]
     error: ["1 problem"]
     skip_if: no_dev_zero
   - id: image-list-names-dev-zero
@@ -836,3 +836,43 @@ cases:
     make: [{fixture: checkpoint, path: w.pt, weights: model}, {fixture: text_file, path: keep.pt2, text: "my notes"}]
     argv: [export, grasp, --weights, "{case}/w.pt", --format, exported, --out, "{case}/keep.pt2"]
     error: ["{case}/keep.pt2", "not an earlier export of this model", "--overwrite"]
+  - id: coco-import-image-link-outside
+    input: an image in --images that is a symbolic link to a file outside it (data coco)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: imgs/a.png, to: ../../outside.png}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}/imgs", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "images entry 0 (id 1): image 'a.png' is a symbolic link", "pointing outside {case}/imgs",
+            "copy the file into the folder instead"]
+    subprocess: true
+  - id: masks-image-link-outside
+    input: an image in IMG_DIR that is a symbolic link to a file outside it (data masks)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: img/a.png, to: ../../outside.png},
+           {fixture: instance_png, path: label/a.png}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/img/a.png", "'a.png' is a symbolic link", "pointing outside {case}/img", "copy the file into the folder instead"]
+  - id: masks-label-link-outside
+    input: an instance-ID PNG in LABEL_DIR that is a symbolic link to a file outside it (data masks)
+    make: [{fixture: labelme_image, path: img/a.png}, {fixture: instance_png, path: ../outside_label.png},
+           {fixture: symlink, path: label/a.png, to: ../../outside_label.png}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/label/a.png", "symbolic link", "pointing outside {case}/label"]
+  - id: image-link-outside-dataset
+    input: a dataset image that is a symbolic link to a file outside its split folder (data check)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: images/train/c.png, to: ../../../outside.png},
+           yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.png: 'c.png' is a symbolic link (or lies under one) pointing outside", "copy the file into the folder instead"]
+    error: ["1 problem"]
+  - id: label-link-outside-dataset
+    input: a label file that is a symbolic link to a file outside its label folder (data check)
+    make: [{fixture: text_file, path: ../outside.txt, text: "0 0.5 0.1 0.1 0.6 0.1 0.3 0.6\n"},
+           {fixture: symlink, path: labels/train/a.txt, to: ../../../outside.txt}, yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt: 'a.txt' is a symbolic link"]
+    error: ["1 problem"]
+  - id: grasp-image-link-outside
+    input: a GraspData image that is a symbolic link to a file outside its class folder (data check)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: train/0_ripe/link.png, to: ../../../outside.png},
+           grasp_base]
+    argv: [data, check, "{case}", --kind, grasp, --strict]
+    output: ["train/0_ripe/link.png: 'link.png' is a symbolic link"]
+    error: ["1 problem"]
