@@ -57,6 +57,7 @@ from harvest.datasets.polygons import join_parts, mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
+from harvest.engine.jsontext import parse_json
 from harvest.errors import HarvestError
 
 
@@ -89,12 +90,9 @@ def _load_json(path: Path) -> dict:
     if refused:
         raise HarvestError(refused, path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = parse_json(path.read_text(encoding="utf-8"), path)
     except UnicodeDecodeError:
         raise HarvestError("not UTF-8 text; is this a COCO JSON file?", path) from None
-    except json.JSONDecodeError as exc:
-        raise HarvestError(f"not valid JSON ({exc.msg}, column {exc.colno}); fix or re-export the file",
-                           path, exc.lineno) from None
     if not isinstance(doc, dict) or not all(isinstance(doc.get(k), list) for k in ("images", "annotations")):
         raise HarvestError("a COCO file is an object with 'images' and 'annotations' lists (and 'categories'); "
                            "is this a COCO instance-segmentation export?", path)
@@ -108,7 +106,14 @@ def _is_int(v) -> bool:
 
 
 def _finite(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    """A JSON number usable as a float: not a bool, not inf/nan (``1e400`` parses as inf), not an
+    integer beyond float range (a 400-digit integer)."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _categories(doc: dict, path: Path) -> dict[int, str]:
@@ -199,7 +204,7 @@ def _ripeness(ann: dict, where: str, path: Path, cls: int, cat_name: str, opts: 
     if value is not None:
         try:
             v = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond float range
             v = float("nan")
         if not (math.isfinite(v) and RIPENESS_RANGE[0] <= v <= RIPENESS_RANGE[1]):
             raise HarvestError(f"{where}: ripeness attribute '{opts.ripeness_attr}' = {str(value)[:20]} is not a "

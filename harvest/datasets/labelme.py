@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import base64
 import binascii
-import json
 import math
 import re
 from collections import Counter
@@ -34,6 +33,7 @@ from harvest.datasets.problems import Problem
 from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check_val_fraction, compile_group, require_new_folder, split_note,
                                      unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
+from harvest.engine.jsontext import parse_json
 from harvest.errors import HarvestError
 
 DEFAULT_NAMES = ("strawberry", "hand")
@@ -194,10 +194,12 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, lis
     if escape:  # a JSON that is a link out of SRC_DIR is not read
         return None, [Problem("path_outside", where, f"label file {escape}; file left out")]
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        line = getattr(exc, "lineno", None)
-        return None, [Problem("invalid_json", where, f"not readable JSON ({str(exc)[:80]}); file left out", line)]
+        doc = parse_json(path.read_text(encoding="utf-8"), path)
+    except (OSError, UnicodeDecodeError) as exc:
+        return None, [Problem("invalid_json", where, f"not readable JSON ({str(exc)[:80]}); file left out")]
+    except HarvestError as exc:  # bad syntax, an integer of thousands of digits, absurd nesting
+        return None, [Problem("invalid_json", where, f"not readable JSON ({exc.message[:120]}); file left out",
+                              exc.line)]
     if not isinstance(doc, dict):
         return None, [Problem("labelme_format", where, "top level is not an object; is this Labelme JSON?")]
     image_path = doc.get("imagePath")

@@ -28,6 +28,7 @@ import numpy as np
 
 from harvest.errors import HarvestError
 from harvest.datasets.images import pixel_limit
+from harvest.engine.jsontext import parse_json
 from harvest.srrnet.rle import polygons_to_mask, rle_decode, rle_encode, rle_runs
 
 ENTRY_KEYS = ("image_id", "category_id", "bbox", "score")
@@ -87,10 +88,7 @@ def read_coco_results(path: str | Path) -> CocoResults:
                            "'harvest predict srrnet --save-coco')", path) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise HarvestError(f"cannot read predictions file ({getattr(exc, 'strerror', None) or exc})", path) from None
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise HarvestError(f"not valid JSON ({exc.msg}); fix the syntax", path, exc.lineno) from None
+    raw = parse_json(text, path)
     if isinstance(raw, dict) and "annotations" in raw:
         raise HarvestError("this is a COCO dataset file (it has 'annotations'); pass a COCO results list "
                            "[{image_id, category_id, bbox, score}, ...]", path)

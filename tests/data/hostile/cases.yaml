@@ -876,3 +876,52 @@ cases:
     argv: [data, check, "{case}", --kind, grasp, --strict]
     output: ["train/0_ripe/link.png: 'link.png' is a symbolic link"]
     error: ["1 problem"]
+
+  # -- JSON numbers past float range or of thousands of digits (json raises ValueError past 4300) ----
+  - id: coco-import-int-of-5000-digits
+    input: COCO annotations whose image width is an integer of 5000 digits (json.loads raises ValueError)
+    make: [labelme_image, {fixture: long_line, path: ann.json, cell: 5000,
+           head: '{"images": [{"id": 1, "file_name": "a.png", "height": 64, "width": ',
+           tail: '}], "categories": [{"id": 1, "name": "fruit"}], "annotations": []}'}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "an integer has more than 4300 digits"]
+    subprocess: true
+  - id: coco-import-float-overflow
+    input: COCO annotations with a polygon coordinate 1e400 (parsed as inf)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 4)", "finite numbers"]
+  - id: coco-import-int-beyond-float
+    input: COCO annotations whose bbox holds a 400-digit integer (float() overflows)
+    make: [labelme_image, {fixture: long_line, path: ann.json, cell: 400,
+           head: '{"images": [{"id": 1, "file_name": "a.png", "width": 64, "height": 64}], "categories": [{"id": 1, "name": "fruit"}], "annotations": [{"id": 4, "image_id": 1, "category_id": 1, "bbox": [1, 1, ',
+           tail: ', 3]}]}'}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 4): no 'segmentation' and no valid 'bbox'"]
+  - id: coco-import-ripeness-beyond-float
+    input: COCO annotations whose ripeness attribute is a 400-digit integer
+    make: [labelme_image, {fixture: long_line, path: ann.json, cell: 400,
+           head: '{"images": [{"id": 1, "file_name": "a.png", "width": 64, "height": 64}], "categories": [{"id": 1, "name": "fruit"}], "annotations": [{"id": 4, "image_id": 1, "category_id": 1, "bbox": [1, 1, 30, 30], "attributes": {"ripeness": ',
+           tail: '}}]}'}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 4): ripeness attribute", "is not a number in [0, 1.1]"]
+  - id: labelme-int-of-5000-digits
+    input: Labelme JSON whose imageWidth is an integer of 5000 digits
+    make: [labelme_image, {fixture: long_line, path: a.json, cell: 5000,
+           head: '{"imagePath": "a.png", "imageHeight": 64, "shapes": [], "imageWidth": ', tail: '}'}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "not readable JSON", "an integer has more than 4300 digits"]
+    subprocess: true
+  - id: labelme-point-beyond-float
+    input: Labelme JSON with a 400-digit integer coordinate
+    make: [labelme_image, {fixture: long_line, path: a.json, cell: 400,
+           head: '{"imagePath": "a.png", "imageHeight": 64, "imageWidth": 64, "shapes": [{"label": "strawberry", "shape_type": "polygon", "points": [[6, 6], [38, ',
+           tail: '], [19, 38]]}]}'}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "'points' must be a list of [x, y] numbers"]
+  - id: pred-json-int-of-5000-digits
+    input: COCO results JSON with a 5000-digit score (eval detections)
+    make: [yolo_base, {fixture: long_line, path: pred.json, cell: 5000,
+           head: '[{"image_id": "b", "category_id": 0, "bbox": [1, 1, 5, 5], "score": ', tail: '}]'}]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "an integer has more than 4300 digits"]
