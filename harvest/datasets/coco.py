@@ -58,6 +58,7 @@ from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, che
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.engine.jsontext import parse_json
+from harvest.engine.durable import durable_folder
 from harvest.errors import HarvestError
 
 
@@ -372,10 +373,11 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
         item.name = name
     source = f"{annotations}" + (f" + {val_annotations}" if val_annotations else "")
     note = "val from its own file" if val_annotations else split_note(val_fraction, seed, group)
-    written = write_dataset(dst, items, out_names, f"converted from COCO {source} ({note})",
-                            val_fraction, seed, pattern)
+    with durable_folder(dst) as staging:  # built beside --out, renamed last: a failed write leaves no half dataset
+        written = write_dataset(staging, items, out_names, f"converted from COCO {source} ({note})",
+                                val_fraction, seed, pattern)
     return CocoImportReport(source, str(dst), written.images, written.instances, written.backgrounds, counts,
-                            yaml_path=str(written.yaml_path), crowd_images=len(crowd))
+                            yaml_path=str(dst / written.yaml_path.name), crowd_images=len(crowd))
 
 
 # -- export -----------------------------------------------------------------------------------------

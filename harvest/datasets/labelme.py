@@ -34,6 +34,7 @@ from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check
                                      unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
 from harvest.engine.jsontext import parse_json
+from harvest.engine.durable import durable_folder
 from harvest.errors import HarvestError
 
 DEFAULT_NAMES = ("strawberry", "hand")
@@ -270,7 +271,8 @@ def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2,
     if not items:
         raise HarvestError(f"none of the {len(files)} JSON files could be converted; see the problems above "
                            f"({'; '.join(str(p) for p in report.problems[:3])})", src)
-    written = write_dataset(dst, items, names, f"converted from Labelme JSON in {src} "
-                                               f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
-    report.images, report.instances, report.yaml_path = written.images, written.instances, str(written.yaml_path)
+    with durable_folder(dst) as staging:  # built beside --out, renamed last: a failed write leaves no half dataset
+        written = write_dataset(staging, items, names, f"converted from Labelme JSON in {src} "
+                                                   f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
+    report.images, report.instances, report.yaml_path = written.images, written.instances, str(dst / written.yaml_path.name)
     return report

@@ -38,6 +38,7 @@ from harvest.datasets.polygons import mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES
+from harvest.engine.durable import durable_folder
 from harvest.errors import HarvestError
 
 
@@ -164,7 +165,8 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
         items.append(Item("_".join(rel.with_suffix("").parts), data, ext, _shapes(ids, label, ranges, names, counts)))
     for item, name in zip(items, unique_names([item.name for item in items])):
         item.name = name
-    written = write_dataset(dst, items, names, f"converted from instance-ID PNGs in {label_dir} "
-                                               f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
+    with durable_folder(dst) as staging:  # built beside --out, renamed last: a failed write leaves no half dataset
+        written = write_dataset(staging, items, names, f"converted from instance-ID PNGs in {label_dir} "
+                                                   f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
     return MasksReport(f"{img_dir} + {label_dir}", str(dst), written.images, written.instances, written.backgrounds,
-                       counts, yaml_path=str(written.yaml_path))
+                       counts, yaml_path=str(dst / written.yaml_path.name))

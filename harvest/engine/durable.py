@@ -23,6 +23,10 @@ Three ways in, for three kinds of writer:
 - :func:`durable_file`: the writer streams to a file object (``torch.save(obj, fh)``, ``np.savez``);
 - :func:`durable_path`: the writer insists on a file name (``torch.onnx.export``, ``onnx.save``,
   ``torch.jit.save``); it writes to the yielded temporary path.
+
+A whole new folder (``data coco``/``masks``/``labelme`` writing a dataset) goes the same way with
+:func:`durable_folder`: built under a temporary name beside it, renamed into place last, removed
+on any failure.
 """
 
 from __future__ import annotations
@@ -31,12 +35,14 @@ import contextlib
 import errno
 import os
 import secrets
+import shutil
 from pathlib import Path
 from typing import IO, Iterator
 
 from harvest.errors import HarvestError
 
-__all__ = ["WriteError", "durable_file", "durable_path", "durable_write_bytes", "durable_write_text", "write_error"]
+__all__ = ["WriteError", "durable_file", "durable_folder", "durable_path", "durable_write_bytes",
+           "durable_write_text", "write_error"]
 
 # failures the user can fix (space, quota, permissions, a read-only mount): a HarvestError naming the file
 _USER_ERRNOS = {errno.ENOSPC: "free disk space or write elsewhere", errno.EDQUOT: "free quota or write elsewhere",
@@ -154,3 +160,39 @@ def durable_write_text(path: str | Path, text: str, encoding: str = "utf-8") -> 
     with durable_file(path, "w", encoding=encoding) as fh:
         fh.write(text)
     return Path(path)
+
+
+@contextlib.contextmanager
+def durable_folder(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path`` to build a new folder in; when the block ends
+    without an exception, every file in it is fsynced and the folder is renamed to ``path``.
+
+    ``path`` must not exist or be an empty folder (it is replaced). Any exception removes the
+    temporary folder and propagates, a user-fixable write failure as :class:`WriteError` naming
+    ``path``: a full disk leaves no half-written dataset behind.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _temp_name(path)
+        tmp.mkdir()
+    except OSError as exc:
+        raise (write_error(exc, path) or exc) from None
+    try:
+        yield tmp
+        for file in sorted(p for p in tmp.rglob("*") if p.is_file()):
+            with open(file, "r+b") as fh:
+                os.fsync(fh.fileno())
+        if path.is_dir():
+            path.rmdir()  # empty (the caller checked): os.replace wants no folder in the way on every platform
+        os.replace(tmp, path)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        error = write_error(exc, path)
+        if error is None:
+            raise
+        raise error from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _fsync_folder(path.parent)

@@ -14,6 +14,11 @@ A video ``<stem>.mp4`` becomes ``<stem>.mp4`` (annotated, same frame rate) and
 ``predictions.json``: a COCO results list (image_id = image stem, or ``<stem>_<frame>`` for video
 frames) that ``harvest eval detections`` scores.
 
+Every image and JSON file is written atomically (:mod:`harvest.engine.durable`): a write that fails
+(a full disk) ends the run with one error naming the file, and what the output folder then holds
+is the complete outputs of the images before it — never a partial file. (An annotated video is
+written by OpenCV's VideoWriter and can be cut short on a full disk.)
+
 The image is letterboxed exactly as in validation and the detections are mapped back through the
 inverse letterbox (``postprocess``), so boxes and masks are in the original image's pixels.
 """
@@ -262,8 +267,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
             continue
         det = predictor(image)
         suffix = path.suffix.lower() if path.suffix.lower() in WRITABLE_SUFFIXES else ".jpg"
-        cv2.imwrite(str(out_dir / f"{path.stem}{suffix}"), cv2.cvtColor(draw(image, det, predictor.names),
-                                                                         cv2.COLOR_RGB2BGR))
+        _write_image(out_dir / f"{path.stem}{suffix}", draw(image, det, predictor.names))
         _write_json(out_dir / f"{path.stem}.json", detections_record(det, predictor.names, str(path),
                                                                      predictor.ripe_threshold))
         if save_coco:
@@ -320,6 +324,16 @@ def _predict_video(predictor: Predictor, path: Path, out_dir: Path, summary: Pre
             writer.release()
     if index == 0:
         raise HarvestError("the video has no readable frame; check the file", path)
+
+
+def _write_image(path: Path, image: np.ndarray) -> None:
+    """Encode an RGB image by ``path``'s suffix and write it durably (a full disk: WriteError, no partial file)."""
+    from harvest.engine.durable import durable_write_bytes
+
+    ok, buf = cv2.imencode(path.suffix, cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise HarvestError(f"OpenCV cannot encode a {path.suffix} image; predict into another format", path)
+    durable_write_bytes(path, buf.tobytes())
 
 
 def _write_json(path: Path, record: dict) -> None:

@@ -156,3 +156,36 @@ def test_classes_by_id_into_names_and_unknown_category(tmp_path):
     with pytest.raises(HarvestError, match="class id 2 for 'gripper' is beyond the names"):
         convert_coco(src / "instances.json", src / "images", tmp_path / "x", classes="b_green=0,gripper=2")
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("existing_out", [False, True])
+def test_full_disk_mid_import_leaves_no_half_dataset(tmp_path, monkeypatch, existing_out):
+    """ENOSPC after half of an image's bytes (the second file written): one error line naming --out,
+    exit 2, --out as it was (absent, or the empty folder given), no temporary folder beside it."""
+    import errno
+    import pathlib
+
+    write_coco(tmp_path / "src")
+    src, out = tmp_path / "src", tmp_path / "data" / "out"
+    out.parent.mkdir()
+    if existing_out:
+        out.mkdir()
+    real_write_bytes, calls = pathlib.Path.write_bytes, []
+
+    def write_until_full(self, data):
+        calls.append(self)
+        if len(calls) == 2:
+            real_write_bytes(self, data[: len(data) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write_bytes(self, data)
+
+    monkeypatch.setattr(pathlib.Path, "write_bytes", write_until_full)
+    result = CliRunner().invoke(app, ["data", "coco", str(src / "instances.json"), "--images", str(src / "images"),
+                                      "--out", str(out), "--classes", CLASSES])
+    monkeypatch.undo()
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert result.exit_code == 2 and len(errors) == 1 and "Traceback" not in result.output, result.output
+    assert errors[0].startswith(f"error: {out}: cannot write (No space left on device, ENOSPC)"), errors[0]
+    assert len(calls) == 2, "the failure was not reached"
+    assert sorted(p.name for p in out.parent.iterdir()) == (["out"] if existing_out else [])
+    assert not existing_out or not any(out.iterdir())

@@ -143,3 +143,36 @@ def test_image_linking_out_of_the_source_folder_is_skipped_unread(untrained, tmp
     assert not (tmp_path / "out" / "linked.json").exists()
     warning = capsys.readouterr().err
     assert "'linked.png' is a symbolic link" in warning and "copy the file into the folder instead" in warning
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names a file descriptor through /proc")
+def test_full_disk_while_predicting_stops_with_complete_files_only(untrained, tmp_path, monkeypatch):
+    """ENOSPC on the second image's output: one error line naming it, exit 2; the output folder holds
+    the first image's complete outputs and nothing of the second (no partial, no temporary file)."""
+    import errno
+    import os
+
+    from typer.testing import CliRunner
+
+    from harvest.cli import app
+    from harvest.engine import durable
+
+    _write_images(tmp_path / "src", 2)
+    real_fsync = durable.os.fsync
+
+    def full_for_img1(fd):
+        if "img1" in os.readlink(f"/proc/self/fd/{fd}"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_fsync(fd)
+
+    monkeypatch.setattr(durable.os, "fsync", full_for_img1)
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["predict", "srrnet", "--weights", str(untrained), "--source",
+                                      str(tmp_path / "src"), "--out", str(out), "--device", "cpu"])
+    monkeypatch.undo()
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert result.exit_code == 2 and len(errors) == 1 and "Traceback" not in result.output, result.output
+    assert errors[0].startswith(f"error: {out / 'img1.png'}: cannot write (No space left on device, ENOSPC)")
+    assert sorted(p.name for p in out.iterdir()) == ["img0.json", "img0.png"]
+    assert json.loads((out / "img0.json").read_text())["width"] == 80
+    assert cv2.imread(str(out / "img0.png")).shape == (48, 80, 3)
