@@ -32,8 +32,8 @@ Import (CVAT, Roboflow, LaboroTomato style)::
   LaboroTomato ship one JSON per split); otherwise a seeded ``--val-fraction`` of the images.
 
 Every input is checked before anything is written: bad input (broken JSON, an unknown image or
-category, an RLE whose size disagrees with the image, an image that is missing or whose size
-disagrees with its entry) stops with one error naming the file and the entry, and --out stays
+category, an RLE whose size disagrees with the image, an image that is missing, a symbolic link out
+of --images, or whose size disagrees with its entry) stops with one error naming the file and the entry, and --out stays
 untouched.
 
 Export writes ``annotations/<split>.json`` per split: ``file_name`` relative to the dataset root,
@@ -52,11 +52,13 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.images import MAX_PIXELS
+from harvest.datasets.images import outside_folder, pixel_limit
 from harvest.datasets.polygons import join_parts, mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
+from harvest.engine.jsontext import parse_json
+from harvest.engine.durable import durable_folder
 from harvest.errors import HarvestError
 
 
@@ -89,12 +91,9 @@ def _load_json(path: Path) -> dict:
     if refused:
         raise HarvestError(refused, path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = parse_json(path.read_text(encoding="utf-8"), path)
     except UnicodeDecodeError:
         raise HarvestError("not UTF-8 text; is this a COCO JSON file?", path) from None
-    except json.JSONDecodeError as exc:
-        raise HarvestError(f"not valid JSON ({exc.msg}, column {exc.colno}); fix or re-export the file",
-                           path, exc.lineno) from None
     if not isinstance(doc, dict) or not all(isinstance(doc.get(k), list) for k in ("images", "annotations")):
         raise HarvestError("a COCO file is an object with 'images' and 'annotations' lists (and 'categories'); "
                            "is this a COCO instance-segmentation export?", path)
@@ -108,7 +107,14 @@ def _is_int(v) -> bool:
 
 
 def _finite(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    """A JSON number usable as a float: not a bool, not inf/nan (``1e400`` parses as inf), not an
+    integer beyond float range (a 400-digit integer)."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _categories(doc: dict, path: Path) -> dict[int, str]:
@@ -181,7 +187,7 @@ def _image_entries(doc: dict, path: Path) -> dict:
         if not ok:
             raise HarvestError(f"images entry {k}: needs 'id', 'file_name' and positive integer 'width', 'height'",
                                path)
-        if img["width"] * img["height"] > MAX_PIXELS:
+        if img["width"] * img["height"] > pixel_limit():
             raise HarvestError(f"images entry {k}: {img['width']}x{img['height']} is larger than any image "
                                "harvest reads", path)
         if img["id"] in out:
@@ -199,7 +205,7 @@ def _ripeness(ann: dict, where: str, path: Path, cls: int, cat_name: str, opts: 
     if value is not None:
         try:
             v = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond float range
             v = float("nan")
         if not (math.isfinite(v) and RIPENESS_RANGE[0] <= v <= RIPENESS_RANGE[1]):
             raise HarvestError(f"{where}: ripeness attribute '{opts.ripeness_attr}' = {str(value)[:20]} is not a "
@@ -300,6 +306,9 @@ def _image_path(images_dir: Path, file_name: str, where: str, path: Path) -> Pat
         if root not in candidate.parents:
             raise HarvestError(f"{where}: file_name '{file_name[:80]}' points outside --images", path)
         if candidate.is_file():
+            escape = outside_folder(images_dir, candidate, candidate.relative_to(root).as_posix())
+            if escape:  # a link out of --images is never read
+                raise HarvestError(f"{where}: image {escape}", path)
             return candidate
     raise HarvestError(f"{where}: image '{file_name[:80]}' not found in {images_dir} (nor by its base name); "
                        "check --images", path)
@@ -364,10 +373,11 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
         item.name = name
     source = f"{annotations}" + (f" + {val_annotations}" if val_annotations else "")
     note = "val from its own file" if val_annotations else split_note(val_fraction, seed, group)
-    written = write_dataset(dst, items, out_names, f"converted from COCO {source} ({note})",
-                            val_fraction, seed, pattern)
+    with durable_folder(dst) as staging:  # built beside --out, renamed last: a failed write leaves no half dataset
+        written = write_dataset(staging, items, out_names, f"converted from COCO {source} ({note})",
+                                val_fraction, seed, pattern)
     return CocoImportReport(source, str(dst), written.images, written.instances, written.backgrounds, counts,
-                            yaml_path=str(written.yaml_path), crowd_images=len(crowd))
+                            yaml_path=str(dst / written.yaml_path.name), crowd_images=len(crowd))
 
 
 # -- export -----------------------------------------------------------------------------------------

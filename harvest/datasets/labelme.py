@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import base64
 import binascii
-import json
 import math
 import re
 from collections import Counter
@@ -29,11 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.images import inspect_bytes
+from harvest.datasets.images import inspect_bytes, outside_folder
 from harvest.datasets.problems import Problem
 from harvest.datasets.writer import (IMAGE_EXTS, PLACEHOLDER, Item, Shape, check_val_fraction, compile_group, require_new_folder, split_note,
                                      unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES, RIPENESS_RANGE
+from harvest.engine.jsontext import parse_json
+from harvest.engine.durable import durable_folder
 from harvest.errors import HarvestError
 
 DEFAULT_NAMES = ("strawberry", "hand")
@@ -190,11 +191,16 @@ class LabelmeReport:
 
 def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, list[Problem]]:
     where = str(path)
+    escape = outside_folder(src, path)
+    if escape:  # a JSON that is a link out of SRC_DIR is not read
+        return None, [Problem("path_outside", where, f"label file {escape}; file left out")]
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        line = getattr(exc, "lineno", None)
-        return None, [Problem("invalid_json", where, f"not readable JSON ({str(exc)[:80]}); file left out", line)]
+        doc = parse_json(path.read_text(encoding="utf-8"), path)
+    except (OSError, UnicodeDecodeError) as exc:
+        return None, [Problem("invalid_json", where, f"not readable JSON ({str(exc)[:80]}); file left out")]
+    except HarvestError as exc:  # bad syntax, an integer of thousands of digits, absurd nesting
+        return None, [Problem("invalid_json", where, f"not readable JSON ({exc.message[:120]}); file left out",
+                              exc.line)]
     if not isinstance(doc, dict):
         return None, [Problem("labelme_format", where, "top level is not an object; is this Labelme JSON?")]
     image_path = doc.get("imagePath")
@@ -202,6 +208,9 @@ def _load_one(path: Path, src: Path, names: list[str]) -> tuple[Item | None, lis
     ext = ""
     if isinstance(image_path, str) and image_path:
         candidate = path.parent / image_path.replace("\\", "/")
+        escape = outside_folder(src, candidate, image_path)
+        if escape:  # never read, and no imageData fallback: the file is refused as a whole
+            return None, [Problem("path_outside", where, f"imagePath {escape}; file left out")]
         ext = candidate.suffix.lower()
         try:
             data = candidate.read_bytes() if candidate.is_file() else None
@@ -262,7 +271,8 @@ def convert_labelme(src: str | Path, dst: str | Path, val_fraction: float = 0.2,
     if not items:
         raise HarvestError(f"none of the {len(files)} JSON files could be converted; see the problems above "
                            f"({'; '.join(str(p) for p in report.problems[:3])})", src)
-    written = write_dataset(dst, items, names, f"converted from Labelme JSON in {src} "
-                                               f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
-    report.images, report.instances, report.yaml_path = written.images, written.instances, str(written.yaml_path)
+    with durable_folder(dst) as staging:  # built beside --out, renamed last: a failed write leaves no half dataset
+        written = write_dataset(staging, items, names, f"converted from Labelme JSON in {src} "
+                                                   f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
+    report.images, report.instances, report.yaml_path = written.images, written.instances, str(dst / written.yaml_path.name)
     return report

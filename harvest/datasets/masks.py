@@ -20,7 +20,8 @@ The rows carry no ripeness (the PNGs hold none; masked out of the ripeness loss)
 placeholder 2 of classes without ripeness (hand).
 
 Every image and PNG is checked before anything is written: a missing or unreadable PNG, one of
-another size than its image, or an unmapped id stops with one error naming the file (and id).
+another size than its image, a file that is a symbolic link out of IMG_DIR or LABEL_DIR, or an
+unmapped id stops with one error naming the file (and id).
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from harvest.datasets.images import is_image_file
+from harvest.datasets.images import is_image_file, outside_folder
 from harvest.datasets.polygons import mask_to_polygon
 from harvest.datasets.writer import (PLACEHOLDER, ImportReport, Item, Shape, check_val_fraction, compile_group, parse_pairs, split_note, read_source_image,
                                      require_new_folder, resolve_classes, unique_names, write_dataset)
 from harvest.datasets.yolo import NO_RIPENESS_CLASSES
+from harvest.engine.durable import durable_folder
 from harvest.errors import HarvestError
 
 
@@ -78,12 +80,17 @@ def read_id_png(path: Path) -> np.ndarray:
     Raises:
         HarvestError: missing, not a regular file or not decodable.
     """
-    from harvest.datasets.images import not_a_regular_file
+    from harvest.datasets.images import PIXELS_ENV, not_a_regular_file, pixel_limit, probe_bytes
 
     refused = not_a_regular_file(path) if path.exists() else "label PNG not found"
     if refused:
         raise HarvestError(f"{refused}; every image needs LABEL_DIR/<its name>.png", path)
-    array = cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
+    data = path.read_bytes()
+    info = probe_bytes(data)  # the header's size, before anything is decoded
+    if info.width * info.height > pixel_limit():
+        raise HarvestError(f"header claims {info.width}x{info.height} pixels (> {pixel_limit()}); refusing to decode "
+                           f"a possible decompression bomb (raise {PIXELS_ENV} if the label is real)", path)
+    array = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if array is None or array.ndim not in (2, 3) or array.size == 0:
         raise HarvestError("cannot decode this instance-ID PNG; it must be a PNG whose pixel values are "
                            "instance ids", path)
@@ -146,6 +153,10 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
     for image in images:
         rel = image.relative_to(img_dir)
         label = label_dir / rel.with_suffix(".png")
+        for folder, file in ((img_dir, image), (label_dir, label)):
+            escape = outside_folder(folder, file, file.relative_to(folder).as_posix())
+            if escape:  # a link out of IMG_DIR / LABEL_DIR is never read
+                raise HarvestError(escape, file)
         ids = read_id_png(label)
         data, width, height, ext = read_source_image(image)
         if ids.shape != (height, width):
@@ -154,7 +165,8 @@ def convert_masks(img_dir: str | Path, label_dir: str | Path, dst: str | Path, c
         items.append(Item("_".join(rel.with_suffix("").parts), data, ext, _shapes(ids, label, ranges, names, counts)))
     for item, name in zip(items, unique_names([item.name for item in items])):
         item.name = name
-    written = write_dataset(dst, items, names, f"converted from instance-ID PNGs in {label_dir} "
-                                               f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
+    with durable_folder(dst) as staging:  # built beside --out, renamed last: a failed write leaves no half dataset
+        written = write_dataset(staging, items, names, f"converted from instance-ID PNGs in {label_dir} "
+                                                   f"({split_note(val_fraction, seed, group)})", val_fraction, seed, pattern)
     return MasksReport(f"{img_dir} + {label_dir}", str(dst), written.images, written.instances, written.backgrounds,
-                       counts, yaml_path=str(written.yaml_path))
+                       counts, yaml_path=str(dst / written.yaml_path.name))

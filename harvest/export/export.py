@@ -13,23 +13,29 @@ with ``onnx_exporter="legacy"`` through the TorchScript-based one (opset 17). ON
 JSON in ``metadata_props["meta.json"]``; ``int8=True`` quantizes the ONNX model
 (:mod:`harvest.export.quantize`) and records its measured accuracy drop there.
 
-Parity: after writing, the file is loaded back (``torch.jit.load`` / ONNX Runtime) and run on a
-fixed batch of 2 inputs other than the tracing input; each output's relative error
+Parity: the file is written under a temporary name beside ``out``
+(:func:`harvest.engine.durable.durable_path`), loaded back from there (``torch.jit.load`` / ONNX
+Runtime / ...) and run on a fixed batch of 2 inputs other than the tracing input; each output's relative error
 max|exported − eager| / max|eager| must be within 1e-4 (every fp32 format). An INT8 model is
-judged by its evaluation on the validation split instead.
+judged by its evaluation on the validation split instead. Only then is the file renamed to
+``out``: an export killed or failing while writing or checking leaves no file at ``out`` (an
+earlier one stays as it was) and, unless killed outright (SIGKILL), no temporary file. A file whose
+parity exceeds the tolerance is still written, with the warning ``harvest export`` prints.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import torch
 
-from harvest.engine.durable import durable_path
+from harvest.engine.durable import durable_path, write_error
 from harvest.errors import HarvestError
 from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, quiet_torchscript, write_program_format
 from harvest.export.metadata import META_FILE, build_metadata, dumps
@@ -175,10 +181,14 @@ def write_onnx(module: torch.nn.Module, example: torch.Tensor, meta: dict, path:
         onnx.save(proto, str(tmp))
 
 
-def load_torchscript(path: str | Path) -> tuple[torch.jit.ScriptModule, dict]:
-    """(module, metadata) of an exported TorchScript file (plain ``torch.jit.load``)."""
+def load_torchscript(path: str | Path, trust_code: bool = False) -> tuple[torch.jit.ScriptModule, dict]:
+    """(module, metadata) of an exported TorchScript file (plain ``torch.jit.load``); its code runs
+    when loaded, so only with ``trust_code`` (:func:`harvest.engine.trust.check_trust`)."""
     import json
 
+    from harvest.engine.trust import check_trust
+
+    check_trust(path, trust_code, loader="torchscript")
     extra = {META_FILE: ""}
     with quiet_torchscript():
         module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
@@ -195,6 +205,7 @@ def load_onnx(path: str | Path, threads: int | None = None, allow_spinning: bool
     """
     import json
 
+    check_onnx_file(path)  # before onnxruntime is imported (importing it writes a device id to the user cache)
     _, ort = _require_onnx()
     options = ort.SessionOptions()
     if threads:
@@ -202,8 +213,46 @@ def load_onnx(path: str | Path, threads: int | None = None, allow_spinning: bool
         options.inter_op_num_threads = 1
     if allow_spinning is not None:
         options.add_session_config_entry("session.intra_op.allow_spinning", "1" if allow_spinning else "0")
-    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    try:
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # noqa: BLE001 - ONNX Runtime's own types (InvalidProtobuf, Fail, InvalidGraph, ...)
+        if not type(exc).__module__.startswith("onnxruntime"):
+            raise
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"ONNX Runtime cannot load this file ({type(exc).__name__}: {first[:200]}); it is "
+                           "damaged or not an ONNX model — re-export it with 'harvest export'", path) from None
     return session, json.loads(session.get_modelmeta().custom_metadata_map[META_FILE])
+
+
+def check_onnx_file(path: str | Path) -> None:
+    """Parse ``path`` as an ONNX model without its external data and refuse what must not be opened.
+
+    Raises:
+        HarvestError: not a parseable ONNX protobuf (garbage, truncated), or a tensor whose external
+            data file is absolute or lies outside the model's folder (``../``, a link out of it).
+    """
+    try:
+        import onnx
+    except ImportError:
+        raise HarvestError(f"loading ONNX files needs the 'export' extra (onnx is not installed): {EXTRA_HINT}") from None
+    path = Path(path)
+    try:
+        proto = onnx.load(str(path), load_external_data=False)
+    except Exception as exc:  # noqa: BLE001 - protobuf's DecodeError and friends: the file is not ONNX
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HarvestError(f"not a readable ONNX model ({type(exc).__name__}: {first[:160]}); the file is truncated "
+                           "or damaged — re-export it with 'harvest export'", path) from None
+    folder = path.resolve().parent
+    tensors = list(proto.graph.initializer)
+    tensors += [a.t for n in proto.graph.node for a in n.attribute if a.HasField("t")]
+    for tensor in tensors:
+        if tensor.data_location != onnx.TensorProto.EXTERNAL:
+            continue
+        location = {e.key: e.value for e in tensor.external_data}.get("location", "")
+        target = (folder / location).resolve()
+        if Path(location).is_absolute() or not target.is_relative_to(folder):
+            raise HarvestError(f"refused: tensor '{tensor.name}' keeps its data in '{location}', outside the model's "
+                               "folder; an ONNX file may only use external data beside it", path)
 
 
 def _as_list(out) -> list[np.ndarray]:
@@ -227,7 +276,7 @@ def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor)
         eager = _as_list(module(x))
     from harvest.export.formats import load_exported_file
 
-    exported = load_exported_file(path).numpy(x)
+    exported = load_exported_file(path, trust_code=True).numpy(x)  # the file this export just wrote
     if len(exported) != len(eager):
         raise RuntimeError(f"{path} returns {len(exported)} outputs, the eager model {len(eager)}")
     if hasattr(module, "align_rows"):  # end-to-end SRR-Net: match detections by (anchor, class) first
@@ -251,7 +300,7 @@ def _check_options(task: str, fmt: str, onnx_exporter: str | None, int8: bool, d
 
 def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | None = None,
                  imgsz: int | None = None, onnx_exporter: str | None = None, int8: bool = False,
-                 data: str | Path | None = None, calib: int = 100, log=None) -> ExportResult:
+                 data: str | Path | None = None, calib: int = 100, log=None, overwrite: bool = False) -> ExportResult:
     """Export the checkpoint ``weights`` of ``task`` to ``fmt`` and check it against the eager model.
 
     Args:
@@ -263,6 +312,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
         int8: ONNX only: static INT8 quantization calibrated on ``calib`` training images of
             ``data`` and evaluated on its val split (:func:`harvest.export.quantize.quantize_export`).
         log: progress messages (callable taking a str), e.g. ``typer.echo``; None: quiet.
+        overwrite: replace an existing ``out`` even when it is not an earlier export of this model.
 
     Raises:
         HarvestError: bad checkpoint, wrong task, bad imgsz, unknown format or option, ONNX extra
@@ -287,30 +337,50 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
                           end2end=getattr(module, "end2end", False))
+    from harvest.export.formats import check_replace
+
+    check_replace(path, meta, overwrite)
     if int8:
         from harvest.export.quantize import quantize_export
 
-        errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
-                                         onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
+        with _writing(path):  # quantize_export writes and checks in a temporary folder, --out last
+            errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
+                                             onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
         return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record)
-    write_file(fmt, module, task, imgsz, window, meta, path, onnx_exporter or "dynamo")
-    errors = check_parity(module, path, fmt, _example(task, imgsz, window, batch=2, seed=1))
+    # written under a temporary name beside --out, checked there, renamed last: an export killed or
+    # failing while its file is written or checked leaves no file at --out (an earlier one stays)
+    # and no temporary file (it is removed on every exception)
+    with _writing(path), durable_path(path, keep_suffix=True) as staging:
+        write_file(fmt, module, task, imgsz, window, meta, staging, onnx_exporter or "dynamo")
+        errors = check_parity(module, staging, fmt, _example(task, imgsz, window, batch=2, seed=1))
     return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start)
+
+
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """Any write failure inside the block becomes one error naming ``path`` (--out), not the temporary
+    file it happened in: a :class:`~harvest.engine.durable.WriteError` (full disk, permissions) with
+    its hint, any other OSError with 'choose another --out'."""
+    try:
+        yield
+    except OSError as exc:
+        error = write_error(exc, path)
+        if error is not None:
+            raise error from None
+        raise HarvestError(f"cannot write the exported file ({exc.strerror or exc}); choose another --out",
+                           path) from None
 
 
 def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, window: int, meta: dict,
                path: Path, onnx_exporter: str = "dynamo") -> None:
     """Write ``module`` as ``fmt`` to ``path`` (TorchScript traced on a batch of 1, the
     ``torch.export`` formats on a batch of 2, so their batch stays free)."""
-    try:
-        if fmt == "torchscript":
-            write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
-        elif fmt == "onnx" and onnx_exporter == "legacy":
-            write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
-        else:
-            write_program_format(fmt, module, _example(task, imgsz, window, batch=2, seed=0), meta, path)
-    except OSError as exc:
-        raise HarvestError(f"cannot write the exported file ({exc.strerror}); choose another --out", path) from None
+    if fmt == "torchscript":
+        write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
+    elif fmt == "onnx" and onnx_exporter == "legacy":
+        write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
+    else:
+        write_program_format(fmt, module, _example(task, imgsz, window, batch=2, seed=0), meta, path)
 
 
 def summary_lines(result: ExportResult) -> list[str]:

@@ -14,6 +14,11 @@ A video ``<stem>.mp4`` becomes ``<stem>.mp4`` (annotated, same frame rate) and
 ``predictions.json``: a COCO results list (image_id = image stem, or ``<stem>_<frame>`` for video
 frames) that ``harvest eval detections`` scores.
 
+Every image and JSON file is written atomically (:mod:`harvest.engine.durable`): a write that fails
+(a full disk) ends the run with one error naming the file, and what the output folder then holds
+is the complete outputs of the images before it — never a partial file. (An annotated video is
+written by OpenCV's VideoWriter and can be cut short on a full disk.)
+
 The image is letterboxed exactly as in validation and the detections are mapped back through the
 inverse letterbox (``postprocess``), so boxes and masks are in the original image's pixels.
 """
@@ -210,6 +215,16 @@ def _sources(source: Path) -> tuple[list[Path], list[Path]]:
     return images, videos
 
 
+def _refuse_link_out(source: Path, path: Path) -> None:
+    """A file found in the --source folder that is a symbolic link out of it is not read."""
+    from harvest.datasets.images import outside_folder
+
+    if source.is_dir():
+        escape = outside_folder(source, path, path.relative_to(source).as_posix())
+        if escape:
+            raise HarvestError(escape, path)
+
+
 def _unique_stems(paths: Sequence[Path]) -> None:
     seen: dict[str, Path] = {}
     for p in paths:
@@ -225,7 +240,8 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     """Predict every image / video frame of ``source``; see the module docstring for the outputs.
     ``dtype`` / ``half``: the forward pass's precision (bf16 on the CPU, fp16 on CUDA).
 
-    Unreadable images inside a folder are skipped with a warning; a single unreadable image is an error.
+    Unreadable images inside a folder, and files that are symbolic links out of it, are skipped with
+    a warning (a video that is such a link is an error); a single unreadable image is an error.
     """
     from harvest.datasets.images import read_image
     from harvest.engine.run import new_run_dir
@@ -241,6 +257,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     start = time.perf_counter()
     for path in images:
         try:
+            _refuse_link_out(source, path)
             image = read_image(path)
         except HarvestError as exc:
             if len(images) == 1 and not videos:
@@ -250,8 +267,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
             continue
         det = predictor(image)
         suffix = path.suffix.lower() if path.suffix.lower() in WRITABLE_SUFFIXES else ".jpg"
-        cv2.imwrite(str(out_dir / f"{path.stem}{suffix}"), cv2.cvtColor(draw(image, det, predictor.names),
-                                                                         cv2.COLOR_RGB2BGR))
+        _write_image(out_dir / f"{path.stem}{suffix}", draw(image, det, predictor.names))
         _write_json(out_dir / f"{path.stem}.json", detections_record(det, predictor.names, str(path),
                                                                      predictor.ripe_threshold))
         if save_coco:
@@ -259,6 +275,7 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
         summary.images += 1
         summary.detections += len(det)
     for path in videos:
+        _refuse_link_out(source, path)
         _predict_video(predictor, path, out_dir, summary, coco if save_coco else None)
     summary.seconds = time.perf_counter() - start
     if save_coco:
@@ -307,6 +324,16 @@ def _predict_video(predictor: Predictor, path: Path, out_dir: Path, summary: Pre
             writer.release()
     if index == 0:
         raise HarvestError("the video has no readable frame; check the file", path)
+
+
+def _write_image(path: Path, image: np.ndarray) -> None:
+    """Encode an RGB image by ``path``'s suffix and write it durably (a full disk: WriteError, no partial file)."""
+    from harvest.engine.durable import durable_write_bytes
+
+    ok, buf = cv2.imencode(path.suffix, cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise HarvestError(f"OpenCV cannot encode a {path.suffix} image; predict into another format", path)
+    durable_write_bytes(path, buf.tobytes())
 
 
 def _write_json(path: Path, record: dict) -> None:

@@ -156,7 +156,7 @@ cases:
     input: label file that is a symbolic link to /dev/zero (reading it never ends)
     make: [{fixture: symlink, path: labels/train/a.txt}, yolo_base]
     argv: [data, check, "{case}", --strict]
-    output: ["labels/train/a.txt: not a regular file"]
+    output: ["labels/train/a.txt: 'a.txt' is a symbolic link (or lies under one) pointing outside", "to /dev/zero"]
     error: ["1 problem"]
     skip_if: no_dev_zero
   - id: image-list-names-dev-zero
@@ -604,36 +604,36 @@ cases:
     argv: [reproduce, compensation, --out, "{tmp}/table.txt"]
     error: ["{tmp}/table.txt"]
 
-  # -- exported files (TorchScript) given to the simulator's real-model path ----------------------
+  # -- exported files (TorchScript, trusted with --trust-code) given to the simulator's real-model path
   - id: exported-for-another-task
     input: exported TorchScript (a slip model given as the grasp model)
     make: [{fixture: torchscript, path: slip.torchscript, meta: '{"task": "slip", "names": ["normal", "slipping", "slipped"]}'}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/slip.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/slip.torchscript", --trust-code]
     error: ["{case}/slip.torchscript", "exported model is for task 'slip', expected 'grasp'"]
   - id: exported-without-metadata
     input: exported TorchScript without meta.json
     make: [{fixture: torchscript, path: grasp.torchscript}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-metadata-not-json
     input: exported TorchScript with a broken meta.json
     make: [{fixture: torchscript, path: grasp.torchscript, meta: "{task: grasp"}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-metadata-a-list
     input: exported TorchScript whose meta.json is not an object
     make: [{fixture: torchscript, path: grasp.torchscript, meta: "[1, 2]"}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-metadata-without-input
     input: exported TorchScript whose meta.json lacks the input shape
     make: [{fixture: torchscript, path: grasp.torchscript, meta: '{"task": "grasp", "names": ["ripe", "empty", "unripe"]}'}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "meta.json", "re-export it"]
   - id: exported-truncated
     input: exported TorchScript cut in half
     make: [{fixture: torchscript, path: grasp.torchscript, meta: '{"task": "grasp"}', cut: 0.5}]
-    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript"]
+    argv: [simulate, --cycles, "2", --grasp-weights, "{case}/grasp.torchscript", --trust-code]
     error: ["{case}/grasp.torchscript", "truncated or corrupt"]
   - id: exported-model-missing
     input: model file path
@@ -720,3 +720,208 @@ cases:
     make: [{fixture: labelme_image, path: img/a.png}, {fixture: text_file, path: label/a.png}]
     argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
     error: ["{case}/label/a.png", "cannot decode this instance-ID PNG"]
+
+  # -- model files that run code when loaded: refused without --trust-code (issue 21) ----------------
+  - id: trust-torchscript-setstate-payload
+    input: TorchScript file whose __setstate__ creates tmp/PWNED when torch.jit.load runs it
+    make: [{fixture: torchscript_payload, path: grasp.torchscript}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.torchscript"]
+    error: ["{case}/grasp.torchscript", "refused: this is a TorchScript file", "runs when it is loaded", "--trust-code"]
+    subprocess: true
+  - id: trust-torchscript-named-pt
+    input: the same TorchScript payload named slip.pt (the kind comes from the bytes, not the suffix)
+    make: [{fixture: torchscript_payload, path: slip.pt}]
+    argv: [reproduce, success-rate, --trials, "1", --slip-weights, "{case}/slip.pt"]
+    error: ["{case}/slip.pt", "refused: this is a TorchScript file", "--trust-code"]
+  - id: trust-torchscript-as-checkpoint
+    input: the TorchScript payload given to a checkpoint-only loader (never opened, even by torch.load)
+    make: [grasp_base, {fixture: torchscript_payload, path: w.pt}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "TorchScript file", "not a checkpoint"]
+  - id: trust-pt2-pickle-payload
+    input: torch.export .pt2 archive holding a pickle that would run `touch PWNED`
+    make: [{fixture: pt2_payload, path: slip.pt2}]
+    argv: [simulate, --cycles, "1", --slip-weights, "{case}/slip.pt2"]
+    error: ["{case}/slip.pt2", "refused: this is a torch.export .pt2 file", "--trust-code"]
+  - id: trust-extract-pt2-payload
+    input: extract slip-features given the .pt2 payload (refused before the frames are even listed)
+    make: [{fixture: pt2_payload, path: snap.pt2}]
+    argv: [extract, slip-features, --weights, "{case}/snap.pt2", --source, "{case}", --out, "{tmp}/slip.csv"]
+    error: ["{case}/snap.pt2", "torch.export .pt2", "--trust-code"]
+  - id: trust-aoti-without-flag
+    input: AOTInductor package (native .so code) without --trust-code
+    make: [{fixture: aoti_traversal, path: grasp.aoti.pt2}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.aoti.pt2"]
+    error: ["{case}/grasp.aoti.pt2", "refused: archive entry '../../PWNED' points outside"]
+  - id: trust-aoti-zip-slip-even-trusted
+    input: AOTInductor package with a ../../ entry, with --trust-code (extracting would write outside)
+    make: [{fixture: aoti_traversal, path: grasp.aoti.pt2}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.aoti.pt2", --trust-code]
+    error: ["{case}/grasp.aoti.pt2", "points outside the archive's folder"]
+  - id: image-tiff-decompression-bomb
+    input: image (a ~150-byte TIFF whose header claims 20000 x 20000)
+    make: [yolo_base, {fixture: tiff_bomb, path: images/train/c.tif}]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.tif: header claims 20000x20000 pixels", "decompression bomb"]
+    error: ["1 problem"]
+
+  # -- contents validated before use: checkpoint model_kwargs, format_version, export meta.json -----
+  - id: ckpt-model-kwargs-huge-lstm
+    input: checkpoint asking for a 10^9-unit LSTM (would allocate terabytes)
+    make: [{fixture: checkpoint, path: w.pt, task: slip, model: slip_lstm, model_kwargs: {hidden: 1000000000, num_layers: "5"}}]
+    argv: [export, slip, --weights, "{case}/w.pt", --format, exported, --out, "{tmp}/slip.pt2"]
+    error: ["{case}/w.pt", "'hidden' is 1000000000, outside [1, 4096]", "'num_layers' must be an integer"]
+  - id: ckpt-model-kwargs-a-list
+    input: checkpoint whose model_kwargs is a list
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, model_kwargs: [3]}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "model_kwargs must be a mapping"]
+  - id: ckpt-format-version-string
+    input: checkpoint whose format_version is the string "1"
+    make: [grasp_base, {fixture: checkpoint, path: w.pt, format_version: "1"}]
+    argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}"]
+    error: ["{case}/w.pt", "format_version must be an integer"]
+  - id: meta-imgsz-not-a-number
+    input: ONNX grasp export whose meta.json gives the input side as a string
+    make: [{fixture: onnx_model, path: grasp.onnx, meta: '{"format": "harvest-export", "task": "grasp", "names": ["a", "b", "c"], "input": {"shape": [1, 3, "64", 64]}}'}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx", "meta.json refused", "'input.shape' must be a list of 3-4 positive integers"]
+  - id: meta-imgsz-huge
+    input: ONNX grasp export declaring a 1000000 x 1000000 input
+    make: [{fixture: onnx_model, path: grasp.onnx, meta: '{"format": "harvest-export", "task": "grasp", "names": ["a", "b", "c"], "input": {"shape": [1, 3, 1000000, 1000000]}}'}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx", "at most 4096"]
+  - id: meta-slip-window-and-std
+    input: ONNX slip export with window 0, a 3-number std and a mean overflowing float
+    make: [{fixture: onnx_model, path: slip.onnx, meta: '{"format": "harvest-export", "task": "slip", "names": ["n", "s", "d"], "input": {"shape": [1, 5, 7]}, "window": 0, "mean": [1e999, 0, 0, 0, 0, 0, 0], "std": [1, 1, 1]}'}]
+    argv: [simulate, --cycles, "1", --slip-weights, "{case}/slip.onnx"]
+    error: ["{case}/slip.onnx", "'window' must be an integer in [1, 1000]", "'mean' must be a list of 7 finite numbers", "'std' must be a list of 7"]
+  - id: meta-json-integer-overflows-float
+    input: ONNX slip export whose std holds a 400-digit integer
+    make: [{fixture: onnx_model, path: slip.onnx, meta: '{"format": "harvest-export", "task": "slip", "names": ["n", "s", "d"], "input": {"shape": [1, 5, 7]}, "window": 5, "mean": [0, 0, 0, 0, 0, 0, 0], "std": [1000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000, 1, 1, 1, 1, 1, 1]}'}]
+    argv: [simulate, --cycles, "1", --slip-weights, "{case}/slip.onnx"]
+    error: ["{case}/slip.onnx", "'std' must be a list of 7 finite numbers > 0"]
+
+  # -- one error path for every loader: damaged ONNX, external data outside its folder ---------------
+  - id: onnx-garbage
+    input: ONNX file of garbage bytes (starts like a protobuf)
+    make: [{fixture: text_file, path: grasp.onnx, text: "\u0008\u0007garbage that is not a protobuf \u00ff\u00ff\u00ff", encoding: latin-1}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx"]
+    subprocess: true
+  - id: onnx-external-data-outside
+    input: ONNX model whose initializer reads ../../etc/passwd as external data
+    make: [{fixture: onnx_model, path: grasp.onnx, external: ../../etc/passwd, meta: '{"task": "grasp"}'}]
+    argv: [simulate, --cycles, "1", --grasp-weights, "{case}/grasp.onnx"]
+    error: ["{case}/grasp.onnx", "refused: tensor 'w' keeps its data in '../../etc/passwd', outside the model's folder"]
+
+  # -- paths stay inside their folder ----------------------------------------------------------------
+  - id: labelme-imagepath-escapes
+    input: Labelme JSON whose imagePath climbs out of SRC_DIR (the image there exists)
+    make: [{fixture: labelme_image, path: ../outside.png}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "imagePath '../outside.png' points outside", "must stay inside the input folder"]
+  - id: labelme-imagepath-absolute
+    input: Labelme JSON whose imagePath is absolute
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "imagePath '/etc/hostname' is an absolute path"]
+  - id: labelme-json-link-outside
+    input: a .json in SRC_DIR that is a symbolic link to a Labelme file outside it
+    make: [labelme_image, {fixture: text_file, path: ../outside.json, text: '{"imagePath": "a.png", "shapes": []}'},
+           {fixture: symlink, path: a.json, to: ../outside.json}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "symbolic link", "pointing outside"]
+  - id: export-out-replaces-a-foreign-file
+    input: export --out naming an existing file that is not an earlier export of this model
+    make: [{fixture: checkpoint, path: w.pt, weights: model}, {fixture: text_file, path: keep.pt2, text: "my notes"}]
+    argv: [export, grasp, --weights, "{case}/w.pt", --format, exported, --out, "{case}/keep.pt2"]
+    error: ["{case}/keep.pt2", "not an earlier export of this model", "--overwrite"]
+  - id: coco-import-image-link-outside
+    input: an image in --images that is a symbolic link to a file outside it (data coco)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: imgs/a.png, to: ../../outside.png}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}/imgs", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "images entry 0 (id 1): image 'a.png' is a symbolic link", "pointing outside {case}/imgs",
+            "copy the file into the folder instead"]
+    subprocess: true
+  - id: masks-image-link-outside
+    input: an image in IMG_DIR that is a symbolic link to a file outside it (data masks)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: img/a.png, to: ../../outside.png},
+           {fixture: instance_png, path: label/a.png}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/img/a.png", "'a.png' is a symbolic link", "pointing outside {case}/img", "copy the file into the folder instead"]
+  - id: masks-label-link-outside
+    input: an instance-ID PNG in LABEL_DIR that is a symbolic link to a file outside it (data masks)
+    make: [{fixture: labelme_image, path: img/a.png}, {fixture: instance_png, path: ../outside_label.png},
+           {fixture: symlink, path: label/a.png, to: ../../outside_label.png}]
+    argv: [data, masks, "{case}/img", "{case}/label", --out, "{tmp}/out"]
+    error: ["{case}/label/a.png", "symbolic link", "pointing outside {case}/label"]
+  - id: image-link-outside-dataset
+    input: a dataset image that is a symbolic link to a file outside its split folder (data check)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: images/train/c.png, to: ../../../outside.png},
+           yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["images/train/c.png: 'c.png' is a symbolic link (or lies under one) pointing outside", "copy the file into the folder instead"]
+    error: ["1 problem"]
+  - id: label-link-outside-dataset
+    input: a label file that is a symbolic link to a file outside its label folder (data check)
+    make: [{fixture: text_file, path: ../outside.txt, text: "0 0.5 0.1 0.1 0.6 0.1 0.3 0.6\n"},
+           {fixture: symlink, path: labels/train/a.txt, to: ../../../outside.txt}, yolo_base]
+    argv: [data, check, "{case}", --strict]
+    output: ["labels/train/a.txt: 'a.txt' is a symbolic link"]
+    error: ["1 problem"]
+  - id: grasp-image-link-outside
+    input: a GraspData image that is a symbolic link to a file outside its class folder (data check)
+    make: [{fixture: labelme_image, path: ../outside.png}, {fixture: symlink, path: train/0_ripe/link.png, to: ../../../outside.png},
+           grasp_base]
+    argv: [data, check, "{case}", --kind, grasp, --strict]
+    output: ["train/0_ripe/link.png: 'link.png' is a symbolic link"]
+    error: ["1 problem"]
+
+  # -- JSON numbers past float range or of thousands of digits (json raises ValueError past 4300) ----
+  - id: coco-import-int-of-5000-digits
+    input: COCO annotations whose image width is an integer of 5000 digits (json.loads raises ValueError)
+    make: [labelme_image, {fixture: long_line, path: ann.json, cell: 5000,
+           head: '{"images": [{"id": 1, "file_name": "a.png", "height": 64, "width": ',
+           tail: '}], "categories": [{"id": 1, "name": "fruit"}], "annotations": []}'}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "an integer has more than 4300 digits"]
+    subprocess: true
+  - id: coco-import-float-overflow
+    input: COCO annotations with a polygon coordinate 1e400 (parsed as inf)
+    make: [labelme_image]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 4)", "finite numbers"]
+  - id: coco-import-int-beyond-float
+    input: COCO annotations whose bbox holds a 400-digit integer (float() overflows)
+    make: [labelme_image, {fixture: long_line, path: ann.json, cell: 400,
+           head: '{"images": [{"id": 1, "file_name": "a.png", "width": 64, "height": 64}], "categories": [{"id": 1, "name": "fruit"}], "annotations": [{"id": 4, "image_id": 1, "category_id": 1, "bbox": [1, 1, ',
+           tail: ', 3]}]}'}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 4): no 'segmentation' and no valid 'bbox'"]
+  - id: coco-import-ripeness-beyond-float
+    input: COCO annotations whose ripeness attribute is a 400-digit integer
+    make: [labelme_image, {fixture: long_line, path: ann.json, cell: 400,
+           head: '{"images": [{"id": 1, "file_name": "a.png", "width": 64, "height": 64}], "categories": [{"id": 1, "name": "fruit"}], "annotations": [{"id": 4, "image_id": 1, "category_id": 1, "bbox": [1, 1, 30, 30], "attributes": {"ripeness": ',
+           tail: '}}]}'}]
+    argv: [data, coco, "{case}/ann.json", --images, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/ann.json", "annotations entry 0 (id 4): ripeness attribute", "is not a number in [0, 1.1]"]
+  - id: labelme-int-of-5000-digits
+    input: Labelme JSON whose imageWidth is an integer of 5000 digits
+    make: [labelme_image, {fixture: long_line, path: a.json, cell: 5000,
+           head: '{"imagePath": "a.png", "imageHeight": 64, "shapes": [], "imageWidth": ', tail: '}'}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "not readable JSON", "an integer has more than 4300 digits"]
+    subprocess: true
+  - id: labelme-point-beyond-float
+    input: Labelme JSON with a 400-digit integer coordinate
+    make: [labelme_image, {fixture: long_line, path: a.json, cell: 400,
+           head: '{"imagePath": "a.png", "imageHeight": 64, "imageWidth": 64, "shapes": [{"label": "strawberry", "shape_type": "polygon", "points": [[6, 6], [38, ',
+           tail: '], [19, 38]]}]}'}]
+    argv: [data, labelme, "{case}", --out, "{tmp}/out"]
+    error: ["{case}/a.json", "'points' must be a list of [x, y] numbers"]
+  - id: pred-json-int-of-5000-digits
+    input: COCO results JSON with a 5000-digit score (eval detections)
+    make: [yolo_base, {fixture: long_line, path: pred.json, cell: 5000,
+           head: '[{"image_id": "b", "category_id": 0, "bbox": [1, 1, 5, 5], "score": ', tail: '}]'}]
+    argv: [eval, detections, "{case}/pred.json", --data, "{case}"]
+    error: ["{case}/pred.json", "an integer has more than 4300 digits"]

@@ -160,9 +160,10 @@ def malicious_pickle(case_dir: Path, tmp: Path, path: str, container: str = "tor
 
 def checkpoint(case_dir: Path, tmp: Path, path: str, task: str = "grasp", model: str = "grasp_mobilenet_v3_small",
                num_classes: int | None = 3, format: str = "harvest-checkpoint", format_version: int = 1,
-               weights: str = "tiny", cut: float | None = None, drop: tuple = ()) -> None:
+               weights: str = "tiny", cut: float | None = None, drop: tuple = (), model_kwargs=None) -> None:
     """A harvest-format checkpoint dict with the given facts.
 
+    ``model_kwargs``: stored as given instead of ``{"num_classes": num_classes}`` (any YAML value).
     ``weights``: "tiny" (one made-up tensor), "model" (the registry model's real weights) or "none".
     ``cut``: keep only this share of the file's bytes (a truncated write). ``drop``: keys to leave out.
     """
@@ -176,7 +177,7 @@ def checkpoint(case_dir: Path, tmp: Path, path: str, task: str = "grasp", model:
     else:
         tensors = {"features.0.weight": torch.zeros(2, 2)} if weights == "tiny" else {}
     obj = {"format": format, "format_version": format_version, "task": task, "model": model,
-           "model_kwargs": kwargs, "names": ["ripe", "empty", "unripe"], "state_dict": tensors,
+           "model_kwargs": kwargs if model_kwargs is None else model_kwargs, "names": ["ripe", "empty", "unripe"], "state_dict": tensors,
            "ema": None, "config": {"train": {"imgsz": 32}}, "extra": {}}
     for key in drop:
         obj.pop(key)
@@ -213,6 +214,118 @@ def torchscript(case_dir: Path, tmp: Path, path: str, meta: str | None = None, c
         target.write_bytes(data[: int(len(data) * cut)])
 
 
+# -- files that run code when loaded (refused without --trust-code) ---------------------------------
+
+
+def _payload_module():
+    """A scriptable module whose ``__setstate__`` (run by ``torch.jit.load``) creates a file.
+
+    ``torch.from_file(..., shared=True)`` opens the named file for writing, creating it: the
+    stand-in for any side effect compiled TorchScript can have when it is loaded.
+    """
+    from typing import Tuple
+
+    import torch
+
+    class Payload(torch.nn.Module):
+        def __init__(self, marker: str):
+            super().__init__()
+            self.marker = marker
+            self.seen = torch.zeros(1)
+
+        def forward(self, x):
+            return x
+
+        @torch.jit.export
+        def __getstate__(self) -> Tuple[str, bool]:
+            return (self.marker, self.training)
+
+        @torch.jit.export
+        def __setstate__(self, state: Tuple[str, bool]) -> None:
+            self.marker = state[0]
+            self.training = state[1]
+            self.seen = torch.from_file(self.marker, shared=True, size=1)  # creates the marker file
+
+    return Payload
+
+
+def torchscript_payload(case_dir: Path, tmp: Path, path: str) -> None:
+    """A TorchScript file whose loading creates ``tmp/PWNED`` (through its ``__setstate__``)."""
+    import warnings
+
+    import torch
+
+    target = case_dir / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.jit.script(_payload_module()(str(tmp / MARKER))).save(str(target))
+
+
+def _zip(target: Path, entries: dict) -> None:
+    import zipfile
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(target, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(zipfile.ZipInfo(name), data)
+
+
+def pt2_payload(case_dir: Path, tmp: Path, path: str) -> None:
+    """A torch.export ``.pt2`` archive (its marker entries) whose sample inputs are a pickle that
+    would run ``touch tmp/PWNED``."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save({"args": _RunsCommand(f"touch {tmp / MARKER}")}, buf)
+    _zip(case_dir / path, {"model/archive_format": b"pt2", "model/archive_version": b"0",
+                           "model/models/model.json": b"{}", "model/data/sample_inputs/model.pt": buf.getvalue()})
+
+
+def aoti_traversal(case_dir: Path, tmp: Path, path: str) -> None:
+    """An AOTInductor-shaped package with an entry ``../../PWNED`` (extracting it writes outside)."""
+    _zip(case_dir / path, {"model/archive_format": b"pt2", "model/data/aotinductor/model/m.wrapper.so": b"\x7fELF",
+                           f"../../{MARKER}": b"escaped"})
+
+
+def tiff_bomb(case_dir: Path, tmp: Path, path: str, width: int = 20_000, height: int = 20_000) -> None:
+    """A ~150-byte uncompressed RGB TIFF whose header claims width x height pixels."""
+    tags = [(256, 4, width), (257, 4, height), (258, 3, 8), (259, 3, 1), (262, 3, 2), (273, 4, 200),
+            (277, 3, 3), (278, 4, height), (279, 4, width * height * 3)]
+    ifd = struct.pack("<H", len(tags))
+    for tag, kind, value in tags:
+        ifd += struct.pack("<HHI", tag, kind, 1) + (struct.pack("<HH", value, 0) if kind == 3 else struct.pack("<I", value))
+    _write_new(case_dir / path, b"II*\x00" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0) + b"\x00" * 16)
+
+
+def onnx_model(case_dir: Path, tmp: Path, path: str, meta: str | None = None, external: str | None = None) -> None:
+    """A tiny ONNX model (Identity of 'images') with ``meta`` as its meta.json; ``external``: an
+    initializer whose data lives in that file (e.g. ``../../etc/passwd``)."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph([helper.make_node("Identity", ["images"], ["logits"])], "g",
+                              [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3])],
+                              [helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, 3])])
+    if external is not None:
+        weight = helper.make_tensor("w", TensorProto.FLOAT, [1], [0.0])
+        weight.ClearField("float_data")
+        weight.data_location = TensorProto.EXTERNAL
+        entry = weight.external_data.add()
+        entry.key, entry.value = "location", external
+        graph.initializer.append(weight)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    if meta is not None:
+        prop = model.metadata_props.add()
+        prop.key, prop.value = "meta.json", meta
+    target = case_dir / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(model.SerializeToString())
+
+
 FIXTURES = {
     "yolo_base": yolo_base,
     "grasp_base": grasp_base,
@@ -229,6 +342,11 @@ FIXTURES = {
     "checkpoint": checkpoint,
     "state_dict": state_dict,
     "torchscript": torchscript,
+    "torchscript_payload": torchscript_payload,
+    "pt2_payload": pt2_payload,
+    "aoti_traversal": aoti_traversal,
+    "tiff_bomb": tiff_bomb,
+    "onnx_model": onnx_model,
 }
 
 
