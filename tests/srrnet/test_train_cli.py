@@ -83,3 +83,15 @@ def test_bad_options_are_one_error_line(tiny_fault, tmp_path):
         assert proc.exit_code == 2, (args, proc.output)
         assert len(errors) == 1 and fragment in errors[0] and "Traceback" not in proc.output, proc.output
     assert not (tmp_path / "r" / "weights").exists()
+
+
+def test_a_train_split_of_one_image_is_one_error_line(tmp_path):
+    """BatchNorm cannot train on a batch of one image: the trainer says so instead of a ValueError traceback."""
+    root = tmp_path / "one"
+    generate("fault", root, train=1, val=1, size="96x64", seed=3)
+    proc = harvest("train", "srrnet", "--data", str(root), "--imgsz", "64", "--epochs", "1", "--out",
+                   str(tmp_path / "r"), check=False)
+    errors = [ln for ln in proc.output.splitlines() if ln.startswith("error: ")]
+    assert proc.exit_code == 2, proc.output
+    assert len(errors) == 1 and "at least 2" in errors[0] and "Traceback" not in proc.output, proc.output
+    assert not (tmp_path / "r" / "weights").exists()
