@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all venv clean
+.PHONY: demo test test-slow test-all venv cv410-venv clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,13 @@ test-slow: $(STAMP)
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# OpenCV 4.10 (Ubuntu 24.04 / ROS 2 Jazzy's version) in its own venv, for the slow test that runs every
+# exported ONNX file through it (tests/export/test_opencv_parity.py; HARVEST_CV410_PYTHON points elsewhere).
+CV410 ?= /work/cv410
+cv410-venv:
+	test -x $(CV410)/bin/python || $(PYTHON) -m venv $(CV410)
+	$(CV410)/bin/pip install -q opencv-python-headless==4.10.0.84 numpy onnxruntime
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .hypothesis

@@ -33,7 +33,7 @@ def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Opti
             calib: int = 100, threads: Optional[int] = None) -> None:
     import torch
 
-    from harvest.export.export import export_model, summary_lines
+    from harvest.export.export import export_model, summary_lines, warning_lines
 
     if threads is not None:
         if threads < 1:
@@ -43,9 +43,8 @@ def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Opti
                           data=data, calib=calib, log=lambda m: typer.echo(m, err=True))
     for line in summary_lines(result):
         typer.echo(line)
-    if not result.parity_ok:
-        typer.echo(f"warning: exported outputs differ from the eager model beyond {result.tolerance:.0e}",
-                   err=True)
+    for line in warning_lines(result):
+        typer.echo(line, err=True)
 
 
 @export_app.command("srrnet")

@@ -33,6 +33,7 @@ from harvest.engine.durable import durable_path
 from harvest.errors import HarvestError
 from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, quiet_torchscript, write_program_format
 from harvest.export.metadata import META_FILE, build_metadata, dumps
+from harvest.export.onnx_rewrite import rewrite_exported
 from harvest.export.wrappers import LogitsExport, example_input, srrnet_export_module
 
 TASKS = ("srrnet", "grasp", "slip")
@@ -51,6 +52,7 @@ class ExportResult:
         max_rel_error: output name → relative error on the check input (of the fp32 graph an INT8
         model was quantized from). tolerance: the bound ``max_rel_error`` must respect.
         seconds: export + check wall time. quantization: the INT8 record (``meta["quantization"]``) or None.
+        opencv: ONNX only, the OpenCV DNN check (``meta["opencv_dnn"]``, :mod:`harvest.export.opencv_parity`).
     """
 
     path: Path
@@ -61,6 +63,7 @@ class ExportResult:
     tolerance: float = 0.0
     seconds: float = 0.0
     quantization: dict | None = None
+    opencv: dict | None = None
 
     @property
     def parity_ok(self) -> bool:
@@ -168,6 +171,7 @@ def write_onnx(module: torch.nn.Module, example: torch.Tensor, meta: dict, path:
                                   input_names=[input_name], output_names=names, do_constant_folding=True,
                                   dynamic_axes={n: {0: "batch"} for n in [input_name, *names]})
         proto = onnx.load(str(tmp))
+        rewrite_exported(proto)  # the same rewrites as the dynamo graph's (onnx_rewrite.py)
         entry = proto.metadata_props.add()
         entry.key, entry.value = META_FILE, dumps(meta)
         proto.producer_name = "harvest"
@@ -287,15 +291,63 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
                           end2end=getattr(module, "end2end", False))
+    check_input = _example(task, imgsz, window, batch=2, seed=1)
     if int8:
         from harvest.export.quantize import quantize_export
 
         errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
                                          onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
-        return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record)
+        opencv = check_opencv(module, path, meta, check_input, int8=True)
+        return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record,
+                            opencv)
     write_file(fmt, module, task, imgsz, window, meta, path, onnx_exporter or "dynamo")
-    errors = check_parity(module, path, fmt, _example(task, imgsz, window, batch=2, seed=1))
-    return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start)
+    errors = check_parity(module, path, fmt, check_input)
+    opencv = check_opencv(module, path, meta, check_input) if fmt == "onnx" else None
+    return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, opencv=opencv)
+
+
+def set_onnx_metadata(path: Path, meta: dict) -> None:
+    """Replace the ``meta.json`` entry of the ONNX file at ``path`` (durable)."""
+    onnx, _ = _require_onnx()
+    proto = onnx.load(str(path))
+    kept = [(p.key, p.value) for p in proto.metadata_props if p.key != META_FILE]
+    del proto.metadata_props[:]
+    for key, value in kept + [(META_FILE, dumps(meta))]:
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    with durable_path(path) as tmp:
+        onnx.save(proto, str(tmp))
+
+
+def check_opencv(module: torch.nn.Module, path: Path, meta: dict, x: torch.Tensor, int8: bool = False) -> dict:
+    """Run the ONNX file at ``path`` in OpenCV DNN and ONNX Runtime on ``x`` and record the comparison
+    in its ``meta.json`` as ``opencv_dnn`` (:func:`harvest.export.opencv_parity.opencv_record`).
+
+    Raises:
+        HarvestError: OpenCV reads the file but disagrees with ONNX Runtime; the file is removed.
+    """
+    from harvest.export.opencv_parity import int8_tolerance, opencv_record
+
+    names = list(module.output_names)
+    session = load_onnx(path)[0]
+    ort_out = session.run(None, {session.get_inputs()[0].name: x.numpy()})
+    if int8:  # the INT8 file's own error against its fp32 graph (eager, equal to 1e-4)
+        with torch.no_grad():
+            tolerance = int8_tolerance(ort_out, _as_list(module(x)), names)
+    else:
+        tolerance = {name: TOLERANCE["onnx"] for name in names}
+    record = opencv_record(path, x.numpy(), names, ort_out, tolerance, getattr(module, "align_rows", None))
+    meta["opencv_dnn"] = record
+    if record["loads"] and not record["ok"]:
+        path.unlink(missing_ok=True)
+        worst = record["worst_output"]
+        raise HarvestError(f"OpenCV DNN {record['version']} reads this ONNX file but disagrees with ONNX Runtime "
+                           f"(output '{worst}': relative error {record['max_rel_error'][worst]:.2e} > "
+                           f"{record['tolerance'][worst]:.0e}), so the file is not written; run the model with ONNX "
+                           "Runtime, or export with the other --onnx-exporter",
+                           path)
+    set_onnx_metadata(path, meta)
+    return record
 
 
 def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, window: int, meta: dict,
@@ -327,8 +379,26 @@ def summary_lines(result: ExportResult) -> list[str]:
     graph = "fp32 graph before quantization: " if result.quantization else ""
     lines.append(f"{graph}parity vs eager on a fixed batch of 2: max relative error {worst:.2e} "
                  f"(tolerance {result.tolerance:.0e}) {verdict}")
+    if result.opencv is not None:
+        from harvest.export.opencv_parity import summary_line
+
+        lines.append(summary_line(result.opencv))
     if result.quantization:
         from harvest.export.quantize import evaluation_lines
 
         lines += evaluation_lines(result.quantization)
+    return lines
+
+
+def warning_lines(result: ExportResult) -> list[str]:
+    """Warnings ``harvest export`` prints to stderr: parity beyond the tolerance, a runtime that cannot
+    read the file."""
+    lines = []
+    if not result.parity_ok:
+        lines.append(f"warning: exported outputs differ from the eager model beyond {result.tolerance:.0e}")
+    if result.opencv is not None:
+        from harvest.export.opencv_parity import warning_line
+
+        line = warning_line(result.opencv, result.path)
+        lines += [line] if line else []
     return lines

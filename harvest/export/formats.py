@@ -161,7 +161,7 @@ def write_onnx_dynamo(program, input_name: str, output_names: list[str], meta: d
         HarvestError: onnx, onnxruntime or onnxscript missing.
     """
     from harvest.export.export import EXTRA_HINT, _require_onnx
-    from harvest.export.onnx_rewrite import fuse_depth_to_space
+    from harvest.export.onnx_rewrite import rewrite_exported
 
     onnx, _ = _require_onnx()
     try:
@@ -175,7 +175,7 @@ def write_onnx_dynamo(program, input_name: str, output_names: list[str], meta: d
                                          input_names=[input_name], output_names=output_names,
                                          verbose=False, optimize=True)
     proto = onnx_program.model_proto
-    fuse_depth_to_space(proto)  # SRR-Net's sub-pixel phase interleave as one op (onnx_rewrite.py)
+    rewrite_exported(proto)  # phase interleave as one op, OpenCV-safe HardSigmoid (onnx_rewrite.py)
     entry = proto.metadata_props.add()
     entry.key, entry.value = META_FILE, dumps(meta)
     proto.producer_name = "harvest"

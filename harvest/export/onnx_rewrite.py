@@ -1,4 +1,5 @@
-"""Rewrites of an exported ONNX graph into forms ONNX Runtime runs faster, output for output equal.
+"""Rewrites of an exported ONNX graph, output for output equal: forms ONNX Runtime runs faster, and
+forms OpenCV DNN reads correctly. :func:`rewrite_exported` applies all of them (both exporters).
 
 :func:`fuse_depth_to_space`: the dynamo exporter writes SRR-Net's sub-pixel phase interleave
 (:class:`harvest.srrnet.blocks.SubPixelTail`, ``reshape → permute → reshape``) as a 6-D Transpose
@@ -8,6 +9,16 @@ the second Reshape copies. The same rearrangement is one ``DepthToSpace`` op in 
 C/b², H·b, W·b])``, the ONNX operator's definition), which the legacy exporter already emits.
 Profiled at n, 640 px, 2 threads: the Transpose + Reshape took ~5 % of the graph's time, the
 DepthToSpace ~2 %.
+
+:func:`drop_default_hardsigmoid_attributes`: the dynamo exporter writes ``HardSigmoid`` with both
+``alpha`` (1/6) and ``beta`` (0.5, the ONNX default). OpenCV DNN's importer (4.10 and 5.1 measured)
+fuses ``Mul(HardSigmoid(x), x)`` into ``HardSwish(x)`` when both attributes are written with those
+values, and its matcher does not check that the Mul's other operand is the HardSigmoid's input: a
+squeeze-excitation gate ``Mul(HardSigmoid(fc2), features)`` (MobileNetV3, the grasp classifier)
+becomes ``HardSwish(fc2)``, a (B, C, 1, 1) tensor where (B, C, H, W) was meant, and the file loads
+and returns wrong logits (ONNX Runtime [0.0019, -0.0048, 0.0032] vs OpenCV [0.0048, -0.0075,
+0.0051] for an untrained 64 px grasp model). Leaving out the default ``beta`` (as the legacy
+exporter does) means the same function to every runtime and keeps the matcher off.
 """
 
 from __future__ import annotations
@@ -15,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 DCR_PERM = [0, 3, 4, 1, 5, 2]
+HARDSIGMOID_DEFAULTS = {"alpha": 0.2, "beta": 0.5}  # the ONNX operator's defaults (every opset)
 
 
 def _constants(graph) -> dict[str, np.ndarray]:
@@ -82,3 +94,25 @@ def fuse_depth_to_space(model) -> int:
         for init in [init for init in graph.initializer if init.name not in used]:
             graph.initializer.remove(init)
     return len(rewrites)
+
+
+def drop_default_hardsigmoid_attributes(model) -> int:
+    """In place: remove every ``HardSigmoid`` attribute whose value is the ONNX default (``alpha`` 0.2,
+    ``beta`` 0.5), the same function as written out. Returns the number of attributes removed."""
+    removed = 0
+    for node in model.graph.node:
+        if node.op_type != "HardSigmoid" or node.domain not in ("", "ai.onnx"):
+            continue
+        for attr in list(node.attribute):
+            default = HARDSIGMOID_DEFAULTS.get(attr.name)
+            if default is not None and np.float32(attr.f) == np.float32(default):
+                node.attribute.remove(attr)
+                removed += 1
+    return removed
+
+
+def rewrite_exported(model) -> dict[str, int]:
+    """In place: every rewrite of this module on an exported ``onnx.ModelProto``; returns how many
+    places each rewrote (``{"depth_to_space": n, "hardsigmoid_defaults": m}``)."""
+    return {"depth_to_space": fuse_depth_to_space(model),
+            "hardsigmoid_defaults": drop_default_hardsigmoid_attributes(model)}

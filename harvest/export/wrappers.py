@@ -167,10 +167,66 @@ class SRRNetE2EExport(nn.Module):
                 [np.concatenate(picked_e[i]) if i in rows else t for i, t in enumerate(eager)])
 
 
+class SubPixelTailExport(nn.Module):
+    """The exported form of a fused :class:`harvest.srrnet.blocks.SubPixelTail`: the same numbers
+    (to float rounding) as plain graph ops that every runtime takes.
+
+    The eager tail removes the upsampling-bias taps that fall off the border by in-place writes into
+    views (24 ScatterND in ONNX, slow in ONNX Runtime). Here that correction is the 3×3 conv of a
+    map of ones (zero outside, like the input) with the tail's ``border_taps``; by linearity it is
+    one more input channel of the tail's first conv: ``conv([x, 1], [K, border_taps]) + bias``.
+    The ones channel is computed from the input (``x[:, :1] * 0 + 1``), not stored: a conv whose
+    input is a constant (``conv(ones, border_taps)`` as a separate op) is folded by the exporters
+    into a (1, 4·o, H, W) constant of megabytes at 640 px, or kept as a Conv of a constant, which
+    OpenCV DNN cannot import ("ERROR during processing node [Conv] .../tail/Conv", OpenCV 4.10).
+    The phases are interleaved by one NCHW ``reshape → permute → reshape`` with constant shapes
+    (the batch left as -1; H and W given here, as the export's anchor grid fixes them anyway, since
+    the legacy exporter would otherwise compute them with Shape ops), which
+    :func:`harvest.export.onnx_rewrite.fuse_depth_to_space` turns into one DepthToSpace (DCR) in the
+    graphs of both ONNX exporters.
+
+    Args:
+        tail: a fused tail. height, width: its input's spatial size (the export input side / 8).
+    Shapes: (B, c_in, H, W) → (B, num_masks, 2H, 2W).
+    """
+
+    def __init__(self, tail: nn.Module, height: int, width: int):
+        super().__init__()
+        self.num_masks, self.height, self.width = int(tail.num_masks), int(height), int(width)
+        up = tail.up
+        self.conv = nn.Conv2d(up.in_channels + 1, up.out_channels, 3, 1, 1).to(up.weight)
+        with torch.no_grad():
+            self.conv.weight.copy_(torch.cat([up.weight, tail.border_taps], 1))
+            self.conv.bias.copy_(up.bias + tail.border_bias)
+        self.conv.requires_grad_(False)
+        self.out, self.act = tail.out, tail.act
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        ones = x[:, :1] * 0 + 1
+        z = self.act(self.out(self.act(self.conv(torch.cat([x, ones], 1)))))  # (B, 4·m, H, W), phases major
+        m, h, w = self.num_masks, self.height, self.width
+        z = z.reshape(-1, 2, 2, m, h, w).permute(0, 3, 4, 1, 5, 2)
+        return z.reshape(-1, m, 2 * h, 2 * w)
+
+
+def export_forms(model: nn.Module, imgsz: int) -> nn.Module:
+    """In place: every fused prototype tail of the SRR-Net ``model`` replaced by its export form
+    (:class:`SubPixelTailExport`) for a square input of side ``imgsz``; returns ``model``. The
+    model's own code stays one graph; the prototypes run on the stride-8 level (``strides[0]``)."""
+    from harvest.srrnet.blocks import Proto
+
+    side = int(imgsz) // int(model.strides[0])
+    for module in model.modules():
+        if isinstance(module, Proto) and module.tail is not None and not isinstance(module.tail, SubPixelTailExport):
+            module.tail = SubPixelTailExport(module.tail, side, side)
+    return model
+
+
 def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300) -> nn.Module:
-    """The export wrapper of an eval-mode SRR-Net of either family, fused here: per-anchor outputs
-    (:class:`SRRNetExport`) for YOLO11, final detections (:class:`SRRNetE2EExport`) for YOLO26."""
-    model = model.fuse()
+    """The export wrapper of an eval-mode SRR-Net of either family, fused here and in its export forms
+    (:func:`export_forms`): per-anchor outputs (:class:`SRRNetExport`) for YOLO11, final detections
+    (:class:`SRRNetE2EExport`) for YOLO26."""
+    model = export_forms(model.fuse(), imgsz)
     if getattr(model, "end2end", False):
         return SRRNetE2EExport(model, imgsz, max_det)
     return SRRNetExport(model, imgsz)

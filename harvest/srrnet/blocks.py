@@ -423,8 +423,8 @@ class SubPixelTail(nn.Module):
                              persistent=False)
         # the same correction as a 3×3 conv of a map of ones (zero outside, like the low-resolution
         # input): phase (a, b) gets the taps that land inside, minus the interior sum folded into
-        # the bias, i.e. minus the taps off the border. One small conv instead of in-place writes
-        # into views, which ONNX has no op for (export only; see _border_correction).
+        # the bias, i.e. minus the taps off the border. Not used here: it is the form exported
+        # graphs take instead of the in-place writes (harvest.export.wrappers.SubPixelTailExport).
         border = torch.zeros(2, 2, out, 1, 3, 3, device=k3.device)
         for a in range(2):
             for b in range(2):
@@ -452,28 +452,10 @@ class SubPixelTail(nn.Module):
             for b, col in ((0, 0), (1, w - 1)):
                 phase(a, b)[:, :, row, col] += self.corners[a, b].view(1, o)
 
-    def _border_correction(self, h: int, w: int) -> torch.Tensor:
-        """Minus what :meth:`_subtract_edges` subtracts, as a (1, 4·o, H, W) map: the conv of a map of
-        ones with ``border_taps`` (in ONNX: ConstantOfShape, one small conv, then an Add)."""
-        ones = torch.ones(1, 1, h, w, device=self.border_taps.device, dtype=self.border_taps.dtype)
-        return nn.functional.conv2d(ones, self.border_taps, self.border_bias, padding=1)
-
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         z = self.up(x)  # (B, 4·o, H, W): channel (2a + b)·o + p is phase (a, b), channel p
         h, w = z.shape[2], z.shape[3]
         m = self.num_masks
-        legacy_onnx = torch.onnx.is_in_onnx_export()
-        if legacy_onnx or torch.compiler.is_exporting():
-            # export graphs (ONNX, torch.export): in-place writes into views become one ScatterND
-            # per write in ONNX (24 here, slow in ONNX Runtime), so add a map instead; and
-            # interleave the phases in one op whatever the traced layout (two 6-D Transposes when
-            # traced in channels_last): DepthToSpace (DCR) where the exporter takes a custom op,
-            # otherwise one NCHW permute, which harvest.export.onnx_rewrite turns into DepthToSpace
-            # in the dynamo exporter's graph (docs/results/onnx_profile.md: the graph's profile)
-            z = self.act(self.out(self.act(z + self._border_correction(h, w))))
-            if legacy_onnx:
-                return _DepthToSpaceDCR.apply(z)
-            return _DepthToSpaceDCR.forward(None, z)
         self._subtract_edges(z, h, w)
         z = self.act(self.out(self.act(z)))  # (B, 4·m, H, W), phases major
         if z.is_contiguous():
@@ -482,17 +464,3 @@ class SubPixelTail(nn.Module):
             z = z.permute(0, 2, 3, 1).reshape(z.shape[0], h, w, 2, 2, m).permute(0, 5, 1, 3, 2, 4)
         return z.reshape(z.shape[0], m, 2 * h, 2 * w).contiguous()  # one copy, NCHW-contiguous
 
-
-class _DepthToSpaceDCR(torch.autograd.Function):
-    """(B, 4·m, H, W), channel (2a + b)·m + k → (B, m, 2H, 2W), pixel (2i + a, 2j + b) of map k: ONNX's
-    ``DepthToSpace`` in its DCR mode (``pixel_shuffle`` exports the CRD mode, another channel order).
-    Used only while exporting to ONNX (a TorchScript trace cannot hold a Python autograd function)."""
-
-    @staticmethod
-    def forward(ctx, z: torch.Tensor) -> torch.Tensor:
-        b, c, h, w = z.shape
-        return z.reshape(b, 2, 2, c // 4, h, w).permute(0, 3, 4, 1, 5, 2).reshape(b, c // 4, 2 * h, 2 * w)
-
-    @staticmethod
-    def symbolic(g, z):
-        return g.op("DepthToSpace", z, blocksize_i=2, mode_s="DCR")

@@ -136,7 +136,10 @@ def topk_select(scores: torch.Tensor, max_det: int = 300) -> tuple[torch.Tensor,
     candidates = scores.amax(-1).topk(k, dim=1).indices  # (B, k)
     pool = scores.gather(1, candidates[..., None].expand(-1, -1, num_classes)).flatten(1)  # (B, k·C)
     score, flat = pool.topk(k, dim=1)
-    return score, flat % num_classes, candidates.gather(1, flat // num_classes)
+    # flat ≥ 0, so truncating division is floor division: exported graphs get a plain integer Div
+    # instead of the floor-division sign fix (a BOOL constant OpenCV 4.10 cannot read)
+    slot = flat.div(num_classes, rounding_mode="trunc")
+    return score, flat - slot * num_classes, candidates.gather(1, slot)
 
 
 def unletterbox_boxes(boxes: torch.Tensor, letterbox: Letterbox) -> torch.Tensor:

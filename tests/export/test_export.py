@@ -91,13 +91,19 @@ def test_srrnet_metadata_carries_what_a_consumer_needs(exported):
                       "protos": [1, 32, 16, 16], "ripeness": [1, anchors, 1]}
 
 
+def _without_opencv(meta: dict) -> dict:
+    """``meta`` less ``opencv_dnn``, the ONNX files' own record of their OpenCV DNN check."""
+    return {k: v for k, v in meta.items() if k != "opencv_dnn"}
+
+
 def test_every_format_carries_the_same_metadata(exported):
     for task in TASKS:
         from_ts = load_torchscript(exported[(task, "torchscript")].path)[1]
         from_onnx = load_onnx(exported[(task, "onnx")].path)[1]
-        assert from_ts == from_onnx == json.loads(json.dumps(exported[(task, "onnx")].metadata))
+        assert from_onnx == json.loads(json.dumps(exported[(task, "onnx")].metadata))
+        assert from_ts == _without_opencv(from_onnx) and "opencv_dnn" in from_onnx
         for fmt in ("exported", "onnx-legacy"):
-            assert load_exported_file(exported[(task, fmt)].path).meta == from_ts
+            assert _without_opencv(load_exported_file(exported[(task, fmt)].path).meta) == from_ts
 
 
 def test_slip_metadata_has_the_standardisation(exported, checkpoints):

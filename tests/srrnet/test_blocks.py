@@ -70,8 +70,9 @@ def test_fused_proto_subpixel_tail_equals_upsample_then_convs(size):
     torch.testing.assert_close(got_cl, expected, atol=1e-5, rtol=1e-5)
 
 
-def test_subpixel_border_correction_equals_the_in_place_edge_fix():
-    """The out-of-place map (used under ONNX export) corrects exactly what the in-place fix does."""
+def test_subpixel_border_taps_equal_the_in_place_edge_fix():
+    """The tail's border taps (a 3×3 conv of a map of ones, the form exported graphs use:
+    harvest.export.wrappers.SubPixelTailExport) correct exactly what the in-place fix does."""
     proto = Proto(4, hidden=3, num_masks=2)
     with torch.no_grad():
         proto.upsample.bias.normal_(generator=torch.Generator().manual_seed(2))
@@ -81,7 +82,8 @@ def test_subpixel_border_correction_equals_the_in_place_edge_fix():
         z = torch.randn(1, 12, h, w)
         fixed = z.clone()
         tail._subtract_edges(fixed, h, w)
-        torch.testing.assert_close(z + tail._border_correction(h, w), fixed)
+        correction = torch.nn.functional.conv2d(torch.ones(1, 1, h, w), tail.border_taps, tail.border_bias, padding=1)
+        torch.testing.assert_close(z + correction, fixed)
 
 
 def test_fuse_conv_bn_matches_eval_output():

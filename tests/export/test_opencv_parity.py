@@ -1,0 +1,202 @@
+"""Every ONNX file ``harvest export`` writes loads in OpenCV DNN and agrees with ONNX Runtime (issue 23).
+
+Each case is exported at 64 px with untrained (BatchNorm-randomised) weights, then run here through
+``cv2.dnn`` (the installed OpenCV) and ONNX Runtime on the same input, independently of the record
+the export wrote. A file OpenCV cannot read must be in the documented list below and the export must
+have warned. The slow test does the same through OpenCV 4.10 (a separate venv: ``make cv410-venv``).
+"""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harvest.errors import HarvestError
+from harvest.export.export import export_model, load_onnx, prepare, warning_lines
+from harvest.export.opencv_parity import int8_tolerance, opencv_4_10_reason, run_opencv
+from harvest.export.wrappers import example_input
+
+from e2e_models import e2e_checkpoint
+from test_formats import tiny_data  # noqa: F401  (fixture: synthetic FaultData + GraspData for INT8)
+
+cv2 = pytest.importorskip("cv2")
+onnx = pytest.importorskip("onnx")
+pytest.importorskip("onnxruntime")
+pytest.importorskip("onnxscript")
+
+CV410_PYTHON = Path(os.environ.get("HARVEST_CV410_PYTHON", "/work/cv410/bin/python"))
+CHECK_SCRIPT = Path(__file__).with_name("opencv_check.py")
+
+# (model, exporter, precision) ; model: srrnet (yolo11), srrnet26 (yolo26), grasp, slip
+FP32 = [(m, e, "fp32") for m in ("srrnet", "srrnet26", "grasp", "slip") for e in ("dynamo", "legacy")]
+INT8 = [(m, e, "int8") for m in ("srrnet", "grasp") for e in ("dynamo", "legacy")]  # yolo26, slip: no INT8
+# files the installed OpenCV cannot read (measured with opencv-python-headless 5.1.0.95): the export
+# must warn about each; docs/export.md, "OpenCV DNN", lists them with the file to use instead
+KNOWN_UNREADABLE = {("grasp", "legacy", "int8"): "bufidx >= 0"}
+# files OpenCV 4.10.0 cannot read: the export predicts these from the graph's ops (opencv_parity.py)
+KNOWN_UNREADABLE_4_10 = {("srrnet26", e, "fp32") for e in ("dynamo", "legacy")} | {
+    ("slip", e, "fp32") for e in ("dynamo", "legacy")}
+
+
+def _task(model: str) -> str:
+    return "srrnet" if model.startswith("srrnet") else model
+
+
+@pytest.fixture(scope="module")
+def exports(checkpoints, tiny_data, tmp_path_factory):  # noqa: F811
+    """case → (ExportResult, checkpoint path), each exported once on first use."""
+    root = tmp_path_factory.mktemp("opencv_parity")
+    ckpts = dict(checkpoints, srrnet26=e2e_checkpoint(root / "srrnet26.pt"))
+    cache = {}
+
+    def get(case):
+        if case not in cache:
+            model, exporter, precision = case
+            task = _task(model)
+            int8 = precision == "int8"
+            data = (tiny_data / ("fault" if task == "srrnet" else "grasp")) if int8 else None
+            out = root / f"{model}.{exporter}.{precision}.onnx"
+            cache[case] = (export_model(task, ckpts[model], "onnx", out=out, onnx_exporter=exporter, int8=int8,
+                                        data=data, calib=4), ckpts[model])
+        return cache[case]
+
+    return get
+
+
+def _input(result) -> np.ndarray:
+    task, shape = result.task, result.metadata["input"]["shape"]
+    return example_input(task, shape[-1] if task != "slip" else 0, batch=2, seed=7).numpy()
+
+
+def _errors(result, ckpt, got: list, x: np.ndarray) -> dict[str, float]:
+    """Relative error per output of ``got`` (another runtime's outputs on ``x``) against ONNX Runtime's."""
+    session = load_onnx(result.path)[0]
+    want = session.run(None, {session.get_inputs()[0].name: x})
+    got = [np.asarray(g).reshape(w.shape) for g, w in zip(got, want)]
+    if result.metadata.get("postprocess", {}).get("end2end"):  # detections matched by (anchor, class)
+        got, want = prepare("srrnet", ckpt)[0].align_rows(got, want)
+    errors = {}
+    for o, g, w in zip(result.metadata["outputs"], got, want):
+        scale = float(np.abs(w).max())
+        diff = float(np.abs(np.asarray(g, np.float64) - w).max())
+        errors[o["name"]] = diff / scale if scale > 0 else diff
+    return errors
+
+
+def _int8_tolerance(result, ckpt, x: np.ndarray) -> dict[str, float]:
+    """The export's INT8 bound (for a file the installed OpenCV could not read, so none was recorded)."""
+    import torch
+
+    names = [o["name"] for o in result.metadata["outputs"]]
+    session = load_onnx(result.path)[0]
+    with torch.no_grad():
+        eager = [t.numpy() for t in prepare(result.task, ckpt)[0](torch.from_numpy(x))]
+    return int8_tolerance(session.run(None, {session.get_inputs()[0].name: x}), eager, names)
+
+
+def _check_unreadable(result, case, known: dict | set, version_words: str) -> None:
+    assert case in known, f"{case}: OpenCV {version_words} cannot read it and it is not a documented case"
+    assert any(f"OpenCV DNN {version_words}" in line and "cannot read" in line and "ONNX Runtime" in line
+               for line in warning_lines(result)), warning_lines(result)
+
+
+def _cases(cases):
+    return [pytest.param(c, marks=pytest.mark.slow) if c[2] == "int8" else c for c in cases]
+
+
+@pytest.mark.parametrize("case", _cases(FP32 + INT8), ids="-".join)
+def test_every_onnx_export_loads_in_opencv_and_agrees_with_onnxruntime(exports, case):
+    result, ckpt = exports(case)
+    record = json.loads(json.dumps(load_onnx(result.path)[1]["opencv_dnn"]))
+    assert record == json.loads(json.dumps(result.opencv)) and record["version"] == cv2.__version__
+    x = _input(result)
+    names = [o["name"] for o in result.metadata["outputs"]]
+    try:
+        got = run_opencv(result.path, x, names)
+    except cv2.error:
+        assert record["loads"] is False and record["reason"]
+        _check_unreadable(result, case, KNOWN_UNREADABLE, cv2.__version__)
+        return
+    assert record["loads"] and record["ok"], record
+    errors = _errors(result, ckpt, got, x)
+    assert all(errors[n] <= record["tolerance"][n] for n in names), (errors, record["tolerance"])
+    if case[2] == "fp32":
+        assert set(record["tolerance"].values()) == {1e-4}
+
+
+def test_grasp_squeeze_excitation_gate_survives_opencv_import(exports):
+    """The reported defect: the dynamo grasp file loaded in OpenCV and returned wrong logits (its SE
+    gate HardSigmoid written with alpha 1/6 and beta 0.5 was fused with the Mul into a HardSwish of
+    the gate alone). The file's HardSigmoids keep no default attribute, and OpenCV's logits match."""
+    result, ckpt = exports(("grasp", "dynamo", "fp32"))
+    proto = onnx.load(str(result.path))
+    gates = [n for n in proto.graph.node if n.op_type == "HardSigmoid"]
+    assert gates and all(a.name != "beta" for n in gates for a in n.attribute)
+    x = _input(result)
+    errors = _errors(result, ckpt, run_opencv(result.path, x, ["logits"]), x)
+    assert errors["logits"] <= 1e-4, errors
+
+
+def test_export_fails_and_leaves_no_file_when_opencv_disagrees(checkpoints, tmp_path, monkeypatch):
+    """Without the HardSigmoid rewrite (the old behaviour) OpenCV reads the grasp file and disagrees:
+    the export is an error naming OpenCV, and nothing is left at --out."""
+    import harvest.export.onnx_rewrite as rewrite
+
+    monkeypatch.setattr(rewrite, "drop_default_hardsigmoid_attributes", lambda model: 0)
+    out = tmp_path / "grasp.onnx"
+    with pytest.raises(HarvestError, match="OpenCV DNN .* disagrees with ONNX Runtime .*'logits'"):
+        export_model("grasp", checkpoints["grasp"], "onnx", out=out)
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_drop_default_hardsigmoid_attributes_keeps_the_function():
+    """Only attributes equal to the ONNX defaults go; ONNX Runtime's result is bit-equal."""
+    import onnxruntime as ort
+    from onnx import TensorProto, helper
+
+    from harvest.export.onnx_rewrite import drop_default_hardsigmoid_attributes
+
+    nodes = [helper.make_node("HardSigmoid", ["x"], ["a"], alpha=1 / 6, beta=0.5),
+             helper.make_node("HardSigmoid", ["x"], ["b"], alpha=0.25, beta=0.4)]
+    info = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [2, 3]) for n in "xab"]
+    model = helper.make_model(helper.make_graph(nodes, "g", info[:1], info[1:]),
+                              opset_imports=[helper.make_opsetid("", 18)])
+    x = np.linspace(-4, 4, 6, dtype=np.float32).reshape(2, 3)
+    before = ort.InferenceSession(model.SerializeToString()).run(None, {"x": x})
+    assert drop_default_hardsigmoid_attributes(model) == 1
+    assert [[a.name for a in n.attribute] for n in model.graph.node] == [["alpha"], ["alpha", "beta"]]
+    after = ort.InferenceSession(model.SerializeToString()).run(None, {"x": x})
+    for b, a in zip(before, after):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", FP32 + INT8, ids="-".join)
+def test_every_onnx_export_in_opencv_4_10(exports, case, tmp_path):
+    """The same files through OpenCV 4.10 (Ubuntu 24.04 / ROS 2 Jazzy), run by tests/export/opencv_check.py
+    in its own venv. What 4.10 cannot read, the export predicted (meta ``opencv_dnn.opencv_4_10``)
+    and warned about."""
+    if not CV410_PYTHON.exists():
+        pytest.skip(f"no OpenCV 4.10 interpreter at {CV410_PYTHON}: run 'make cv410-venv' "
+                    "(or set HARVEST_CV410_PYTHON)")
+    result, ckpt = exports(case)
+    x = _input(result)
+    np.save(tmp_path / "x.npy", x)
+    proc = subprocess.run([str(CV410_PYTHON), str(CHECK_SCRIPT), str(tmp_path / "out"), str(result.path),
+                           str(tmp_path / "x.npy")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    line = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert line["version"].startswith("4.10"), line
+    predicted = result.opencv["opencv_4_10"]
+    if not line["loads"]:
+        assert predicted["loads"] is False, (line, predicted)
+        _check_unreadable(result, case, KNOWN_UNREADABLE_4_10, "4.10")
+        return
+    assert predicted["loads"] is True and opencv_4_10_reason(onnx.load(str(result.path))) is None
+    got = [np.load(tmp_path / "out" / f"{result.path.stem}.{i}.npy") for i in range(len(result.metadata["outputs"]))]
+    errors = _errors(result, ckpt, got, x)
+    tolerance = result.opencv.get("tolerance") or _int8_tolerance(result, ckpt, x)
+    assert all(errors[n] <= tolerance[n] for n in errors), (errors, tolerance)
