@@ -16,7 +16,10 @@ JSON in ``metadata_props["meta.json"]``; ``int8=True`` quantizes the ONNX model
 Parity: after writing, the file is loaded back (``torch.jit.load`` / ONNX Runtime) and run on a
 fixed batch of 2 inputs other than the tracing input; each output's relative error
 max|exported − eager| / max|eager| must be within 1e-4 (every fp32 format). An INT8 model is
-judged by its evaluation on the validation split instead.
+judged by its evaluation on the validation split instead. Every ONNX file (fp32 and INT8) is then
+run in OpenCV DNN as well and compared with ONNX Runtime (:func:`check_opencv`,
+:mod:`harvest.export.opencv_parity`): recorded as ``meta["opencv_dnn"]``, an error when OpenCV reads
+the file but disagrees.
 """
 
 from __future__ import annotations

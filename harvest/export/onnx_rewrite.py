@@ -90,9 +90,11 @@ def fuse_depth_to_space(model) -> int:
             graph.node.remove(node)
         graph.node.insert(index, fused)
     if rewrites:  # the shape constants of the removed Reshapes (ONNX Runtime warns about unused ones)
-        used = {name for node in graph.node for name in node.input}
+        used = {name for node in graph.node for name in node.input} | outputs
         for init in [init for init in graph.initializer if init.name not in used]:
             graph.initializer.remove(init)
+        for node in [n for n in graph.node if n.op_type == "Constant" and n.output[0] not in used]:
+            graph.node.remove(node)
     return len(rewrites)
 
 
