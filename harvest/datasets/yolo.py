@@ -1,14 +1,26 @@
 """FaultData / SnapData on disk: the ultralytics dataset YAML, the image ↔ label layout, label rows.
 
-Layout (as ultralytics writes it)::
+Layouts read (as ultralytics reads them)::
 
     data.yaml               train: images/train   val: images/val   names: [strawberry, hand]
     images/train/x.jpg  ↔  labels/train/x.txt
 
-The dataset root is ``path:`` resolved against the YAML's own folder, and the YAML's folder when
-``path:`` is missing (as ultralytics reads it); the toolkit never writes an absolute ``path:``, so
-a copied dataset reads its own files. Readers print the root (``DatasetSpec.root_lines``) and warn
-in one line when ``path:`` points outside the YAML's folder.
+    data.yaml               train: ../train/images   val: ../valid/images   test: ../test/images
+    train/images/x.jpg  ↔  train/labels/x.txt           (Roboflow's "YOLOv8/11" export)
+
+How the YAML is resolved:
+
+- The dataset root is ``path:`` resolved against the YAML's own folder (absolute paths as they
+  are), and the YAML's folder when ``path:`` is missing; the toolkit never writes an absolute
+  ``path:``, so a copied dataset reads its own files. Readers print the root
+  (``DatasetSpec.root_lines``) and warn in one line when ``path:`` points outside the YAML's folder.
+- ``train`` / ``val`` / ``test`` are each a folder of images (searched recursively), a ``.txt``
+  file listing images (one per line: absolute, ``./x.jpg`` relative to the list's folder, else
+  relative to the root), or a list of those. An entry ``../x`` that does not exist is read as
+  ``x`` (:func:`resolve_source`): Roboflow writes ``../train/images`` beside ``train/``.
+- ``test`` is optional, and left out with a note when its source does not exist.
+- An image's label is its path with the last ``images`` folder swapped for ``labels`` and the
+  suffix for ``.txt`` (:func:`label_path_for`); an image under no ``images`` folder has it beside.
 
 A label row is one instance: ``<cls> [<ripeness>] <x1> <y1> <x2> <y2> …`` with vertices normalised
 to [0, 1]. An odd number of values after ``cls`` means the first one is the ripeness (the paper's
@@ -48,12 +60,14 @@ class DatasetSpec:
         root: the dataset root (``path`` resolved against the YAML's folder).
         splits: split name → list of image sources (folders or .txt list files), absolute.
         names: class names by id.
+        notes: what the reader decided on its own (an optional ``test`` source that does not exist).
     """
 
     yaml_path: Path
     root: Path
     splits: dict[str, list[Path]]
     names: list[str]
+    notes: list[str] = field(default_factory=list)
 
     @property
     def root_outside(self) -> bool:
@@ -68,7 +82,7 @@ class DatasetSpec:
         if self.root_outside:
             lines.append(f"warning: 'path: {self.root}' in {self.yaml_path} points outside the YAML's folder; "
                          "the files beside the YAML are NOT read (delete the 'path:' line to read them)")
-        return lines
+        return lines + list(self.notes)
 
     def has_ripeness(self) -> np.ndarray:
         """(C,) bool: which classes carry a real ripeness value."""
@@ -142,6 +156,7 @@ def load_data_yaml(data: str | Path) -> DatasetSpec:
     if "nc" in raw and raw["nc"] != len(names):
         raise HarvestError(f"nc: {raw['nc']} disagrees with the {len(names)} names; fix one of them", path)
     splits: dict[str, list[Path]] = {}
+    notes: list[str] = []
     for split in ("train", "val", "test"):
         value = raw.get(split)
         if value in (None, "", []):
@@ -149,11 +164,33 @@ def load_data_yaml(data: str | Path) -> DatasetSpec:
         entries = value if isinstance(value, list) else [value]
         if not all(isinstance(e, str) for e in entries):
             raise HarvestError(f"'{split}' must be a folder, a .txt list of images, or a list of those", path)
-        splits[split] = [Path(os.path.normpath(root / e)) for e in entries]
+        sources = [resolve_source(root, e) for e in entries]
+        if split == "test" and not any(s.exists() for s in sources):
+            # optional, as ultralytics reads it: Roboflow writes 'test: ../test/images' even without test images
+            notes.append(f"note: test: {value} not found ({', '.join(map(str, sources))}); split 'test' left out")
+            continue
+        splits[split] = sources
     for split in ("train", "val"):
         if split not in splits:
             raise HarvestError(f"missing '{split}' (a folder of images relative to path, e.g. images/{split})", path)
-    return DatasetSpec(path, root, splits, names)
+    return DatasetSpec(path, root, splits, names, notes)
+
+
+def resolve_source(root: Path, entry: str) -> Path:
+    """One ``train``/``val``/``test`` entry → an absolute folder or .txt file, as ultralytics resolves it.
+
+    The entry is relative to ``root`` (or absolute). When it starts with ``../`` and that path does
+    not exist, the ``../`` is dropped: Roboflow's YOLO export writes ``train: ../train/images`` into
+    a ``data.yaml`` that sits *beside* ``train/``, and ultralytics reads it so; harvest does the same.
+    """
+    direct = Path(os.path.normpath(root / entry))
+    if not direct.exists():
+        text = entry.replace("\\", "/")
+        if text.startswith("../"):
+            stripped = Path(os.path.normpath(root / text[3:]))
+            if stripped.exists():
+                return stripped
+    return direct
 
 
 def label_path_for(image: Path) -> Path:
