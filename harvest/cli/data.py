@@ -1,4 +1,4 @@
-"""``harvest data synth|check|labelme|coco|export-coco|masks|show|stats`` (harvest.datasets)."""
+"""``harvest data synth|check|labelme|coco|export-coco|export-yolo|masks|show|stats`` (harvest.datasets)."""
 
 from __future__ import annotations
 
@@ -157,3 +157,20 @@ def data_stats(
     emit(tables, table)
     if out is not None:
         typer.echo(f"wrote {plot_stats(facts, out)}")
+
+
+@data_app.command("export-yolo")
+def data_export_yolo(
+    data: Path = typer.Argument(..., help="Dataset YAML or folder (FaultData / SnapData / any layout harvest reads)."),
+    out: Path = typer.Option(..., "--out", help="New, empty folder for the ultralytics YOLO-seg copy."),
+    split: Optional[List[str]] = typer.Option(None, "--split", help="Split(s) to export (default: all)."),
+    copy: bool = typer.Option(False, "--copy", help="Copy the images (default: hard links, copies across "
+                                                    "file systems)."),
+    ripeness: str = typer.Option("sidecar", "--ripeness", help="sidecar: plain '<cls> x1 y1 ...' rows plus "
+                                 "ripeness/<split>/<stem>.txt (harvest reads it back); inline: the paper's "
+                                 "'<cls> <ripeness> x1 y1 ...' rows (the reverse path)."),
+) -> None:
+    """Write a plain ultralytics YOLO-seg copy (data.yaml, images/, labels/) with the ripeness in a sidecar."""
+    from harvest.datasets.export_yolo import export_yolo
+
+    typer.echo(export_yolo(data, out, split or None, copy, ripeness).to_text())

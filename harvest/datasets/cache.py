@@ -7,7 +7,7 @@ the split is a .txt image list), it goes to the user cache dir
 file the toolkit ever writes in a dataset; images and labels are never modified.
 
 Key: the loader version (``yolo.LOADER_VERSION``), the class names, and for every image and every
-label file of the split its relative path, size and ``mtime_ns``. Anything different → the whole
+label file (and ripeness sidecar) of the split its relative path, size and ``mtime_ns``. Anything different → the whole
 split is re-scanned and the cache rewritten. Stored as .npz of plain arrays (no pickle; read with
 ``np.load(allow_pickle=False)``), problems as a JSON string; written atomically (temp + rename).
 """
@@ -25,7 +25,7 @@ import numpy as np
 
 from harvest.datasets.problems import Problem
 from harvest.datasets.yolo import (LOADER_VERSION, DatasetSpec, ImageEntry, LabelRows, label_path_for,
-                                   list_images, orphan_labels, scan_entry)
+                                   list_images, orphan_labels, ripeness_path_for, scan_entry)
 from harvest.engine.durable import durable_file
 
 CACHE_SUFFIX = ".harvest-cache.npz"
@@ -83,7 +83,8 @@ def fingerprint(spec: DatasetSpec, split: str, images: list[Path]) -> str:
     for folder in _label_folders(spec, split):
         if folder.is_dir():
             labels.update(folder.rglob("*.txt"))
-    for path in list(images) + sorted(labels):
+    sidecars = [r for r in (ripeness_path_for(p) for p in labels) if r is not None]
+    for path in list(images) + sorted(labels) + sorted(sidecars):
         size, mtime = _stat(path)
         h.update(f"{_rel(path, spec.root)}|{size}|{mtime}\n".encode())
     return h.hexdigest()

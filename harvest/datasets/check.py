@@ -124,10 +124,11 @@ def check_dataset(data: str | Path, kind: str | None = None) -> CheckReport:
 
 def _check_yolo(data: Path, kind: str) -> CheckReport:
     from harvest.datasets.cache import load_split
-    from harvest.datasets.yolo import load_data_yaml
+    from harvest.datasets.yolo import load_data_yaml, ripeness_path_for
 
     spec = load_data_yaml(data)
     report = CheckReport(str(spec.yaml_path), kind)
+    sidecars = 0
     report.notes += spec.root_lines()  # which files were read: a copied set must not check the original
     counts = Counter()
     seen: dict[Path, str] = {}
@@ -141,11 +142,15 @@ def _check_yolo(data: Path, kind: str) -> CheckReport:
                                                f"image is in both {seen[entry.image]} and {split}; "
                                                "keep it in one split so validation stays unseen", None, False))
             seen.setdefault(entry.image, split)
+            sidecar = ripeness_path_for(entry.label)
+            sidecars += sidecar is not None and sidecar.is_file()
             if entry.usable:
                 counts.update(int(c) for c in entry.rows.classes)
                 report.backgrounds += len(entry.rows) == 0
         report.problems += scan.split_problems
     report.instances = {name: counts.get(i, 0) for i, name in enumerate(spec.names)}
+    if sidecars:
+        report.notes.append(f"ripeness read from {sidecars} sidecar file(s) (ripeness/ beside labels/)")
     return report
 
 

@@ -26,7 +26,15 @@ A label row is one instance: ``<cls> [<ripeness>] <x1> <y1> <x2> <y2> …`` with
 to [0, 1]. An odd number of values after ``cls`` means the first one is the ripeness (the paper's
 format); an even number is a plain ultralytics polygon whose ripeness is unknown (NaN). Classes
 without ripeness (``hand``, ``background``) carry the placeholder 2, read as NaN. A missing label
-file is a background image. The YAML is read with ``yaml.safe_load`` and nothing in it is ever
+file is a background image.
+
+Ripeness sidecar (what ``harvest data export-yolo`` writes beside a plain ultralytics copy): the
+label's path with its last ``labels`` folder swapped for ``ripeness`` (``labels/train/x.txt`` →
+``ripeness/train/x.txt``, :func:`ripeness_path_for`) holds one value per line, line k being the
+ripeness of line k of the label file (``nan`` unknown, ``2`` the placeholder of hand rows). It
+fills in the ripeness of rows that have no ripeness column; a row's own column wins. A sidecar
+whose line count differs from the label's (the labels were edited after the export) is reported
+and ignored for that image. The YAML is read with ``yaml.safe_load`` and nothing in it is ever
 downloaded or run (a ``download`` key is ignored).
 """
 
@@ -44,11 +52,12 @@ from harvest.datasets.images import MAX_PIXELS, ImageInfo, inspect_image, is_ima
 from harvest.datasets.problems import Problem
 from harvest.errors import HarvestError
 
-LOADER_VERSION = 1  # bump when parsing or checking changes: label caches built by older code are rebuilt
+LOADER_VERSION = 2  # bump when parsing or checking changes: label caches built by older code are rebuilt
 COORD_TOLERANCE = 0.01  # vertices up to 1 % outside the image are annotation slop: clipped, not reported
 RIPENESS_RANGE = (0.0, 1.1)  # the paper's ripeness score range
 NO_RIPENESS_CLASSES = ("hand", "background", "gripper")  # their ripeness column is a placeholder (2)
 YAML_NAMES = ("data.yaml", "dataset.yaml", "data.yml", "dataset.yml")
+RIPENESS_FOLDER = "ripeness"  # sidecar folder beside labels/ (harvest data export-yolo)
 
 
 @dataclass
@@ -253,13 +262,16 @@ def _row_problem(kind: str, where: str, line: int, message: str, skips: bool = T
     return Problem(kind, where, message, line, skips)
 
 
-def parse_label_text(text: str, where: str, names: list[str]) -> tuple[LabelRows, list[Problem]]:
+def parse_label_text(text: str, where: str, names: list[str],
+                     sidecar: dict[int, float] | None = None) -> tuple[LabelRows, list[Problem]]:
     """Parse the text of one label file; never raises on bad content.
 
     Args:
         text: the file's content.
         where: the file's path, for messages.
         names: class names by id (bounds the class ids; names in ``NO_RIPENESS_CLASSES`` have no ripeness).
+        sidecar: 1-based line → ripeness from the label's ripeness sidecar (:func:`read_ripeness_sidecar`),
+            used for rows without a ripeness column.
 
     Returns:
         (rows, problems): rows holds only the valid, de-duplicated instances. Any problem except a
@@ -309,6 +321,8 @@ def parse_label_text(text: str, where: str, names: list[str]) -> tuple[LabelRows
         rip = float("nan")
         if count % 2 == 1:
             rip, rest = rest[0], rest[1:]
+        elif sidecar is not None:
+            rip = sidecar.get(number, float("nan"))
         if len(rest) < 6:
             problems.append(_row_problem("polygon_too_few_points", where, number,
                                          f"polygon has {len(rest) // 2} point(s); at least 3 are needed"))
@@ -343,8 +357,55 @@ def parse_label_text(text: str, where: str, names: list[str]) -> tuple[LabelRows
     return rows, problems
 
 
+def ripeness_path_for(label: Path) -> Path | None:
+    """``…/labels/<split>/x.txt`` → ``…/ripeness/<split>/x.txt`` (the last ``labels`` folder swapped);
+    None for a label under no ``labels`` folder (it has no sidecar)."""
+    parts = list(label.parts)
+    for i in range(len(parts) - 2, -1, -1):
+        if parts[i] == "labels":
+            parts[i] = RIPENESS_FOLDER
+            return Path(*parts)
+    return None
+
+
+def read_ripeness_sidecar(label: Path, label_text: str) -> tuple[dict[int, float] | None, list[Problem]]:
+    """The ripeness sidecar of ``label`` (module docstring) as 1-based line → value; (None, []) when
+    there is none, (None, [problem]) when it is unusable (never raises)."""
+    path = ripeness_path_for(label)
+    if path is None or not path.is_file():
+        return None, []
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        return None, [Problem("bad_ripeness_sidecar", str(path), f"cannot read ({exc}); ripeness of "
+                              f"{label.name} ignored", None, False)]
+    while lines and not lines[-1].strip():
+        lines.pop()
+    label_lines = label_text.splitlines()
+    while label_lines and not label_lines[-1].strip():
+        label_lines.pop()
+    if len(lines) != len(label_lines):
+        return None, [Problem("ripeness_sidecar_mismatch", str(path),
+                              f"{len(lines)} line(s) but {label.name} has {len(label_lines)}: were the labels "
+                              "edited after 'harvest data export-yolo'? Ripeness of this image ignored "
+                              "(re-export, or fix the lines so line k is the ripeness of label line k)",
+                              None, False)]
+    values: dict[int, float] = {}
+    for number, line in enumerate(lines, start=1):
+        token = line.strip()
+        try:
+            value = float(token) if token else math.nan
+        except ValueError:
+            return None, [Problem("bad_ripeness_sidecar", str(path), f"'{token[:20]}' is not a number (one "
+                                  "ripeness per line, 'nan' when unknown); ripeness of this image ignored",
+                                  number, False)]
+        values[number] = value if math.isfinite(value) else math.nan
+    return values, []
+
+
 def read_label_file(path: Path, names: list[str]) -> tuple[LabelRows, list[Problem]]:
-    """Parse one label file; a missing file is a background image (no rows, no problem)."""
+    """Parse one label file (and its ripeness sidecar, if any); a missing file is a background image
+    (no rows, no problem)."""
     refused = not_a_regular_file(path)
     if refused:
         return LabelRows(), [Problem("unreadable_label", str(path), refused)]
@@ -360,7 +421,9 @@ def read_label_file(path: Path, names: list[str]) -> tuple[LabelRows, list[Probl
     except UnicodeDecodeError:
         return LabelRows(), [Problem("unreadable_label", str(path),
                                      "label file is not UTF-8 text; rows are '<cls> [<ripeness>] x1 y1 …'")]
-    return parse_label_text(text, str(path), names)
+    sidecar, sidecar_problems = read_ripeness_sidecar(path, text)
+    rows, problems = parse_label_text(text, str(path), names, sidecar)
+    return rows, problems + sidecar_problems
 
 
 @dataclass
