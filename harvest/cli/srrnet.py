@@ -160,9 +160,10 @@ def eval_detections_cmd(
                                      "bbox [x, y, w, h] px, score, optional segmentation and ripeness."),
     data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
     split: str = typer.Option("val", "--split", help="Split whose labels are the ground truth."),
-    category_offset: int = typer.Option(0, "--category-offset",
-                                        help="class id = category_id - offset: 0 for the dataset's ids "
-                                             "(harvest predict --save-coco), 1 for 1-based COCO ids."),
+    category_offset: int = typer.Option(1, "--category-offset",
+                                        help="class id = category_id - offset: 1 for COCO's 1-based ids "
+                                             "(harvest predict --save-coco, data export-coco), 0 for "
+                                             "0-based ids."),
     out: Optional[Path] = OutOption,
 ) -> None:
     """Score a COCO results file (from any tool) with SRR-Net's metrics: box/mask P, R, mAP50, mAP50-95, ripeness MAE."""

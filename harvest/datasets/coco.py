@@ -36,8 +36,10 @@ category, an RLE whose size disagrees with the image, an image that is missing o
 disagrees with its entry) stops with one error naming the file and the entry, and --out stays
 untouched.
 
-Export writes ``annotations/<split>.json`` per split: ``file_name`` relative to the dataset root,
-category ids = class id + 1 (COCO numbers from 1), polygons in pixels, ripeness as
+Export writes ``annotations/<split>.json`` per split in the toolkit's one COCO id convention
+(:mod:`harvest.srrnet.coco`, shared with ``predict --save-coco``): image ids = the image file's stem
+(a string), category ids = class id + 1 (COCO numbers from 1). ``file_name`` is relative to the
+dataset root, polygons are in pixels, ripeness is
 ``attributes.ripeness`` (what the import reads back), ``area`` = the polygon's pixel count.
 """
 
@@ -388,9 +390,16 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
     if bad:
         raise HarvestError(f"{len(bad)} problem(s) in split '{split}', first {bad[0]}; run 'harvest data check' "
                            "and fix them before exporting", spec.yaml_path)
+    from harvest.srrnet.coco import coco_category_id, coco_image_id
+
     images, annotations = [], []
+    seen: dict[str, Path] = {}
     for entry in entries:
-        image_id = len(images) + 1
+        image_id = coco_image_id(entry.image)
+        if image_id in seen:
+            raise HarvestError(f"split '{split}' has two images with the stem '{image_id}' ({seen[image_id]} and "
+                               f"{entry.image}); COCO image ids are file stems — rename one", spec.yaml_path)
+        seen[image_id] = entry.image
         rel = os.path.relpath(entry.image, spec.root).replace(os.sep, "/")
         images.append({"id": image_id, "file_name": rel, "width": entry.width, "height": entry.height})
         scale = np.array([entry.width, entry.height], np.float64)
@@ -398,7 +407,7 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
             pts = poly.astype(np.float64) * scale
             x0, y0 = pts.min(0)
             x1, y1 = pts.max(0)
-            ann = {"id": len(annotations) + 1, "image_id": image_id, "category_id": int(cls) + 1, "iscrowd": 0,
+            ann = {"id": len(annotations) + 1, "image_id": image_id, "category_id": coco_category_id(cls), "iscrowd": 0,
                    "segmentation": [[round(float(v), 3) for v in pts.reshape(-1)]],
                    "bbox": [round(float(x0), 3), round(float(y0), 3), round(float(x1 - x0), 3),
                             round(float(y1 - y0), 3)],
@@ -406,7 +415,7 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
             if math.isfinite(float(rip)):
                 ann["attributes"] = {"ripeness": round(float(rip), 6)}
             annotations.append(ann)
-    categories = [{"id": i + 1, "name": n, "supercategory": "harvest"} for i, n in enumerate(spec.names)]
+    categories = [{"id": coco_category_id(i), "name": n, "supercategory": "harvest"} for i, n in enumerate(spec.names)]
     return {"info": {"description": f"harvest export of {spec.yaml_path} ({split})"},
             "images": images, "annotations": annotations, "categories": categories}
 

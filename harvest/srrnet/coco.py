@@ -3,15 +3,23 @@
 A COCO results file is a JSON list with one object per predicted instance::
 
     {"image_id": "img_0001",          # the image file's stem (an int is matched to a numeric stem)
-     "category_id": 0,                # class id; see category_offset
+     "category_id": 1,                # class id + 1 (see below); --category-offset reads other files
      "bbox": [x, y, w, h],            # pixels, top-left corner and size
      "score": 0.87,                   # confidence in [0, 1]
      "segmentation": {...} | [[...]], # optional: RLE {"size": [H, W], "counts": str | list} or polygons
      "ripeness": 0.91}                # optional: SRR-Net's ripeness score; null = none
 
-``category_id`` is the 0-based class id of the dataset's ``names`` when ``category_offset`` is 0
-(what ``harvest predict --save-coco`` writes). Tools that number categories from 1 (the COCO
-convention) are read with ``category_offset=1``: class id = category_id − offset.
+**The toolkit's one COCO id convention** (every COCO file it writes or reads by default:
+``harvest data export-coco``, ``harvest predict --save-coco``, ``harvest eval detections``):
+
+- ``image_id`` is the image file's stem, a string (``"img_0001"`` for ``img_0001.jpg``); two
+  images of one split with the same stem are refused. :func:`coco_image_id`.
+- ``category_id`` is the class id + 1 (``CATEGORY_OFFSET``): ids start at 1 as in COCO, ``names[0]``
+  is category 1. :func:`coco_category_id`.
+
+So pycocotools' ``COCOeval`` scores a ``predict --save-coco`` file against the ``export-coco``
+file of the same split directly. Files with 0-based ids (earlier harvest builds wrote them)
+are read with ``--category-offset 0``: class id = category_id − offset.
 
 Either every entry has a ``segmentation`` or none has (boxes only); a mixed file is an error,
 because mask AP over a subset of the predictions would be meaningless.
@@ -30,8 +38,19 @@ from harvest.errors import HarvestError
 from harvest.datasets.images import MAX_PIXELS
 from harvest.srrnet.rle import polygons_to_mask, rle_decode, rle_encode, rle_runs
 
+CATEGORY_OFFSET = 1  # COCO category_id = class id + 1 (module docstring: the one convention)
 ENTRY_KEYS = ("image_id", "category_id", "bbox", "score")
 OPTIONAL_KEYS = ("segmentation", "ripeness")
+
+
+def coco_image_id(image: str | Path) -> str:
+    """The COCO ``image_id`` of an image file (or of a stem): the file's stem, as a string."""
+    return Path(image).stem if isinstance(image, Path) else str(image)
+
+
+def coco_category_id(class_id: int) -> int:
+    """The COCO ``category_id`` of a class id: ``class_id + CATEGORY_OFFSET`` (COCO numbers from 1)."""
+    return int(class_id) + CATEGORY_OFFSET
 
 
 @dataclass
@@ -201,7 +220,7 @@ def segmentation_to_mask(segmentation, hw: tuple[int, int], path: str | Path, in
 
 
 def detections_to_coco(image_id: str, boxes, scores, classes, masks=None, ripeness=None,
-                       category_offset: int = 0) -> list[dict]:
+                       category_offset: int = CATEGORY_OFFSET) -> list[dict]:
     """COCO results entries for one image's detections (what ``predict --save-coco`` writes).
 
     Args:
@@ -209,7 +228,7 @@ def detections_to_coco(image_id: str, boxes, scores, classes, masks=None, ripene
         boxes: (M, 4) xyxy pixels.  scores: (M,) in [0, 1].  classes: (M,) int class ids.
         masks: optional (M, H, W) bool full-resolution masks → compressed RLE segmentations.
         ripeness: optional (M,) ripeness scores (NaN → no ``ripeness`` key).
-        category_offset: added to class ids (0: the dataset's ids; 1: COCO-style 1-based).
+        category_offset: added to class ids (default ``CATEGORY_OFFSET``, the toolkit's convention).
 
     Returns:
         M dicts with image_id, category_id, bbox [x, y, w, h], score (+ segmentation, ripeness).
@@ -220,7 +239,7 @@ def detections_to_coco(image_id: str, boxes, scores, classes, masks=None, ripene
     out = []
     for i in range(boxes.shape[0]):
         x0, y0, x1, y1 = (round(float(v), 2) for v in boxes[i])
-        entry = {"image_id": str(image_id), "category_id": int(classes[i]) + int(category_offset),
+        entry = {"image_id": coco_image_id(image_id), "category_id": int(classes[i]) + int(category_offset),
                  "bbox": [x0, y0, round(x1 - x0, 2), round(y1 - y0, 2)], "score": round(float(scores[i]), 5)}
         if masks is not None:
             entry["segmentation"] = rle_encode(np.asarray(masks[i], bool))

@@ -16,7 +16,7 @@ import numpy as np
 
 from harvest.engine.tables import Table
 from harvest.errors import HarvestError
-from harvest.srrnet.coco import CocoResults, read_coco_results, segmentation_to_mask
+from harvest.srrnet.coco import CATEGORY_OFFSET, CocoResults, read_coco_results, segmentation_to_mask
 from harvest.srrnet.metrics import CroppedMask, DetectionEvaluator
 
 METRIC_KEYS = ("P", "R", "mAP50", "mAP50_95")
@@ -25,15 +25,15 @@ METHOD_NOTE = ("AP: COCO 101-point interpolation, IoU 0.50:0.05:0.95, greedy mat
 
 
 def evaluate_detections(pred: str | Path, data: str | Path, split: str = "val",
-                        category_offset: int = 0) -> tuple[dict, list[str]]:
+                        category_offset: int = CATEGORY_OFFSET) -> tuple[dict, list[str]]:
     """Score ``pred`` (COCO results JSON) against split ``split`` of dataset ``data``.
 
     Args:
         pred: COCO results file; ``image_id`` is the image file's stem.
         data: dataset YAML or a folder holding one.
         split: which split's labels are the ground truth.
-        category_offset: class id = ``category_id`` − offset (0: ids as in the dataset's names;
-            1: COCO-style ids starting at 1).
+        category_offset: class id = ``category_id`` − offset (1: the toolkit's convention, COCO ids
+            from 1, what ``predict --save-coco`` writes; 0: ids as in the dataset's names).
 
     Returns:
         ``(results, notes)``: the :meth:`DetectionEvaluator.compute` dict (per class name and
@@ -127,7 +127,8 @@ def _predictions(results: CocoResults, image_id, num_classes: int, offset: int, 
         index = int(preds.entries[bad[0]])
         category = int(preds.category_ids[bad[0]])
         hint = (" (1-based ids? use --category-offset 1)" if offset == 0 and category == num_classes else
-                " (0-based ids? use --category-offset 0)" if offset == 1 and category == 0 else "")
+                " (0-based ids? use --category-offset 0)"
+                if offset == 1 and category == 0 else "")
         raise HarvestError(f"entry {index}: category_id {category} is not a class of the dataset: with "
                            f"--category-offset {offset} category ids must be {offset}..{num_classes - 1 + offset}"
                            f"{hint}", results.path)
@@ -167,7 +168,7 @@ def detections_table(results: dict, names: Sequence[str], title: str, notes: Seq
 
 
 def eval_detections_table(pred: str | Path, data: str | Path, split: str = "val",
-                          category_offset: int = 0) -> Table:
+                          category_offset: int = CATEGORY_OFFSET) -> Table:
     """What ``harvest eval detections`` prints: :func:`evaluate_detections` as a :class:`Table`."""
     results, notes = evaluate_detections(pred, data, split, category_offset)
     names = [key for key in results if key != "all"]  # compute() keeps the dataset's class order

@@ -11,7 +11,8 @@ confidence, ripeness and ripe/unripe drawn on the original image) and ``<stem>.j
 
 A video ``<stem>.mp4`` becomes ``<stem>.mp4`` (annotated, same frame rate) and
 ``<stem>_frames/frame_000000.json`` … (one per frame, as above). ``--save-coco`` also writes
-``predictions.json``: a COCO results list (image_id = image stem, or ``<stem>_<frame>`` for video
+``predictions.json``: a COCO results list in the toolkit's one id convention (:mod:`harvest.srrnet.coco`:
+category_id = class id + 1; image_id = image stem, or ``<stem>_<frame>`` for video
 frames) that ``harvest eval detections`` scores.
 
 The image is letterboxed exactly as in validation and the detections are mapped back through the

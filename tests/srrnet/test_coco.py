@@ -152,5 +152,6 @@ def test_write_then_read_round_trip(tmp_path):
     assert got.scores.tolist() == pytest.approx([0.9, 0.4]) and got.ripeness[0] == pytest.approx(0.75)
     for i in range(2):
         assert np.array_equal(segmentation_to_mask(got.segmentations[i], (16, 20), path, i), masks[i])
-    one_based = detections_to_coco("img_1", [[0, 0, 1, 1]], [0.5], [1], category_offset=1)
-    assert one_based[0]["category_id"] == 2 and "segmentation" not in one_based[0]
+    assert [e["category_id"] for e in entries] == [1, 2]  # the toolkit's convention: class id + 1
+    zero_based = detections_to_coco("img_1", [[0, 0, 1, 1]], [0.5], [1], category_offset=0)
+    assert zero_based[0]["category_id"] == 1 and "segmentation" not in zero_based[0]

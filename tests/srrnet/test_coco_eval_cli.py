@@ -113,24 +113,26 @@ def test_eval_detections_boxes_only_and_markdown(tmp_path):
     assert "box metrics only" in text
 
 
-def test_one_based_categories_need_the_offset(tmp_path):
+def test_zero_based_categories_need_the_offset(tmp_path):
+    # the toolkit's convention is COCO's 1-based category ids; a 0-based file needs --category-offset 0
     data, gt = _dataset(tmp_path / "ds")
     entries, _ = _predictions(gt, masks=False)
+    assert {e["category_id"] for e in entries} == {1, 2}
     for e in entries:
-        e["category_id"] += 1
+        e["category_id"] -= 1
     pred = write_coco_results(tmp_path / "pred.json", entries)
     result = runner.invoke(app, ["eval", "detections", str(pred), "--data", str(data)])
     assert result.exit_code == 2
-    assert "category_id 2 is not a class of the dataset" in result.output
-    assert "use --category-offset 1" in result.output and "Traceback" not in result.output
-    result = runner.invoke(app, ["eval", "detections", str(pred), "--data", str(data), "--category-offset", "1"])
+    assert "category_id 0 is not a class of the dataset" in result.output
+    assert "use --category-offset 0" in result.output and "Traceback" not in result.output
+    result = runner.invoke(app, ["eval", "detections", str(pred), "--data", str(data), "--category-offset", "0"])
     assert result.exit_code == 0, result.output
 
 
 def test_unknown_image_and_bad_entry_are_one_line_errors(tmp_path):
     data, gt = _dataset(tmp_path / "ds")
     pred = tmp_path / "pred.json"
-    pred.write_text(json.dumps([{"image_id": "train_00", "category_id": 0, "bbox": [0, 0, 5, 5], "score": 0.5}]))
+    pred.write_text(json.dumps([{"image_id": "train_00", "category_id": 1, "bbox": [0, 0, 5, 5], "score": 0.5}]))
     result = runner.invoke(app, ["eval", "detections", str(pred), "--data", str(data)])
     assert result.exit_code == 2
     lines = [ln for ln in result.output.splitlines() if ln.strip()]
@@ -139,7 +141,7 @@ def test_unknown_image_and_bad_entry_are_one_line_errors(tmp_path):
                      "against the split the predictions came from (--split) or remove entries of other images"]
     result = runner.invoke(app, ["eval", "detections", str(pred), "--data", str(data), "--split", "train"])
     assert result.exit_code == 0, result.output
-    pred.write_text(json.dumps([{"image_id": "val_00", "category_id": 0, "bbox": [0, 0, 5], "score": 0.5}]))
+    pred.write_text(json.dumps([{"image_id": "val_00", "category_id": 1, "bbox": [0, 0, 5], "score": 0.5}]))
     result = runner.invoke(app, ["eval", "detections", str(pred), "--data", str(data)])
     assert result.exit_code == 2 and f"error: {pred}: entry 0: 'bbox' must be" in result.output
 
