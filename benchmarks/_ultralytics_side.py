@@ -95,7 +95,8 @@ def ul_predict_and_val(best: Path, args) -> dict:
         masks = result.masks.data.cpu().numpy() > 0.5 if result.masks is not None else None
         for i in range(len(boxes)):
             x1, y1, x2, y2 = (float(v) for v in boxes.xyxy[i].tolist())
-            entry = {"image_id": path.stem, "category_id": int(boxes.cls[i]), "score": float(boxes.conf[i]),
+            # harvest's COCO id convention (harvest/srrnet/coco.py): image stem, class id + 1
+            entry = {"image_id": path.stem, "category_id": int(boxes.cls[i]) + 1, "score": float(boxes.conf[i]),
                      "bbox": [x1, y1, x2 - x1, y2 - y1]}
             if masks is not None:
                 entry["segmentation"] = mask_to_rle(masks[i])
