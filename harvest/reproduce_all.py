@@ -152,7 +152,7 @@ def _grasp(inputs: ReproduceInputs, device: str, out_dir) -> list[Table]:
 
     if inputs.grasp_data is None or inputs.grasp_weights is None:
         return []
-    png = Path(out_dir) / "grasp_confusion.png" if out_dir is not None else None
+    png = Path(out_dir) / "grasp_confusion_matrix.png" if out_dir is not None else None
     return [evaluate_grasp(inputs.grasp_weights, inputs.grasp_data, device=device, confusion_png=png)]
 
 

@@ -64,7 +64,7 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
     from harvest.engine.device import select_device
     from harvest.engine.ema import ModelEMA
     from harvest.engine.loop import RunSpec, check_resume, fit, warn
-    from harvest.engine.plots import plot_confusion, plot_results
+    from harvest.engine.plots import CONFUSION_PNG, plot_confusion, plot_results
     from harvest.engine.registry import build_model
     from harvest.engine.run import new_run_dir, write_args
     from harvest.engine.schedule import build_scheduler
@@ -75,7 +75,7 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
                            "pass one of --resume or --weights")
     options = {"epochs": epochs, "imgsz": imgsz, "batch": batch, "device": device, "seed": seed,
                "deterministic": deterministic}
-    cfg, root, resumed = resolve_run("grasp", data, options_to_overrides(options, OPTION_KEYS) + list(overrides or ()),
+    cfg, root, resumed = resolve_run("grasp", data, options_to_overrides(options, OPTION_KEYS, overrides, "grasp"),
                                      resume, "GRASP_DIR")
     _validate(cfg)
     t = cfg["train"]
@@ -154,7 +154,7 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
 
     best = build_from_checkpoint(load_checkpoint(result["best"]), result["best"]).to(dev)
     measured = score_loader(best, val_loader, dev)
-    plot_confusion(measured["confusion"], GRASP_NAMES, run_dir / "confusion_matrix.png")
+    plot_confusion(measured["confusion"], GRASP_NAMES, run_dir / CONFUSION_PNG)
     return {"run_dir": run_dir, "best": result["best"], "last": result["last"],
             "best_fitness": result["best_fitness"], "metrics": measured,
             "counts": {"train": train_split.counts(), "val": val_split.counts()}, "problems": len(problems)}

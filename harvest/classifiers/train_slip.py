@@ -1,7 +1,7 @@
 """``harvest train slip``: SlipData CSV → windows → the paper's LSTM, through the shared epoch loop.
 
 Run folder (``--out`` or ``runs/slip/exp*``): ``args.yaml``, ``results.csv``, ``weights/last.pt``,
-``weights/best.pt`` (best validation macro-F1), ``results.png``, ``confusion.png``. The checkpoint's
+``weights/best.pt`` (best validation macro-F1), ``results.png``, ``confusion_matrix.png``. The checkpoint's
 ``extra`` holds what inference needs besides the weights: the feature standardisation (mean, std),
 the window/horizon/label rule, the split's sequence names and the window counts.
 """
@@ -150,7 +150,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
     from harvest.engine.device import select_device
     from harvest.engine.loop import RunSpec, check_resume, fit
     from harvest.engine.metrics import classification_metrics
-    from harvest.engine.plots import plot_confusion, plot_results
+    from harvest.engine.plots import CONFUSION_PNG, plot_confusion, plot_results
     from harvest.engine.registry import build_model
     from harvest.engine.run import new_run_dir, read_results, write_args
     from harvest.engine.schedule import build_scheduler
@@ -231,7 +231,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
             return
         plot_results(run)
         if last_eval:
-            plot_confusion(last_eval["confusion"], list(CLASS_NAMES), run / "confusion.png",
+            plot_confusion(last_eval["confusion"], list(CLASS_NAMES), run / CONFUSION_PNG,
                            title="slip, validation windows (rows true, columns predicted)")
 
     result = fit(model, optimizer, scheduler, loader, train_step, evaluate, spec=spec, run_dir=run_dir,

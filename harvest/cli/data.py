@@ -78,7 +78,7 @@ def data_coco(
     val_annotations: Optional[Path] = typer.Option(None, "--val-annotations", help="COCO JSON of the val split "
                                                    "(the split then comes from the files, not --val-fraction)."),
     val_images: Optional[Path] = typer.Option(None, "--val-images", help="Image folder of --val-annotations "
-                                              "(default --images)."),
+                                              "(default: --images, then the folder of VAL.json)."),
     val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of images in val (seeded)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the train/val split."),
     group: Optional[str] = GROUP_OPTION,

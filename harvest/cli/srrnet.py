@@ -33,9 +33,9 @@ def train_srrnet_cmd(
     model: Optional[str] = typer.Option(None, "--model", help="Scale n, s or m (default n)."),
     variant: Optional[str] = typer.Option(None, "--variant", help="srr (boxes+masks+ripeness), seg or det."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (default: configs/srrnet.yaml, 100)."),
-    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels, multiple of 32 (640)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side in pixels (640); rounded up to a multiple of 32."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step, all processes (16)."),
-    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | cuda | cuda:N (default auto: the first GPU, else the CPU)."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto | cpu | mps | cuda | cuda:N | N | 0,1 (torchrun) (default auto: the first GPU, else the CPU)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed of init, augmentation and data order (0)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default runs/srrnet/exp*)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly from weights/last.pt."),
@@ -64,9 +64,9 @@ def eval_srrnet_cmd(
     weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train srrnet' (best.pt)."),
     data: Path = typer.Option(..., "--data", help="Dataset YAML (or a folder holding one) with the labels."),
     split: str = typer.Option("val", "--split", help="Split to score: val, train or test."),
-    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size; rounded up to a multiple of 32)."),
     conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.001, for mAP)."),
-    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
+    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | mps | cuda | cuda:N | N."),
     multi_label: Optional[bool] = typer.Option(None, "--multi-label/--single-label",
                                                help="NMS: a box per anchor and class above --conf (multi-label, "
                                                     "YOLO val) or one per anchor (ultralytics predict). "
@@ -90,12 +90,13 @@ def eval_srrnet_cmd(
 def predict_srrnet_cmd(
     weights: Path = typer.Option(..., "--weights", help="Checkpoint from 'harvest train srrnet'."),
     source: Path = typer.Option(..., "--source", help="An image, a folder of images, or a video file."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default runs/predict/exp*)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder, new or empty (default runs/predict/exp*)."),
+    exist_ok: bool = typer.Option(False, "--exist-ok", help="Write into an existing, non-empty --out."),
     conf: Optional[float] = typer.Option(None, "--conf", help="Score threshold (default 0.25)."),
-    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (default: the training size; rounded up to a multiple of 32)."),
     save_coco: bool = typer.Option(False, "--save-coco", help="Also write predictions.json (COCO results, "
                                                               "scoreable by 'harvest eval detections')."),
-    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | cuda | cuda:N."),
+    device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | mps | cuda | cuda:N | N."),
     half: bool = HalfOption,
     dtype: Optional[str] = DtypeOption,
 ) -> None:
@@ -103,7 +104,7 @@ def predict_srrnet_cmd(
     from harvest.srrnet.predict import predict_srrnet
 
     summary = predict_srrnet(weights, source, out=out, conf=conf, imgsz=imgsz, save_coco=save_coco, device=device,
-                             dtype=dtype, half=half)
+                             dtype=dtype, half=half, exist_ok=exist_ok)
     typer.echo(summary.to_text())
 
 
@@ -111,7 +112,7 @@ def predict_srrnet_cmd(
 def reproduce_perception_cmd(
     data: Path = typer.Option(..., "--data", help="FaultData (or SnapData) dataset YAML or folder."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs for each of det, seg and srr."),
-    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (multiple of 32)."),
+    imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Input side in pixels (rounded up to a multiple of 32)."),
     model: str = typer.Option("n", "--model", help="Scale n, s or m for all three."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Images per optimizer step."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed shared by the three runs."),

@@ -74,6 +74,7 @@ train:                # harvest train srrnet (srrnet/train.py); command-line opt
   grad_clip: 10.0     # max L2 norm of all gradients (YOLO11 clips at 10): one bad batch cannot wreck the run
   max_bad_steps: 5    # non-finite losses in a row before rolling back to the epoch's start
   close_mosaic: 10    # final epochs without mosaic: the model ends on whole, undistorted images like at inference
+  patience: 0         # epochs: stop after this many validated epochs without a fitness improvement (0: off; ultralytics' patience, default 100 there)
   cache: true         # reuse the label cache (.harvest-cache.npz beside labels/); images are always read lazily
 
 val:                  # per-epoch validation during training and harvest eval srrnet (srrnet/val.py)

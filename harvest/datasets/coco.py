@@ -30,6 +30,8 @@ Import (CVAT, Roboflow, LaboroTomato style)::
 - Images without annotations are kept as backgrounds (an empty label file).
 - Split: ``--val-annotations VAL.json`` gives the val split from its own file (Roboflow and
   LaboroTomato ship one JSON per split); otherwise a seeded ``--val-fraction`` of the images.
+  Its images are looked up in ``--val-images``; without it, in ``--images`` and then in the folder
+  of VAL.json (Roboflow's COCO export keeps ``_annotations.coco.json`` beside each split's images).
 
 Every input is checked before anything is written: bad input (broken JSON, an unknown image or
 category, an RLE whose size disagrees with the image, an image that is missing or whose size
@@ -294,20 +296,25 @@ def _shapes_by_image(doc: dict, path: Path, images: dict, opts: _Options, counts
     return shapes, crowd_images
 
 
-def _image_path(images_dir: Path, file_name: str, where: str, path: Path) -> Path:
-    """The image file of an entry, inside ``images_dir`` (as written, else by its base name)."""
-    root = Path(os.path.normpath(images_dir.absolute()))
-    for candidate in (root / file_name.replace("\\", "/"), root / Path(file_name.replace("\\", "/")).name):
-        candidate = Path(os.path.normpath(candidate))
-        if root not in candidate.parents:
-            raise HarvestError(f"{where}: file_name '{file_name[:80]}' points outside --images", path)
-        if candidate.is_file():
-            return candidate
-    raise HarvestError(f"{where}: image '{file_name[:80]}' not found in {images_dir} (nor by its base name); "
-                       "check --images", path)
+def _image_path(folders: list[tuple[Path, str]], file_name: str, where: str, path: Path,
+                split: str | None = None) -> Path:
+    """The image file of an entry, inside the first of ``folders`` ((folder, how the user names it))
+    that holds it (as written, else by its base name)."""
+    for images_dir, name in folders:
+        root = Path(os.path.normpath(images_dir.absolute()))
+        for candidate in (root / file_name.replace("\\", "/"), root / Path(file_name.replace("\\", "/")).name):
+            candidate = Path(os.path.normpath(candidate))
+            if root not in candidate.parents:
+                raise HarvestError(f"{where}: file_name '{file_name[:80]}' points outside {name}", path)
+            if candidate.is_file():
+                return candidate
+    looked = " nor in ".join(f"{name} {folder}" for folder, name in folders)
+    hint = "pass --val-images DIR, the folder of this file's images" if split == "val" else "check --images"
+    raise HarvestError(f"{where}: image '{file_name[:80]}' not found in {looked} (nor by its base name); {hint}",
+                       path)
 
 
-def _read_file(path: Path, images_dir: Path, split: str | None, opts: _Options, counts: Counter,
+def _read_file(path: Path, folders: list[tuple[Path, str]], split: str | None, opts: _Options, counts: Counter,
                crowd: set) -> list[Item]:
     doc = _load_json(path)
     categories = _categories(doc, path)
@@ -320,7 +327,7 @@ def _read_file(path: Path, images_dir: Path, split: str | None, opts: _Options, 
     items = []
     for k, (image_id, img) in enumerate(images.items()):
         where = f"images entry {k} (id {image_id})"
-        file = _image_path(images_dir, img["file_name"], where, path)
+        file = _image_path(folders, img["file_name"], where, path, split)
         data, width, height, ext = read_source_image(file)
         if (width, height) != (img["width"], img["height"]):
             raise HarvestError(f"{where}: width x height {img['width']}x{img['height']} disagree with the image "
@@ -357,9 +364,17 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
     class_of, out_names = _class_map(categories, classes, names)
     opts = _Options(class_of, out_names, categories, _ripeness_map(ripeness_map, categories), ripeness_attr)
     counts, crowd = Counter(), set()
-    items = _read_file(annotations, images, "train" if val_annotations else None, opts, counts, crowd)
+    items = _read_file(annotations, [(images, "--images")], "train" if val_annotations else None, opts, counts,
+                       crowd)
     if val_annotations is not None:
-        items += _read_file(Path(val_annotations), Path(val_images or images), "val", opts, counts, crowd)
+        val_annotations = Path(val_annotations)
+        if val_images is not None:
+            if not Path(val_images).is_dir():
+                raise HarvestError("--val-images folder not found", val_images)
+            folders = [(Path(val_images), "--val-images")]
+        else:  # Roboflow / LaboroTomato: each split's JSON sits beside its images
+            folders = [(images, "--images"), (val_annotations.parent, "the folder of --val-annotations")]
+        items += _read_file(val_annotations, folders, "val", opts, counts, crowd)
     if not items:
         raise HarvestError("the COCO file lists no images", annotations)
     for item, name in zip(items, unique_names([item.name for item in items])):

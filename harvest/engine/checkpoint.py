@@ -103,6 +103,14 @@ def _torch_load(path: Path) -> Any:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         text = str(exc)
+        # only a zip archive (torch.save) or a pickle (b"\x80" protocol mark, legacy torch.save) can
+        # be a checkpoint; the weights_only unpickler also says "Weights only load failed" for random
+        # bytes ("Unsupported operand"), which are not a checkpoint rather than unsafe
+        garbage = not (magic.startswith(b"PK") or magic[:1] == b"\x80") or any(
+            marker in text for marker in ("Unsupported operand", "invalid load key"))
+        if garbage:
+            raise HarvestError("not a PyTorch checkpoint (neither a torch.save zip archive nor a pickle); pass a .pt "
+                               "file written by harvest or torch.save", path) from None
         if "Weights only load failed" in text or "weights_only" in text:
             raise HarvestError(
                 "refused: this file needs unsafe unpickling (it contains code or Python objects, not just "

@@ -17,6 +17,16 @@ numbers, so on CPU its final weights are bit-identical to an uninterrupted run's
 Order at the end of an epoch (so a kill between any two writes is harmless): ``results.csv`` row,
 ``best.pt`` (if improved), ``last.pt``, then plots. On resume the rows after the checkpoint's epoch
 are dropped and redone.
+
+``last.pt`` holds everything resume needs (optimizer, scheduler, scaler, open gradient window);
+``best.pt`` is the same checkpoint without the optimizer state and the gradient window
+(:func:`best_checkpoint`): it is what gets deployed, evaluated and exported, at about a third of
+the size for SGD and AdamW, and it cannot be resumed (resume from ``last.pt``).
+
+Early stopping (``patience`` > 0, ultralytics' ``patience``): the run stops after ``patience``
+validated epochs in a row without a fitness improvement over the best. The epoch of the best
+fitness is saved in every checkpoint (``best_epoch``), so a resumed run stops where an
+uninterrupted one would; a stopped run's ``last.pt`` records ``stopped_early`` and is not resumed.
 """
 
 from __future__ import annotations
@@ -93,6 +103,12 @@ def check_resume(ckpt: dict, path: str | Path, spec: RunSpec) -> None:
     if int(ckpt.get("epoch", 0)) >= int(ckpt.get("epochs", 0)):
         raise HarvestError(f"run already finished ({ckpt.get('epoch')}/{ckpt.get('epochs')} epochs); "
                            "nothing to resume — start a new run (another --out) to train longer", path)
+    if ckpt.get("stopped_early"):
+        raise HarvestError(f"run stopped early after epoch {ckpt.get('epoch')} (no fitness improvement for "
+                           f"train.patience epochs); nothing to resume — start a new run to train longer", path)
+    if ckpt.get("optimizer") is None:
+        raise HarvestError("this checkpoint holds no optimizer state (a best.pt is saved without it); resume "
+                           "from the run's weights/last.pt", path)
     then = {"task": ckpt.get("task"), "model": ckpt.get("model"), "data_fingerprint": ckpt.get("data_fingerprint")}
     now = {"task": spec.task, "model": spec.model_name, "data_fingerprint": spec.data_fingerprint}
     then.update({f"model_kwargs.{k}": v for k, v in flatten(ckpt.get("model_kwargs") or {}).items()})
@@ -141,6 +157,12 @@ def _checkpoint(spec: RunSpec, model, optimizer, scheduler, scaler, ema, *, epoc
         "config": spec.config, "versions": versions(), "data_fingerprint": spec.data_fingerprint,
         "extra": spec.extra,
     }
+
+
+def best_checkpoint(ckpt: dict) -> dict:
+    """``best.pt``: ``ckpt`` without what only resuming needs (optimizer state, AMP scaler, the open
+    gradient-accumulation window)."""
+    return {**ckpt, "optimizer": None, "scaler": {}, "pending_grads": None}
 
 
 def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: Callable, device: torch.device,
@@ -243,7 +265,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         evaluate: Callable, *, spec: RunSpec, run_dir: str | Path, device: torch.device,
         generator: torch.Generator, epochs: int, ema: ModelEMA | None = None, amp: bool = False,
         grad_clip: float = 10.0, max_bad_steps: int = 5, resume: dict | None = None,
-        after_epoch: Callable[[Path], None] | None = None, accumulate: int = 1) -> dict:
+        after_epoch: Callable[[Path], None] | None = None, accumulate: int = 1, patience: int = 0) -> dict:
     """Train for ``epochs`` epochs, evaluating, logging and checkpointing after each.
 
     Args:
@@ -260,9 +282,11 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
             from its epoch with every state restored.
         after_epoch: called with ``run_dir`` after each epoch's files are written (plots).
         accumulate: batches per optimizer step (gradient accumulation, see :func:`train_one_epoch`).
+        patience: stop after this many validated epochs without a fitness improvement (0: off).
 
     Returns:
-        ``{"best_fitness", "epochs", "last", "best", "metrics"}`` (metrics of the final epoch).
+        ``{"best_fitness", "epochs", "last", "best", "metrics", "stopped_early"}`` (metrics of the
+        final epoch; ``stopped_early`` the epoch the run stopped after, or None).
     """
     run_dir = Path(run_dir)
     weights = run_dir / "weights"
@@ -270,6 +294,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
     last_path, best_path = weights / "last.pt", weights / "best.pt"
     scaler = torch.amp.GradScaler(device.type, enabled=amp and device.type in AMP_DEVICES)
     start_epoch, step, best_fitness, bad_steps_total, window = 0, 0, -math.inf, 0, 0
+    best_epoch, stopped_early = 0, None  # 1-based epoch of the best fitness (0: none yet)
     if resume is not None:
         model.load_state_dict(resume["state_dict"])
         optimizer.load_state_dict(resume["optimizer"])
@@ -282,6 +307,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         start_epoch, step = int(resume["epoch"]), int(resume["step"])
         best_fitness = fitness_or_neg_inf(resume["best_fitness"])
         bad_steps_total = int(resume.get("bad_steps_total", 0))
+        best_epoch = int(resume.get("best_epoch", 0))
         restore_rng_state(resume["rng"], generator)
         window = _restore_grads(model, resume.get("pending_grads"))
         truncate_results(run_dir, start_epoch)
@@ -307,6 +333,10 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         fitness = fitness_or_neg_inf(metrics.get("fitness"))
         improved = fitness > best_fitness
         best_fitness = max(best_fitness, fitness)
+        if improved:
+            best_epoch = epoch + 1
+        validated = metrics.get("fitness") is not None  # epochs between validations do not count down
+        stop = bool(patience) and validated and epoch + 1 < epochs and epoch + 1 - best_epoch >= patience
         seconds = time.perf_counter() - t0
         scalars = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
         row = {"epoch": epoch + 1, "lr": lr, **losses, **{f"val_{k}": v for k, v in scalars.items()},
@@ -316,8 +346,10 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
                            step=step, best_fitness=best_fitness, generator=generator,
                            bad_steps_total=bad_steps_total)
         ckpt["pending_grads"] = _pending_grads(model, window)
+        ckpt["best_epoch"] = best_epoch
+        ckpt["stopped_early"] = epoch + 1 if stop else None
         if improved or not best_path.exists():
-            save_checkpoint(ckpt, best_path)
+            save_checkpoint(best_checkpoint(ckpt), best_path)
         save_checkpoint(ckpt, last_path)
         print(progress.epoch_line(epoch, epochs, {**losses, **{f"val_{k}": v for k, v in scalars.items()}},
                                   seconds), flush=True)
@@ -325,5 +357,10 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
             os.kill(os.getpid(), signal.SIGKILL)
         if after_epoch is not None:
             after_epoch(run_dir)
+        if stop:
+            stopped_early = epoch + 1
+            warn(f"stopping early after epoch {epoch + 1}: no fitness improvement in the last {patience} "
+                 f"epoch(s) (train.patience); best {best_fitness:.4f} at epoch {best_epoch}, saved as {best_path}")
+            break
     return {"best_fitness": best_fitness, "epochs": epochs, "last": last_path, "best": best_path,
-            "metrics": metrics}
+            "metrics": metrics, "stopped_early": stopped_early}

@@ -8,6 +8,8 @@ from typing import Sequence
 
 from harvest.engine.run import read_results
 
+CONFUSION_PNG = "confusion_matrix.png"  # the one name of a run's confusion matrix (grasp and slip; ultralytics' name)
+
 
 def _pyplot():
     import matplotlib

@@ -151,17 +151,39 @@ def file_fingerprint(root: Path, files: Iterable[Path], labels: Iterable | None 
     return fingerprint((f.relative_to(root).as_posix(), f.stat().st_size, lab) for f, lab in zip(files, labels))
 
 
-def options_to_overrides(options: dict, keys: dict[str, str]) -> list[str]:
-    """Command-line options → ``--set`` items: ``{"epochs": 3, "batch": None}`` → ``["train.epochs=3"]``.
+def options_to_overrides(options: dict, keys: dict[str, str], overrides=(), task: str | None = None) -> list[str]:
+    """Command-line options → ``--set`` items: ``{"epochs": 3, "batch": None}`` → ``["train.epochs=3"]``,
+    followed by ``overrides`` (the ``--set`` items).
 
     ``keys`` maps each option to its dotted config key; None means "not given" and is left out.
+    An option and a ``--set`` of the same key must agree (compared after conversion to the key's
+    type in config ``task``): ``--epochs 1 --set train.epochs=2`` is refused naming both.
     """
     out = []
+    given = {}
     for name, value in options.items():
         if value is not None:
             text = str(value).lower() if isinstance(value, bool) else str(value)
             out.append(f"{keys[name]}={text}")
-    return out
+            given[keys[name]] = (name, text)
+    overrides = list(overrides or ())
+    for item in overrides:
+        key = item.split("=", 1)[0].strip()
+        if "=" not in item or key not in given:
+            continue
+        name, text = given[key]
+        if task is None:
+            same = item.split("=", 1)[1].strip() == text
+        else:
+            from harvest.engine.config import apply_overrides, default_config, flatten
+
+            defaults = default_config(task)
+            same = (flatten(apply_overrides(defaults, [f"{key}={text}"], f"--{name.replace('_', '-')}"))[key]
+                    == flatten(apply_overrides(defaults, [item]))[key])
+        if not same:
+            raise HarvestError(f"--{name.replace('_', '-')} {text} and --set {item.strip()} set {key} to different "
+                               "values; give it once")
+    return out + overrides
 
 
 def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str):

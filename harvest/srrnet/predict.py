@@ -76,8 +76,7 @@ class Predictor:
         ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
         cfg = ckpt.get("config") or {}
         post = cfg.get("postprocess", {})
-        size = int(imgsz if imgsz is not None else cfg.get("train", {}).get("imgsz", 640))
-        check_imgsz(size)
+        size = check_imgsz(int(imgsz if imgsz is not None else cfg.get("train", {}).get("imgsz", 640)))
         threshold = float(conf if conf is not None else post.get("conf", 0.25))
         if not 0.0 <= threshold < 1.0:
             raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
@@ -222,10 +221,13 @@ def _unique_stems(paths: Sequence[Path]) -> None:
 
 def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | None = None,
                    conf: float | None = None, imgsz: int | None = None, save_coco: bool = False,
-                   device: str = "cpu", dtype: str | None = None, half: bool = False) -> PredictSummary:
+                   device: str = "cpu", dtype: str | None = None, half: bool = False,
+                   exist_ok: bool = False) -> PredictSummary:
     """Predict every image / video frame of ``source``; see the module docstring for the outputs.
     ``dtype`` / ``half``: the forward pass's precision (bf16 on the CPU, fp16 on CUDA).
 
+    ``out`` must be new or empty unless ``exist_ok`` (ultralytics' ``exist_ok``): earlier results
+    are never mixed with these by accident. Without ``out`` a fresh ``runs/predict/exp*`` is used.
     Unreadable images inside a folder are skipped with a warning; a single unreadable image is an error.
     """
     from harvest.datasets.images import read_image
@@ -233,6 +235,9 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     from harvest.srrnet.coco import detections_to_coco, write_coco_results
 
     source = Path(source)
+    if out is not None and not exist_ok and Path(out).exists() and (not Path(out).is_dir() or any(Path(out).iterdir())):
+        raise HarvestError("--out exists and is not empty; pass --exist-ok to write into it (files of the same "
+                           "name are replaced) or choose another folder", out)
     predictor = Predictor.from_checkpoint(weights, imgsz=imgsz, conf=conf, device=device, dtype=dtype, half=half)
     images, videos = _sources(source)
     _unique_stems(images + videos)

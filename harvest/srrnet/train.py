@@ -41,7 +41,8 @@ MUSGD_BOOSTED = ("head.cls.", "head.o2o_cls.", "head.proto.semantic.")
 
 
 def validate_config(cfg: dict) -> None:
-    """Refuse impossible settings before any data is read."""
+    """Refuse impossible settings before any data is read (``train.imgsz`` is rounded up to a multiple of
+    32 in place)."""
     from harvest.srrnet.model import ARCHS, SCALES, VARIANTS
     from harvest.srrnet.val import check_imgsz
 
@@ -55,7 +56,7 @@ def validate_config(cfg: dict) -> None:
     for key in ("epochs", "batch"):
         if t[key] < 1:
             raise HarvestError(f"train.{key} must be at least 1, got {t[key]}", f"--{key}")
-    check_imgsz(int(t["imgsz"]))
+    t["imgsz"] = check_imgsz(int(t["imgsz"]))  # rounded up to a multiple of 32, with a warning
     if t["workers"] < 0:
         raise HarvestError(f"train.workers must be >= 0, got {t['workers']}", "--workers")
     if t["optimizer"] not in OPTIMIZERS:
@@ -64,6 +65,8 @@ def validate_config(cfg: dict) -> None:
         raise HarvestError(f"train.lr must be positive, got {t['lr']}", "--set")
     if t["close_mosaic"] < 0:
         raise HarvestError(f"train.close_mosaic must be >= 0, got {t['close_mosaic']}", "--set")
+    if t["patience"] < 0:
+        raise HarvestError(f"train.patience must be >= 0 epochs (0: no early stopping), got {t['patience']}", "--set")
     side = cfg["loss"].get("min_box_side")
     if side is not None and (isinstance(side, bool) or not isinstance(side, (int, float)) or side < 0):
         raise HarvestError(f"loss.min_box_side must be null or a number of pixels >= 0, got {side!r}", "--set")
@@ -214,7 +217,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
                            "pass one of --resume or --weights")
     options = {"arch": arch, "model": model, "variant": variant, "epochs": epochs, "imgsz": imgsz, "batch": batch,
                "device": device, "seed": seed, "workers": workers}
-    cfg, root, resumed = resolve_run("srrnet", data, options_to_overrides(options, OPTION_KEYS) + list(overrides or ()),
+    cfg, root, resumed = resolve_run("srrnet", data, options_to_overrides(options, OPTION_KEYS, overrides, "srrnet"),
                                      resume, "DATA")
     validate_config(cfg)
     t, vcfg, m = cfg["train"], cfg["val"], cfg["model"]
@@ -328,7 +331,8 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
                      device=dev, generator=generator, epochs=int(t["epochs"]), ema=ema, amp=bool(t["amp"]),
                      grad_clip=float(t["grad_clip"]), max_bad_steps=int(t["max_bad_steps"]),
                      resume=resumed[0] if resumed else None,
-                     after_epoch=plot_results if dist.is_main else None, accumulate=accumulate)
+                     after_epoch=plot_results if dist.is_main else None, accumulate=accumulate,
+                     patience=int(t["patience"]))
         ddp.barrier(dist)
     finally:
         if scratch is not None:

@@ -152,8 +152,7 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
     cfg = ckpt.get("config") or {}
     vcfg = cfg.get("val", {})
-    size = int(imgsz if imgsz is not None else cfg.get("train", {}).get("imgsz", 640))
-    check_imgsz(size, "--imgsz")
+    size = check_imgsz(int(imgsz if imgsz is not None else cfg.get("train", {}).get("imgsz", 640)), "--imgsz")
     threshold = float(conf if conf is not None else vcfg.get("conf", 0.001))
     if not 0.0 <= threshold < 1.0:
         raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
@@ -182,11 +181,22 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     return detections_table(results, dataset.names, title, notes)
 
 
-def check_imgsz(size: int, option: str = "--imgsz") -> None:
-    """The network input must be a positive multiple of 32 (the coarsest stride)."""
-    if size < 32 or size % 32:
-        raise HarvestError(f"{option} must be a multiple of 32 and at least 32 (the network's largest stride), "
-                           f"got {size}; try {max(32, int(round(size / 32)) * 32)}")
+def check_imgsz(size: int, option: str = "--imgsz", stride: int = 32) -> int:
+    """The network input side: ``size`` rounded up to a multiple of ``stride`` (the coarsest stride),
+    with a warning when it changes, as ultralytics does (``--imgsz 100`` → 128).
+
+    Raises:
+        HarvestError: ``size`` is not a positive whole number of pixels.
+    """
+    import sys
+
+    if isinstance(size, bool) or int(size) != size or size < 1:
+        raise HarvestError(f"{option} must be a positive number of pixels, got {size}")
+    rounded = max(stride, -(-int(size) // stride) * stride)
+    if rounded != size:
+        print(f"warning: {option} {size} is not a multiple of the network's largest stride {stride}; "
+              f"using {rounded}", file=sys.stderr, flush=True)
+    return rounded
 
 
 def check_names(ckpt: dict, names: Sequence[str], weights, data_path) -> None:

@@ -127,7 +127,7 @@ def test_train_then_eval_cli(tmp_path):
     run = tmp_path / "run"
     proc = run_harvest("train", "slip", "--data", csv_path, "--epochs", 2, "--batch", 32, "--out", run, "--seed", 1)
     assert "train oversampled" in proc.stdout and "best validation macro-F1" in proc.stdout
-    for name in ("args.yaml", "results.csv", "weights/last.pt", "weights/best.pt", "results.png", "confusion.png"):
+    for name in ("args.yaml", "results.csv", "weights/last.pt", "weights/best.pt", "results.png", "confusion_matrix.png"):
         assert (run / name).is_file(), name
     assert len((run / "results.csv").read_text().strip().splitlines()) == 3
     ckpt = torch.load(run / "weights" / "best.pt", weights_only=True)

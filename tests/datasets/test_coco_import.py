@@ -156,3 +156,47 @@ def test_classes_by_id_into_names_and_unknown_category(tmp_path):
     with pytest.raises(HarvestError, match="class id 2 for 'gripper' is beyond the names"):
         convert_coco(src / "instances.json", src / "images", tmp_path / "x", classes="b_green=0,gripper=2")
     assert not (tmp_path / "x").exists()
+
+
+def _roboflow_coco(tmp_path):
+    """Roboflow's COCO export: train/ and valid/, each with its images and _annotations.coco.json."""
+    import shutil
+
+    write_coco(tmp_path / "src")
+    doc = json.loads((tmp_path / "src" / "instances.json").read_text())
+    for split, images in (("train", doc["images"][:3]), ("valid", doc["images"][3:])):
+        folder = tmp_path / "rf" / split
+        folder.mkdir(parents=True)
+        ids = {img["id"] for img in images}
+        part = {**doc, "images": images, "annotations": [a for a in doc["annotations"] if a["image_id"] in ids]}
+        (folder / "_annotations.coco.json").write_text(json.dumps(part))
+        for img in images:
+            (folder / img["file_name"]).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(tmp_path / "src" / "images" / img["file_name"], folder / img["file_name"])
+    return tmp_path / "rf"
+
+
+def test_val_images_default_to_the_folder_of_the_val_json(tmp_path):
+    # issue 23: the val JSON's images are not under --images; they sit beside the JSON (Roboflow)
+    rf = _roboflow_coco(tmp_path)
+    report = convert_coco(rf / "train" / "_annotations.coco.json", rf / "train", tmp_path / "out",
+                          val_annotations=rf / "valid" / "_annotations.coco.json")
+    assert report.images == {"train": 3, "val": 1}
+    assert check_dataset(tmp_path / "out").ok
+
+
+def test_val_images_not_found_anywhere_names_val_images(tmp_path):
+    rf = _roboflow_coco(tmp_path)
+    for image in (rf / "valid").rglob("*.png"):
+        image.rename(tmp_path / image.name)  # the val images are neither under --images nor beside the JSON
+    result = CliRunner().invoke(app, ["data", "coco", str(rf / "train" / "_annotations.coco.json"), "--images",
+                                      str(rf / "train"), "--out", str(tmp_path / "out"), "--val-annotations",
+                                      str(rf / "valid" / "_annotations.coco.json")])
+    assert result.exit_code == 2
+    line = result.output.strip().splitlines()[-1]
+    assert line.startswith("error: ") and "--val-images" in line and str(rf / "valid") in line, line
+    assert not (tmp_path / "out").exists()
+    result = CliRunner().invoke(app, ["data", "coco", str(rf / "train" / "_annotations.coco.json"), "--images",
+                                      str(rf / "train"), "--out", str(tmp_path / "out"), "--val-annotations",
+                                      str(rf / "valid" / "_annotations.coco.json"), "--val-images", str(tmp_path)])
+    assert result.exit_code == 0, result.output

@@ -2,6 +2,7 @@
 
 import os
 import pickle
+import random
 import zipfile
 
 import pytest
@@ -117,3 +118,16 @@ def test_save_refuses_objects_and_nan_weights(tmp_path):
     with pytest.raises(ValueError, match="non-finite"):
         save_checkpoint(_ckpt(state_dict={"w": torch.tensor([1.0, float("nan")])}), tmp_path / "y.pt")
     assert not (tmp_path / "x.pt").exists() and not (tmp_path / "y.pt").exists()
+
+
+def test_random_bytes_are_not_a_checkpoint_rather_than_unsafe(tmp_path):
+    # issue 23: the weights_only unpickler calls random bytes "Weights only load failed"; they are no
+    # checkpoint at all, and must not be told to "need unsafe unpickling"
+    for seed in range(4):
+        path = tmp_path / f"random{seed}.pt"
+        path.write_bytes(random.Random(seed).randbytes(4096))
+        with pytest.raises(HarvestError, match="not a PyTorch checkpoint") as info:
+            load_checkpoint(path)
+        assert "unsafe" not in str(info.value) and str(path) in str(info.value)
+        with pytest.raises(HarvestError, match="not a PyTorch checkpoint"):
+            load_state_dict_file(path)

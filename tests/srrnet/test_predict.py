@@ -130,5 +130,5 @@ def test_bad_sources_are_harvest_errors(untrained, tmp_path):
     (tmp_path / "notes.txt").write_text("x")
     with pytest.raises(HarvestError, match="not an image or a video"):
         predict_srrnet(untrained, tmp_path / "notes.txt", out=tmp_path / "o2")
-    with pytest.raises(HarvestError, match="multiple of 32"):
-        predict_srrnet(untrained, tmp_path / "notes.txt", out=tmp_path / "o3", imgsz=50)
+    with pytest.raises(HarvestError, match="positive number of pixels"):
+        predict_srrnet(untrained, tmp_path / "notes.txt", out=tmp_path / "o3", imgsz=0)

@@ -75,7 +75,7 @@ def test_train_eval_predict_smoke(tiny_fault, tmp_path):
 
 
 def test_bad_options_are_one_error_line(tiny_fault, tmp_path):
-    for args, fragment in ((["--imgsz", "50"], "multiple of 32"), (["--model", "x"], "unknown model scale"),
+    for args, fragment in ((["--imgsz", "0"], "positive number of pixels"), (["--model", "x"], "unknown model scale"),
                            (["--epochs", "0"], "at least 1"), (["--set", "train.nope=1"], "unknown config key")):
         proc = harvest("train", "srrnet", "--data", str(tiny_fault), "--out", str(tmp_path / "r"), *args,
                        check=False)

@@ -43,10 +43,12 @@ def test_metrics_row_names_every_column():
     assert "mask_P" not in metrics_row(_results(with_masks=False))
 
 
-def test_imgsz_must_be_a_multiple_of_32():
-    check_imgsz(64)
-    for bad in (0, 31, 50):
-        with pytest.raises(HarvestError, match="multiple of 32"):
+def test_imgsz_is_rounded_up_to_a_multiple_of_32(capsys):
+    assert check_imgsz(64) == 64 and capsys.readouterr().err == ""
+    assert (check_imgsz(100), check_imgsz(31), check_imgsz(50)) == (128, 32, 64)
+    assert "--imgsz 100 is not a multiple" in capsys.readouterr().err
+    for bad in (0, -32):
+        with pytest.raises(HarvestError, match="positive number of pixels"):
             check_imgsz(bad)
 
 
