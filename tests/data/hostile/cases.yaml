@@ -541,7 +541,7 @@ cases:
     input: CLI option
     make: [yolo_base]
     argv: [train, srrnet, --data, "{case}", --imgsz, "0", --out, "{tmp}/run"]
-    error: ["--imgsz must be a multiple of 32"]
+    error: ["--imgsz must be a positive number of pixels"]
   - id: option-zero-imgsz-grasp
     input: CLI option
     make: [grasp_base]
@@ -563,7 +563,7 @@ cases:
     input: CLI option
     make: [grasp_base, {fixture: checkpoint, path: w.pt}]
     argv: [eval, grasp, --weights, "{case}/w.pt", --data, "{case}", --device, tpu]
-    error: ["unknown device 'tpu'; use auto, cpu, cuda or cuda:N"]
+    error: ["unknown device 'tpu'; use auto, cpu, mps, cuda, cuda:N, N or a list such as 0,1"]
   - id: option-unknown-model-scale
     input: CLI option
     make: [yolo_base]
