@@ -72,7 +72,7 @@ def test_patience_off_by_default_runs_every_epoch(tmp_path):
 def test_patience_resume_is_exact(tmp_path):
     _, full = _run(tmp_path / "full", patience=3)
     with pytest.raises(_Stop):
-        _run(tmp_path / "cut", patience=3, stop_after=4)  # killed after epoch 4, 2 epochs without improvement
+        _run(tmp_path / "cut", patience=3, stop_after=3)  # killed after epoch 3, 1 epoch without improvement
     last = load_checkpoint(tmp_path / "cut" / "weights" / "last.pt")
     assert last["best_epoch"] == 2 and last["stopped_early"] is None
     result, resumed = _run(tmp_path / "cut", patience=3, resume=last)
