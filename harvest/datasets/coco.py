@@ -30,14 +30,18 @@ Import (CVAT, Roboflow, LaboroTomato style)::
 - Images without annotations are kept as backgrounds (an empty label file).
 - Split: ``--val-annotations VAL.json`` gives the val split from its own file (Roboflow and
   LaboroTomato ship one JSON per split); otherwise a seeded ``--val-fraction`` of the images.
+  Its images are looked up in ``--val-images``; without it, in ``--images`` and then in the folder
+  of VAL.json (Roboflow's COCO export keeps ``_annotations.coco.json`` beside each split's images).
 
 Every input is checked before anything is written: bad input (broken JSON, an unknown image or
 category, an RLE whose size disagrees with the image, an image that is missing, a symbolic link out
 of --images, or whose size disagrees with its entry) stops with one error naming the file and the entry, and --out stays
 untouched.
 
-Export writes ``annotations/<split>.json`` per split: ``file_name`` relative to the dataset root,
-category ids = class id + 1 (COCO numbers from 1), polygons in pixels, ripeness as
+Export writes ``annotations/<split>.json`` per split in the toolkit's one COCO id convention
+(:mod:`harvest.srrnet.coco`, shared with ``predict --save-coco``): image ids = the image file's stem
+(a string), category ids = class id + 1 (COCO numbers from 1). ``file_name`` is relative to the
+dataset root, polygons are in pixels, ripeness is
 ``attributes.ripeness`` (what the import reads back), ``area`` = the polygon's pixel count.
 """
 
@@ -298,23 +302,28 @@ def _shapes_by_image(doc: dict, path: Path, images: dict, opts: _Options, counts
     return shapes, crowd_images
 
 
-def _image_path(images_dir: Path, file_name: str, where: str, path: Path) -> Path:
-    """The image file of an entry, inside ``images_dir`` (as written, else by its base name)."""
-    root = Path(os.path.normpath(images_dir.absolute()))
-    for candidate in (root / file_name.replace("\\", "/"), root / Path(file_name.replace("\\", "/")).name):
-        candidate = Path(os.path.normpath(candidate))
-        if root not in candidate.parents:
-            raise HarvestError(f"{where}: file_name '{file_name[:80]}' points outside --images", path)
-        if candidate.is_file():
-            escape = outside_folder(images_dir, candidate, candidate.relative_to(root).as_posix())
-            if escape:  # a link out of --images is never read
-                raise HarvestError(f"{where}: image {escape}", path)
-            return candidate
-    raise HarvestError(f"{where}: image '{file_name[:80]}' not found in {images_dir} (nor by its base name); "
-                       "check --images", path)
+def _image_path(folders: list[tuple[Path, str]], file_name: str, where: str, path: Path,
+                split: str | None = None) -> Path:
+    """The image file of an entry, inside the first of ``folders`` ((folder, how the user names it))
+    that holds it (as written, else by its base name); a link out of that folder is never read."""
+    for images_dir, name in folders:
+        root = Path(os.path.normpath(images_dir.absolute()))
+        for candidate in (root / file_name.replace("\\", "/"), root / Path(file_name.replace("\\", "/")).name):
+            candidate = Path(os.path.normpath(candidate))
+            if root not in candidate.parents:
+                raise HarvestError(f"{where}: file_name '{file_name[:80]}' points outside {name}", path)
+            if candidate.is_file():
+                escape = outside_folder(images_dir, candidate, candidate.relative_to(root).as_posix())
+                if escape:  # a link out of the images folder is never read
+                    raise HarvestError(f"{where}: image {escape}", path)
+                return candidate
+    looked = " nor in ".join(f"{name} {folder}" for folder, name in folders)
+    hint = "pass --val-images DIR, the folder of this file's images" if split == "val" else "check --images"
+    raise HarvestError(f"{where}: image '{file_name[:80]}' not found in {looked} (nor by its base name); {hint}",
+                       path)
 
 
-def _read_file(path: Path, images_dir: Path, split: str | None, opts: _Options, counts: Counter,
+def _read_file(path: Path, folders: list[tuple[Path, str]], split: str | None, opts: _Options, counts: Counter,
                crowd: set) -> list[Item]:
     doc = _load_json(path)
     categories = _categories(doc, path)
@@ -327,7 +336,7 @@ def _read_file(path: Path, images_dir: Path, split: str | None, opts: _Options, 
     items = []
     for k, (image_id, img) in enumerate(images.items()):
         where = f"images entry {k} (id {image_id})"
-        file = _image_path(images_dir, img["file_name"], where, path)
+        file = _image_path(folders, img["file_name"], where, path, split)
         data, width, height, ext = read_source_image(file)
         if (width, height) != (img["width"], img["height"]):
             raise HarvestError(f"{where}: width x height {img['width']}x{img['height']} disagree with the image "
@@ -364,9 +373,17 @@ def convert_coco(annotations: str | Path, images: str | Path, dst: str | Path, c
     class_of, out_names = _class_map(categories, classes, names)
     opts = _Options(class_of, out_names, categories, _ripeness_map(ripeness_map, categories), ripeness_attr)
     counts, crowd = Counter(), set()
-    items = _read_file(annotations, images, "train" if val_annotations else None, opts, counts, crowd)
+    items = _read_file(annotations, [(images, "--images")], "train" if val_annotations else None, opts, counts,
+                       crowd)
     if val_annotations is not None:
-        items += _read_file(Path(val_annotations), Path(val_images or images), "val", opts, counts, crowd)
+        val_annotations = Path(val_annotations)
+        if val_images is not None:
+            if not Path(val_images).is_dir():
+                raise HarvestError("--val-images folder not found", val_images)
+            folders = [(Path(val_images), "--val-images")]
+        else:  # Roboflow / LaboroTomato: each split's JSON sits beside its images
+            folders = [(images, "--images"), (val_annotations.parent, "the folder of --val-annotations")]
+        items += _read_file(val_annotations, folders, "val", opts, counts, crowd)
     if not items:
         raise HarvestError("the COCO file lists no images", annotations)
     for item, name in zip(items, unique_names([item.name for item in items])):
@@ -398,9 +415,16 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
     if bad:
         raise HarvestError(f"{len(bad)} problem(s) in split '{split}', first {bad[0]}; run 'harvest data check' "
                            "and fix them before exporting", spec.yaml_path)
+    from harvest.srrnet.coco import coco_category_id, coco_image_id
+
     images, annotations = [], []
+    seen: dict[str, Path] = {}
     for entry in entries:
-        image_id = len(images) + 1
+        image_id = coco_image_id(entry.image)
+        if image_id in seen:
+            raise HarvestError(f"split '{split}' has two images with the stem '{image_id}' ({seen[image_id]} and "
+                               f"{entry.image}); COCO image ids are file stems — rename one", spec.yaml_path)
+        seen[image_id] = entry.image
         rel = os.path.relpath(entry.image, spec.root).replace(os.sep, "/")
         images.append({"id": image_id, "file_name": rel, "width": entry.width, "height": entry.height})
         scale = np.array([entry.width, entry.height], np.float64)
@@ -408,7 +432,7 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
             pts = poly.astype(np.float64) * scale
             x0, y0 = pts.min(0)
             x1, y1 = pts.max(0)
-            ann = {"id": len(annotations) + 1, "image_id": image_id, "category_id": int(cls) + 1, "iscrowd": 0,
+            ann = {"id": len(annotations) + 1, "image_id": image_id, "category_id": coco_category_id(cls), "iscrowd": 0,
                    "segmentation": [[round(float(v), 3) for v in pts.reshape(-1)]],
                    "bbox": [round(float(x0), 3), round(float(y0), 3), round(float(x1 - x0), 3),
                             round(float(y1 - y0), 3)],
@@ -416,7 +440,7 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
             if math.isfinite(float(rip)):
                 ann["attributes"] = {"ripeness": round(float(rip), 6)}
             annotations.append(ann)
-    categories = [{"id": i + 1, "name": n, "supercategory": "harvest"} for i, n in enumerate(spec.names)]
+    categories = [{"id": coco_category_id(i), "name": n, "supercategory": "harvest"} for i, n in enumerate(spec.names)]
     return {"info": {"description": f"harvest export of {spec.yaml_path} ({split})"},
             "images": images, "annotations": annotations, "categories": categories}
 
