@@ -256,6 +256,8 @@ def report_markdown(summary: dict) -> str:
                      f"{pm(e['all mask mAP50-95'])} | {100 * e['largest post-warm-up drop, fitness']['max']:.0f} % | "
                      f"{100 * e['largest post-warm-up drop, box mAP50-95']['max']:.0f} % | "
                      f"{pm(e['train s'], 0)} |")
+    if setup.get("not_run"):
+        lines += ["", "Not run (out of time in the session that trained these): " + "; ".join(setup["not_run"]) + "."]
     lines += ["", "Gaps (harvest − ultralytics, means over the seeds; SD excess = harvest's SD − ultralytics'):", ""]
     for family, gap in summary["gaps"].items():
         lines.append(f"- {family}: strawberry box {gap['strawberry box mAP50-95']:+.3f}, mask "
@@ -307,18 +309,27 @@ def main(argv: list[str] | None = None) -> None:
                              "artifact must name the code that wrote it) or pass --allow-dirty")
     work = Path(args.work).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    if args.report_only:
+    missing: list[str] = []
+    if args.report_only:  # the runs scored in --work; a (configuration, seed) never scored is named, not guessed
         split = split_counts(work / "fault")
-        results = [json.loads((cmp.run_dir(work, name, seed) / "score.json").read_text())
-                   for seed in seeds for name in names]
+        results = []
+        for seed in seeds:
+            for name in names:
+                score = cmp.run_dir(work, name, seed) / "score.json"
+                if score.is_file():
+                    results.append(json.loads(score.read_text()))
+                else:
+                    missing.append(f"{name} seed {seed}")
     else:
         split = make_data(work, args)
         results = cmp.run_matrix(work, names, seeds, args)
-    curves = {name: curves_of(work, name, seeds) for name in names}
+    scored = {(r["config"], r["seed"]) for r in results}
+    curves = {name: curves_of(work, name, [s for s in seeds if (name, s) in scored]) for name in names}
     setup = {k: getattr(args, k) for k in ("versions", "val_fraction", "split_seed", "imgsz", "epochs", "batch",
                                             "threads", "jobs")}
     setup.update(split, seeds=seeds, configs=names, harvest_overrides=list(args.set),
-                 training_commits=training_shas(work, names, seeds), ultralytics_version=ultralytics_version(args))
+                 training_commits=training_shas(work, names, seeds), ultralytics_version=ultralytics_version(args),
+                 not_run=missing)
     summary = summarise(results, curves, setup)
     markdown = report_markdown(summary)
     print(markdown)
