@@ -67,23 +67,21 @@ def _curve(results_csv: Path) -> list[float]:
 @pytest.mark.slow
 def test_srrnet_learns_real_photos_without_a_collapse(tmp_path):
     """SRR-Net-n seg, 150 real source photos (120 train / 30 val, split by source), 192 px, 15 epochs of
-    8 steps: after the warm-up (3 epochs) no epoch's validation fitness is more than 30 % below the previous
-    epoch's, and the run ends with strawberry box mAP50 above a floor (docstring figures: see the assert).
-    Before the warm-up fix (issue 26) the same schedule stepped at up to 2x the reference rate at the end of
-    the warm-up and the validation fell by 83 % in one epoch on real photos."""
+    8 steps, seed 1. Once the network detects (previous epoch's validation fitness >= 0.1: below it the
+    all-class fitness is the noise of near-chance APs, e.g. 0.06 -> 0.02) and after the 3 warm-up epochs,
+    no epoch's fitness is more than 30 % below the previous epoch's; and best.pt ends with strawberry box
+    mAP50-95 >= 0.35 (measured 0.53 on a loaded machine, mAP50 1.00; the untrained network scores ~0).
+    Before the warm-up fix (issue 26) the schedule stepped at up to 2x ultralytics' rate after the warm-up
+    on real photos (docs/training.md)."""
     data = _import(tmp_path, sources=150, versions=1, fraction=0.2)
     run = tmp_path / "run"
     run_harvest("train", "srrnet", "--data", data, "--variant", "seg", "--epochs", 15, "--imgsz", 192,
                 "--batch", 16, "--seed", 1, "--device", "cpu", "--out", run, timeout=1800)
     curve = _curve(run / "results.csv")
-    drops = [(prev - cur) / prev for prev, cur in zip(curve[3:], curve[4:]) if prev > 0]
-    assert max(drops) <= 0.30, curve
+    drops = [(prev - cur) / prev for prev, cur in zip(curve[3:], curve[4:]) if prev >= 0.1]
+    assert drops and max(drops) <= 0.30, curve
     scored = tmp_path / "eval.json"
     run_harvest("eval", "srrnet", "--weights", run / "weights" / "best.pt", "--data", data, "--device", "cpu",
                 "--out", scored)
-    payload = json.loads(scored.read_text())
-    measured = payload.get("measured") or payload.get("data") or payload.get("results") or payload
-    assert measured["strawberry"]["box"]["mAP50"] >= FLOOR_BOX_MAP50, measured["strawberry"]
-
-
-FLOOR_BOX_MAP50 = 0.5
+    strawberry = json.loads(scored.read_text())["strawberry"]
+    assert strawberry["box"]["mAP50_95"] >= 0.35, strawberry
