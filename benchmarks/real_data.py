@@ -138,6 +138,12 @@ def curves_of(work: Path, name: str, seeds: list[int]) -> dict[int, dict[str, li
     return {seed: read_curves(cmp.run_dir(work, name, seed) / "train" / "results.csv", tool) for seed in seeds}
 
 
+def same_toolkit_code(commits: list[str]) -> bool:
+    """Whether ``harvest/`` is identical in every commit (the trainings may span commits of benchmarks or docs)."""
+    return all(subprocess.run(["git", "diff", "--quiet", commits[0], other, "--", "harvest"], cwd=REPO).returncode == 0
+               for other in commits[1:])
+
+
 def ultralytics_version(args) -> str:
     python = Path(args.ulvenv) / "bin" / "python"
     out = subprocess.run([str(python), "-c", "import ultralytics; print(ultralytics.__version__)"],
@@ -245,7 +251,8 @@ def report_markdown(summary: dict) -> str:
              "evaluator on the whole val split, conf 0.001, IoU 0.7, single-label NMS (YOLO26: top-k), 300 "
              "detections; mean ± sample SD over the seeds. "
              f"Trained from commit(s) {', '.join(c[:10] for c in setup['training_commits'])} (the harvest runs' "
-             f"args.yaml) against ultralytics {setup['ultralytics_version']}.",
+             f"args.yaml{'; harvest/ is identical in all of them' if setup.get('same_toolkit_code') else ''}) "
+             f"against ultralytics {setup['ultralytics_version']}.",
              "",
              "| configuration | seeds | strawberry box mAP50-95 | strawberry mask mAP50-95 | all-class box | "
              "all-class mask | largest post-warm-up drop: val fitness | same: val box mAP50-95 | train s |",
@@ -330,6 +337,7 @@ def main(argv: list[str] | None = None) -> None:
     setup.update(split, seeds=seeds, configs=names, harvest_overrides=list(args.set),
                  training_commits=training_shas(work, names, seeds), ultralytics_version=ultralytics_version(args),
                  not_run=missing)
+    setup["same_toolkit_code"] = same_toolkit_code(setup["training_commits"])
     summary = summarise(results, curves, setup)
     markdown = report_markdown(summary)
     print(markdown)
