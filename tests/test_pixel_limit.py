@@ -4,8 +4,7 @@ decompression bombs refused from their header in every command that reads images
 Contracts: ``predict --source IMAGE`` ends with one error line and exit 2; ``predict --source DIR``
 skips the image with a warning; training and evaluation skip it as a reported problem (a warning
 line, the run goes on); ``data check`` lists it and ``--strict`` fails. The bomb tests run the
-real CLI in a child process and bound its peak memory (``ru_maxrss`` of that child, from
-``os.wait4``): a decoded 20000 x 20000 RGB TIFF alone would take 1.2 GB.
+real CLI in a child process and bound its peak memory (its own VmHWM, reported when it exits): a decoded 20000 x 20000 RGB TIFF alone would take 1.2 GB.
 """
 
 from __future__ import annotations
@@ -116,28 +115,33 @@ def test_a_huge_header_is_refused_before_any_decoding(tmp_path, monkeypatch, fix
 
 # -- the bomb through the real CLI, memory bounded -----------------------------------------------
 
+# The child reports its own high-water RSS (VmHWM, reset by exec) when it exits. ru_maxrss of the child
+# (os.wait4) is no measure: Linux carries the forking parent's RSS into it, so inside a long pytest run
+# it read 2.17 GB for every command (the test process's own size).
+PEAK_WRAPPER = """import atexit, os, runpy, sys
+def _peak():
+    with open("/proc/self/status") as fh:
+        kib = next(int(line.split()[1]) for line in fh if line.startswith("VmHWM:"))
+    with open(os.environ["HARVEST_TEST_PEAK_FILE"], "w") as fh:
+        fh.write(str(kib))
+atexit.register(_peak)
+sys.argv = ["harvest", *sys.argv[1:]]
+runpy.run_module("harvest.cli", run_name="__main__", alter_sys=True)
+"""
+
+
 def run_measured(args: list[str], cwd: Path, env: dict | None = None, timeout: float = 300):
-    """``harvest ARGS`` in a child process; (exit status, stdout, stderr, the child's peak RSS in bytes).
-
-    ``os.wait4`` reaps the child and returns its own resource usage (``getrusage(RUSAGE_CHILDREN)``
-    would be the maximum over every child this test process ever waited for)."""
-    import threading
-
-    out, err = cwd / "stdout.txt", cwd / "stderr.txt"
+    """``harvest ARGS`` in a child process; (exit status, stdout, stderr, the child's peak RSS in bytes)."""
+    out, err, peak_file = cwd / "stdout.txt", cwd / "stderr.txt", cwd / "peak_kib.txt"
     full_env = {**os.environ, "CI": "true", "OMP_NUM_THREADS": "1", "XDG_CACHE_HOME": str(cwd / "xdg"),
-                **(env or {})}
+                "HARVEST_TEST_PEAK_FILE": str(peak_file), **(env or {})}
     full_env.pop("HARVEST_DEBUG", None)
+    peak_file.unlink(missing_ok=True)
     with open(out, "w") as fo, open(err, "w") as fe:
-        proc = subprocess.Popen([sys.executable, "-m", "harvest.cli", *map(str, args)], stdout=fo, stderr=fe,
-                                cwd=cwd, env=full_env)
-        killer = threading.Timer(timeout, proc.kill)
-        killer.start()
-        try:
-            _, status, usage = os.wait4(proc.pid, 0)
-        finally:
-            killer.cancel()
-    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here: keep Popen from waiting again
-    return proc.returncode, out.read_text(), err.read_text(), usage.ru_maxrss * 1024  # KiB on Linux
+        proc = subprocess.run([sys.executable, "-c", PEAK_WRAPPER, *map(str, args)], stdout=fo, stderr=fe,
+                              cwd=cwd, env=full_env, timeout=timeout)
+    assert peak_file.is_file(), f"the child did not report its peak memory: {err.read_text()[-500:]}"
+    return proc.returncode, out.read_text(), err.read_text(), int(peak_file.read_text()) * 1024
 
 
 def one_error_line(stderr: str) -> str:
@@ -191,7 +195,7 @@ def _bomb_dataset(root: Path) -> Path:
     return root
 
 
-@pytest.mark.skipif(not hasattr(os, "wait4"), reason="needs os.wait4 (POSIX)")
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads VmHWM from /proc (Linux)")
 def test_predict_refuses_a_tiff_bomb_in_one_error_line(srrnet_weights, tmp_path):
     generate.tiff_bomb(tmp_path, tmp_path, path="bomb.tif")
     code, _, stderr, peak = run_measured(["predict", "srrnet", "--weights", srrnet_weights, "--source",
@@ -201,7 +205,7 @@ def test_predict_refuses_a_tiff_bomb_in_one_error_line(srrnet_weights, tmp_path)
     assert peak < PEAK_BYTES, f"peak memory {peak / 1e9:.2f} GB"
 
 
-@pytest.mark.skipif(not hasattr(os, "wait4"), reason="needs os.wait4 (POSIX)")
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads VmHWM from /proc (Linux)")
 def test_predict_skips_a_tiff_and_a_png_bomb_in_a_folder(srrnet_weights, tmp_path):
     source = tmp_path / "src"
     generate.tiff_bomb(source, tmp_path, path="bomb.tif")
@@ -216,7 +220,7 @@ def test_predict_skips_a_tiff_and_a_png_bomb_in_a_folder(srrnet_weights, tmp_pat
     assert peak < PEAK_BYTES, f"peak memory {peak / 1e9:.2f} GB"
 
 
-@pytest.mark.skipif(not hasattr(os, "wait4"), reason="needs os.wait4 (POSIX)")
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads VmHWM from /proc (Linux)")
 def test_training_and_evaluation_skip_a_tiff_bomb_as_a_reported_problem(srrnet_weights, tmp_path):
     data = _bomb_dataset(tmp_path / "ds")
     code, _, stderr, peak = run_measured(["train", "srrnet", "--data", data, "--epochs", "1", "--imgsz", "32",
@@ -230,7 +234,7 @@ def test_training_and_evaluation_skip_a_tiff_bomb_as_a_reported_problem(srrnet_w
     assert peak < PEAK_BYTES, f"eval: peak memory {peak / 1e9:.2f} GB"
 
 
-@pytest.mark.skipif(not hasattr(os, "wait4"), reason="needs os.wait4 (POSIX)")
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads VmHWM from /proc (Linux)")
 def test_data_check_lists_the_tiff_bomb_and_strict_fails(tmp_path):
     data = _bomb_dataset(tmp_path / "ds")
     code, stdout, stderr, peak = run_measured(["data", "check", data, "--strict"], tmp_path)

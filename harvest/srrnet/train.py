@@ -233,9 +233,6 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     train_set = YoloSegDataset(root, "train", t["imgsz"], augment=True, augment_cfg=cfg["augment"],
                                seed=int(t["seed"]), cache=bool(t["cache"]), verbose=dist.is_main)
     val_set = YoloSegDataset(root, "val", t["imgsz"], augment=False, cache=bool(t["cache"]), verbose=dist.is_main)
-    if len(train_set) < 2:  # BatchNorm cannot normalise a batch of one image in training mode
-        raise HarvestError(f"the train split has {len(train_set)} usable image(s); training needs at least 2 "
-                           "(run 'harvest data check' to see which images were skipped and why)", train_set.spec.yaml_path)
     names = list(train_set.names)
     skip = no_ripeness_classes(names)
     model_name, model_kwargs = model_spec(m, len(names))
@@ -252,6 +249,9 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
             warn(f"initialised {len(loaded)} of {len(loaded) + len(skipped)} tensors from {weights}"
                  + (f"; re-initialised {len(skipped)} that do not fit (e.g. the class head): {shown}"
                     if skipped else ""))
+    if len(train_set) < 2:  # BatchNorm cannot normalise a batch of one image in training mode
+        raise HarvestError(f"the train split has {len(train_set)} usable image(s); training needs at least 2 "
+                           "(run 'harvest data check' to see which images were skipped and why)", train_set.spec.yaml_path)
     net = net.to(dev)
     # the run folder appears only once every input, --weights included, has been accepted
     if resumed is None and out is not None and ((Path(out) / "results.csv").exists() or (Path(out) / "weights").exists()):
