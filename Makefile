@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-all venv cv410-venv clean
+.PHONY: demo test test-slow test-all venv cv410-venv ulvenv clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,14 @@ CV410 ?= /work/cv410
 cv410-venv:
 	test -x $(CV410)/bin/python || $(PYTHON) -m venv $(CV410)
 	$(CV410)/bin/pip install -q opencv-python-headless==4.10.0.84 numpy onnxruntime
+
+# ultralytics (AGPL, never imported by the toolkit) in its own venv, for the comparison benchmarks
+# (benchmarks/compare_ultralytics.py, real_data.py, export_latency.py, latency.py) and the slow tests that
+# time or train against it (they skip, with the reason, when this venv is absent); onnx/onnxslim let it export
+ULVENV ?= /work/ulvenv
+ulvenv:
+	test -x $(ULVENV)/bin/python || $(PYTHON) -m venv $(ULVENV)
+	$(ULVENV)/bin/pip install -q torch==2.14.1 torchvision==0.29.1 "ultralytics==8.4.190" onnx onnxruntime onnxslim
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .hypothesis

@@ -12,6 +12,13 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 ENV = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO))
 ULTRALYTICS_PYTHON = os.environ.get("HARVEST_ULTRALYTICS_PYTHON", "/work/ulvenv/bin/python")
+
+
+def _ultralytics_exports() -> bool:
+    """The ultralytics venv exists and can export ONNX (it needs onnx; `make ulvenv` installs both)."""
+    if not Path(ULTRALYTICS_PYTHON).exists():
+        return False
+    return subprocess.run([ULTRALYTICS_PYTHON, "-c", "import ultralytics, onnx"], capture_output=True).returncode == 0
 TINY = ["benchmarks/export_latency.py", "--models", "srrnet", "--imgsz", "64", "--rounds", "1", "--warmup", "1",
         "--threads", "1"]
 
@@ -65,7 +72,7 @@ def test_without_ultralytics_the_baselines_are_skipped_with_a_note(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not Path(ULTRALYTICS_PYTHON).exists(), reason="no ultralytics venv")
+@pytest.mark.skipif(not _ultralytics_exports(), reason="no ultralytics venv that exports ONNX: run `make ulvenv`")
 def test_ultralytics_onnx_baselines_are_timed_beside_ours(tmp_path):
     out = _run(*TINY, "--ultralytics-python", ULTRALYTICS_PYTHON, "--results", str(tmp_path))
     assert {"yolo11n-seg onnxruntime", "yolo26n-seg onnxruntime"} <= set(_runtimes(out))
@@ -75,7 +82,7 @@ def test_ultralytics_onnx_baselines_are_timed_beside_ours(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not Path(ULTRALYTICS_PYTHON).exists(), reason="no ultralytics venv")
+@pytest.mark.skipif(not _ultralytics_exports(), reason="no ultralytics venv that exports ONNX: run `make ulvenv`")
 def test_srrnet26_is_timed_against_yolo26n_seg_exported_nms_free(tmp_path):
     out = _run("benchmarks/export_latency.py", "--models", "srrnet26", "--formats", "onnx", "--imgsz", "64",
                "--rounds", "1", "--warmup", "1", "--threads", "1", "--ultralytics-python", ULTRALYTICS_PYTHON,
