@@ -145,7 +145,11 @@ def test_torchscript_trace_of_tuple_outputs():
 def test_onnx_export_matches_torch(tmp_path):
     onnx = pytest.importorskip("onnx")
     ort = pytest.importorskip("onnxruntime")
-    model = SRRNet(2, "n", "srr").eval().fuse()
+    from harvest.export.wrappers import export_forms
+
+    # the fused model in its export forms (export/wrappers.py), as `harvest export` writes it: the model's own
+    # sub-pixel prototype tail is one eager graph, its ONNX form lives in export/ (issue 23)
+    model = export_forms(SRRNet(2, "n", "srr").eval().fuse(), 64)
     wrapped = TupleOutputs(model)
     x = torch.rand(1, 3, 64, 64)
     path = tmp_path / "srrnet.onnx"
