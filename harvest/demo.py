@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable, Optional
 
+from harvest.datasets.synth.common import parse_size
 from harvest.engine.config import load_config
 from harvest.engine.provenance import provenance, provenance_line
 from harvest.engine.tables import Table, atomic_write_text, fmt
@@ -127,7 +128,8 @@ def run_demo(out: str | Path | None = None, profile: str = "quick", overrides: I
     tables = stages.run("reproduce every table (terminal, JSON, Markdown, plots)",
                         lambda: reproduce_all(inputs, tables_dir, cycles=int(sim["cycles"]), trials=int(sim["trials"]),
                                               seed=seed, device=device, snap_in_loop=bool(sim["snap_in_loop"]),
-                                              log=log))
+                                              approach_cycles=int(sim["approach_cycles"]) if sim["approach_in_loop"] else 0,
+                                              approach_size=parse_size(cfg["fault"]["size"], (320, 240)), log=log))
     atomic_write_text(tables_dir / "slip_features.md", features.to_markdown())
     plots = _collect_plots(root, runs, tables_dir)
     summary = _summary(root, profile, stages.seconds, fault, snap, grasp, slip, tables, plots)
@@ -176,6 +178,15 @@ def _summary(root, profile, seconds, fault, snap, grasp, slip, tables, plots) ->
         "slip macro-F1 (val)": slip.get("best_fitness"),
         "slip F1 slipping (val)": _metric(slip_data, "measured", "1", "F1"),
     }
+    # the compensation stage measured from rendered RGB-D frames by the FaultData SRR-Net
+    for table in tables.get("compensation", []):
+        if "measured from rendered" in table.title:
+            d = table.data
+            figures["compensation: |measured − true Δ| median (mm)"] = d["delta_xy_error_mm"]["median"]
+            figures["compensation: |measured − true Δ| p90 (mm)"] = d["delta_xy_error_mm"]["p90"]
+            figures["compensation: decisions agreeing with the true Δ (%)"] = (
+                None if d["decision_agreement"] is None else 100 * d["decision_agreement"])
+            figures["compensation: cycles with a measured Δ"] = f"{d['measured_cycles']}/{d['cycles']}"
     # the headline field success: the simulated harvest deciding with the trained models
     for table in tables.get("success_rate", []):
         if "trained models" in table.title:

@@ -242,43 +242,73 @@ def iter_records(path: Path) -> Iterator[dict]:
             yield json.loads(line)
 
 
-def _nearest(items: list[dict], pixel, max_px: float = 3.0) -> Optional[dict]:
-    best, best_d = None, max_px
-    for item in items:
-        if item.get("pixel") is None:
-            continue
-        d = float(np.hypot(item["pixel"][0] - pixel[0], item["pixel"][1] - pixel[1]))
-        if d <= best_d:
-            best, best_d = item, d
-    return best
+def _box_iou(a, b) -> float:
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    if w <= 0 or h <= 0:
+        return 0.0
+    inter = w * h
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def _pair(instances: list[dict], record: dict, min_iou: float = 0.5, max_px: float = 3.0) -> dict:
+    """Ground-truth instance index -> located item, one to one, same class.
+
+    A located item is a candidate for an instance when their boxes overlap with IoU >= ``min_iou`` (the
+    detection-evaluation rule) or its pixel lies within ``max_px`` of the true visible centroid (small
+    or thin fruit, whose label polygon's box differs from the mask's by a pixel or two); candidates are
+    taken by largest IoU first. Truth written before boxes were added pairs by the pixel rule alone."""
+    pools = {0: record["fruits"], 1: [record["gripper"]] if record["gripper"] else []}
+    candidates = []
+    for k, inst in enumerate(instances):
+        for j, item in enumerate(pools.get(inst["cls"], [])):
+            iou = _box_iou(inst["box"], item["box"]) if "box" in inst and item.get("box") is not None else 0.0
+            near = item.get("pixel") is not None and float(
+                np.hypot(item["pixel"][0] - inst["pixel"][0], item["pixel"][1] - inst["pixel"][1])) <= max_px
+            if iou >= min_iou or near:
+                candidates.append((iou, k, inst["cls"], j))
+    pairs, used = {}, set()
+    for _, k, cls, j in sorted(candidates, key=lambda c: -c[0]):
+        if k not in pairs and (cls, j) not in used:
+            pairs[k] = pools[cls][j]
+            used.add((cls, j))
+    return pairs
+
+
+DECISION_MARGIN_MM = 3.0  # decisions scored "away from the tolerance": max(|Δx|, |Δy|) of the truth > 3 mm from T
 
 
 def compare_with_truth(frames_path: Path, truth_path: Path, settings: LocateSettings) -> dict:
     """Score ``frames.jsonl`` against synthetic ground truth (``truth/<split>.jsonl``).
 
-    Each ground-truth instance is paired with the located fruit (or the gripper) whose pixel is within
-    3 px of its true centroid; the error is the 3-D distance of the arm-frame points (mm). Decision
-    agreement: on frames with a target and a gripper, ``compensate()`` of the ground-truth points of the
-    very instances located as target and gripper against the located decision.
+    Each ground-truth instance is paired one to one with a located fruit (or the gripper) of its class
+    whose box overlaps its true visible-mask box with IoU >= 0.5 (largest IoU first); the point error is
+    the 3-D distance of the arm-frame points (mm). Instances paired but without a located point count as
+    ``instances_without_point``. Decisions: on frames with a target and a gripper that are both paired,
+    ``compensate()`` of the ground-truth points of those very instances against the located decision;
+    ``delta_xy_error_mm`` is the x–y distance between the located and the true ``Δ = p − e``.
+    ``decision_agreement_away_from_tolerance`` keeps the decisions whose true ``max(|Δx|, |Δy|)`` is more
+    than 3 mm from the tolerance (where a few mm of error cannot flip the right answer).
     """
     from harvest.runtime.compensation import compensate
 
     truth = {r["image"]: r for r in iter_records(truth_path)}
-    errors, depths, unpaired, agree, decisions, delta_errors = [], [], 0, 0, 0, []
+    errors, depths, unpaired, no_point, delta_errors = [], [], 0, 0, []
+    decisions = agree = away = away_agree = 0
     for record in iter_records(frames_path):
         gt = truth.get(Path(record["frame"]).stem)
         if gt is None:
             continue
-        pairs = {}
+        pairs = _pair(gt["instances"], record)
         for k, inst in enumerate(gt["instances"]):
-            pool = record["fruits"] if inst["cls"] == 0 else ([record["gripper"]] if record["gripper"] else [])
-            found = _nearest(pool, inst["pixel"])
-            if found is None or found.get("arm_mm") is None:
+            found = pairs.get(k)
+            if found is None:
                 unpaired += 1
-                continue
-            pairs[k] = found
-            errors.append(float(np.linalg.norm(np.subtract(found["arm_mm"], inst["arm_mm"]))))
-            depths.append(inst["depth_mm"])
+            elif found.get("arm_mm") is None:
+                no_point += 1
+            else:
+                errors.append(float(np.linalg.norm(np.subtract(found["arm_mm"], inst["arm_mm"]))))
+                depths.append(inst["depth_mm"])
         if record["error_mm"] is None:
             continue
         target = next(f for f in record["fruits"] if f["track"] == record["target"])
@@ -288,11 +318,18 @@ def compare_with_truth(frames_path: Path, truth_path: Path, settings: LocateSett
             continue
         expected = compensate(gt_target["arm_mm"], gt_hand["arm_mm"], settings.tolerance_mm, settings.kx, settings.ky,
                               settings.trigger)
+        same = expected.compensated == record["compensate"]
         decisions += 1
-        agree += expected.compensated == record["compensate"]
+        agree += same
+        if abs(max(abs(expected.error[0]), abs(expected.error[1])) - settings.tolerance_mm) > DECISION_MARGIN_MM:
+            away += 1
+            away_agree += same
         delta_errors.append(float(np.hypot(*(np.subtract(record["error_mm"][:2], expected.error[:2])))))
-    out = {"instances_paired": len(errors), "instances_unpaired": unpaired, "decisions": decisions,
+    out = {"instances_paired": len(errors) + no_point, "instances_unpaired": unpaired,
+           "instances_without_point": no_point, "decisions": decisions,
            "decision_agreement": None if not decisions else agree / decisions,
+           "decisions_away_from_tolerance": away,
+           "decision_agreement_away_from_tolerance": None if not away else away_agree / away,
            "tracking": tracking_against_truth(frames_path, truth, settings)}
     if errors:
         e = np.array(errors)
@@ -300,7 +337,9 @@ def compare_with_truth(frames_path: Path, truth_path: Path, settings: LocateSett
                                        "max": float(e.max())},
                     "depth_range_mm": [float(min(depths)), float(max(depths))]})
     if delta_errors:
-        out["delta_xy_error_mm"] = {"median": float(np.median(delta_errors)), "max": float(max(delta_errors))}
+        d = np.array(delta_errors)
+        out["delta_xy_error_mm"] = {"median": float(np.median(d)), "p90": float(np.quantile(d, 0.9)),
+                                    "max": float(d.max())}
     return out
 
 
@@ -431,3 +470,93 @@ class RenderedApproach:
 
         return target, gripper
 
+
+
+def measure_compensation(detector: Callable, cycles: int = 40, seed: int = 0, overrides=(),
+                         size: tuple[int, int] = (320, 240), ripe_threshold: float = 0.8, strawberry_class: int = 0,
+                         hand_class: int = 1) -> dict:
+    """The compensation stage of the field simulation with its Δ measured from rendered RGB-D frames.
+
+    ``cycles`` simulated cycles, half ``misaligned`` (the gripper where one of Table 2's compensated
+    trials had it) and half ``normal`` (aligned within the tolerance); in each, the controller's
+    ``target()`` / ``gripper()`` read approach frames of ``size`` through ``detector``
+    (``(rgb, instances) -> FrameDetections``; a model ignores ``instances``), the tracker and the camera
+    model (:class:`RenderedApproach`). Scored per cycle against the designed offset (the rendered
+    scene's ground truth): the x–y error of the first measured ``Δ``, and whether the controller's
+    decision (compensated or not) is the one the designed offset calls for — over the cycles with a
+    measured Δ, and over those of them whose designed ``max(|Δx|, |Δy|)`` is more than 3 mm from the
+    tolerance.
+
+    Raises:
+        HarvestError: ``cycles`` < 2.
+    """
+    from harvest.engine.config import load_config
+    from harvest.runtime.compensation import compensate
+    from harvest.runtime.settings import controller_settings, sim_settings
+    from harvest.runtime.simulator import simulate
+
+    if cycles < 2:
+        raise HarvestError(f"the measured compensation stage needs at least 2 cycles, got {cycles}")
+    cfg = load_config("harvestflex", overrides)
+    sim, ctl = sim_settings(cfg), controller_settings(cfg)
+    settings = LocateSettings(order="nearest", ripe_threshold=ripe_threshold, strawberry_class=strawberry_class,
+                              hand_class=hand_class, tolerance_mm=ctl.tolerance_mm, kx=ctl.kx, ky=ctl.ky,
+                              trigger=ctl.trigger)
+    plug = RenderedApproach(size=size, detector=detector, settings=settings)
+    scenarios = ["misaligned", "normal"] * (cycles // 2) + ["misaligned"] * (cycles % 2)
+    records = simulate(sim, ctl, len(scenarios), seed, scenarios=scenarios, approach=plug)
+    errors, agree, scored, away, away_agree, unmeasured = [], 0, 0, 0, 0, 0
+    for record, (designed, measured) in zip(records, plug.measured):
+        expected = compensate((designed[0], designed[1], 0.0), (0.0, 0.0, 0.0), ctl.tolerance_mm, ctl.kx, ctl.ky,
+                              ctl.trigger).compensated
+        if measured is None:  # no decision from perception to score (the controller saw no target + gripper)
+            unmeasured += 1
+            continue
+        errors.append(float(np.hypot(measured[0] - designed[0], measured[1] - designed[1])))
+        same = bool(record.compensated) == expected
+        scored += 1
+        agree += same
+        if abs(max(abs(v) for v in designed) - ctl.tolerance_mm) > DECISION_MARGIN_MM:
+            away += 1
+            away_agree += same
+    e = np.array(errors) if errors else np.array([np.nan])
+    return {"cycles": len(records), "misaligned_cycles": scenarios.count("misaligned"),
+            "normal_cycles": scenarios.count("normal"), "measured_cycles": scored, "unmeasured_cycles": unmeasured,
+            "delta_xy_error_mm": {"median": float(np.median(e)), "p90": float(np.quantile(e, 0.9)),
+                                  "max": float(np.max(e))},
+            "decisions_agreeing": agree, "decision_agreement": None if not scored else agree / scored,
+            "decisions_away_from_tolerance": away, "decisions_away_agreeing": away_agree,
+            "decision_agreement_away_from_tolerance": None if not away else away_agree / away,
+            "frame_size": list(size), "redrawn_scenes": plug.redrawn, "seed": seed}
+
+
+def measured_compensation_table(weights: Path, cycles: int = 40, seed: int = 0, overrides=(),
+                                size: tuple[int, int] = (320, 240), device: str = "cpu"):
+    """:func:`measure_compensation` through a trained SRR-Net (:func:`srrnet_detector`) as a table.
+
+    Raises:
+        HarvestError: unusable weights, ``cycles`` < 2.
+    """
+    from harvest.engine.tables import Table
+
+    model, names, ripe = srrnet_detector(Path(weights), device)
+    strawberry, hand = class_ids(names)
+    data = measure_compensation(lambda rgb, instances: model(rgb), cycles, seed, overrides, size, ripe, strawberry,
+                                hand)
+    data["weights"] = str(weights)
+    rows = [["cycles (misaligned / normal)", f"{data['misaligned_cycles']} / {data['normal_cycles']}"],
+            ["cycles with a measured Δ", f"{data['measured_cycles']} / {data['cycles']}"],
+            ["|measured − true Δ| x–y, median (mm)", data["delta_xy_error_mm"]["median"]],
+            ["|measured − true Δ| x–y, p90 (mm)", data["delta_xy_error_mm"]["p90"]],
+            ["decisions agreeing with the true Δ (measured cycles)",
+             f"{data['decisions_agreeing']}/{data['measured_cycles']}"],
+            ["… of cycles > 3 mm from the tolerance",
+             f"{data['decisions_away_agreeing']}/{data['decisions_away_from_tolerance']}"]]
+    return Table(title=f"Compensation measured from rendered RGB-D frames by the FaultData SRR-Net "
+                       f"({data['cycles']} cycles, seed {seed})", columns=["what", "value"], rows=rows, data=data,
+                 digits=2,
+                 notes=[f"frames {size[0]}x{size[1]} rendered per cycle with the scenario's designed offset "
+                        "Δ = pick − effector (the ground truth); measured by " + str(weights) + " → tracker → "
+                        "depth → camera model (harvest.locate.RenderedApproach, order 'nearest'); the error is that "
+                        "of the first measured Δ; the decision is the controller's (compensated or not)",
+                        "computed: every value; inputs: the cycle count, the seed, the frame size, the weights"])

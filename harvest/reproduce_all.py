@@ -93,6 +93,7 @@ def _perception(inputs: ReproduceInputs, device: str) -> list[Table]:
 
 def reproduce_all(inputs: ReproduceInputs, out_dir: str | Path | None = None, *, cycles: int = 2000,
                   trials: int = 300, seed: int = 0, device: str = "cpu", snap_in_loop: bool = False,
+                  approach_cycles: int = 0, approach_size: Optional[tuple[int, int]] = None,
                   overrides: Sequence[str] = (), log: Callable[[str], None] = print) -> dict[str, list[Table]]:
     """Build every table the inputs allow; write each to ``out_dir/<name>.json`` and ``.md``.
 
@@ -102,6 +103,10 @@ def reproduce_all(inputs: ReproduceInputs, out_dir: str | Path | None = None, *,
         cycles: simulated cycles for the cycle-time table. trials: per scenario for success rate.
         snap_in_loop: the simulated slip decisions read SnapData SRR-Net features of rendered
             frames (``inputs.snap_weights``) instead of the episodes' ground-truth features.
+        approach_cycles: with ``inputs.fault_weights``, this many simulated cycles whose compensation
+            Δ is measured from rendered RGB-D frames through that SRR-Net
+            (:func:`harvest.locate.measured_compensation_table`); 0 = off. approach_size: (W, H) of
+            those frames (default: 320×240, FaultData's size in the demo).
         overrides: ``--set`` items for ``configs/harvestflex.yaml`` (runtime tables).
 
     Returns:
@@ -111,7 +116,8 @@ def reproduce_all(inputs: ReproduceInputs, out_dir: str | Path | None = None, *,
     from harvest.runtime.reproduce_cycles import cycle_time_report
 
     steps: list[tuple[str, Callable[[], list[Table]]]] = [
-        ("compensation", lambda: compensation_tables()),
+        ("compensation", lambda: compensation_tables() + _measured_compensation(inputs, approach_cycles, approach_size,
+                                                                              seed, overrides, device)),
         ("cycle_time", lambda: [cycle_time_report(cycles, seed, overrides)]),
         ("success_rate", lambda: _success_rate(inputs, trials, seed, overrides, snap_in_loop)),
         ("perception", lambda: _perception(inputs, device)),
@@ -145,6 +151,16 @@ def _success_rate(inputs: ReproduceInputs, trials: int, seed: int, overrides: Se
                                inputs.snap_weights if snap_in_loop and inputs.slip_weights is not None else None)
         tables.append(success_rate_table(trials, seed, overrides, weights=weights))
     return tables
+
+
+def _measured_compensation(inputs: ReproduceInputs, cycles: int, size: Optional[tuple[int, int]], seed: int,
+                           overrides: Sequence[str], device: str) -> list[Table]:
+    """The compensation stage measured through the FaultData SRR-Net (empty when off or without weights)."""
+    if cycles <= 0 or inputs.fault_weights is None:
+        return []
+    from harvest.locate import measured_compensation_table
+
+    return [measured_compensation_table(inputs.fault_weights, cycles, seed, overrides, size or (320, 240), device)]
 
 
 def _grasp(inputs: ReproduceInputs, device: str, out_dir) -> list[Table]:

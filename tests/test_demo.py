@@ -22,7 +22,7 @@ TINY = [
     "quick.grasp.train=30", "quick.grasp.val=15", "quick.grasp.size=64x48",
     "quick.grasp_train.imgsz=64", "quick.grasp_train.epochs=6",
     "quick.slip.train=30", "quick.slip.val=10", "quick.slip_train.epochs=6",
-    "quick.simulate.cycles=30", "quick.simulate.trials=2",
+    "quick.simulate.cycles=30", "quick.simulate.trials=2", "quick.simulate.approach_cycles=4",
 ]
 
 
@@ -83,6 +83,10 @@ def test_demo_end_to_end_on_tiny_data(tmp_path):
     assert figures["slip macro-F1 (val)"] > 0.34, figures
     field = [k for k in figures if k.startswith("field success with the trained models")]
     assert len(field) == 5 and all(0 <= figures[k] <= 100 for k in field), figures
+    # the compensation stage measured through the FaultData SRR-Net (4 rendered cycles)
+    assert figures["compensation: cycles with a measured Δ"].endswith("/4"), figures
+    measured = json.loads((out / "tables" / "compensation.json").read_text())
+    assert any("measured from rendered" in title and table["cycles"] == 4 for title, table in measured.items())
     assert summary["provenance"]["git_sha"] is None or len(summary["provenance"]["git_sha"]) == 40
 
 

@@ -107,6 +107,8 @@ def reproduce_all_cmd(
     cycles: int = typer.Option(2000, "--cycles", help="Simulated cycles for the cycle-time table."),
     trials: int = typer.Option(300, "--trials", help="Simulated trials per scenario for the success-rate table."),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulations."),
+    approach_cycles: int = typer.Option(0, "--approach-cycles", help="With --fault-weights: N simulated cycles whose "
+                                        "compensation Δ that SRR-Net measures from rendered RGB-D frames (0: off)."),
     device: str = typer.Option("cpu", "--device", help="cpu | cuda | cuda:N for scoring the models."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for <table>.json and <table>.md files."),
     overrides: Optional[List[str]] = SetOption,
@@ -121,7 +123,8 @@ def reproduce_all_cmd(
     if out is None and demo is not None:
         out = demo / "tables"
     results = reproduce_all(inputs, out, cycles=cycles, trials=trials, seed=seed, device=device,
-                            overrides=overrides or [], log=lambda m: typer.echo(m, err=True))
+                            approach_cycles=approach_cycles, overrides=overrides or [],
+                            log=lambda m: typer.echo(m, err=True))
     emit([t for tables in results.values() for t in tables], None)
     if out is not None:
         typer.echo(f"wrote {len(results)} table file pairs (.json, .md) to {out}")

@@ -48,6 +48,8 @@ quick:
     cycles: 300                # simulated cycles for the cycle-time table (confusion-matrix classifiers)
     trials: 40                 # trials per scenario for the success-rate table on the trained models
     snap_in_loop: true         # the slip decision runs the whole chain: rendered snap-off frames → SnapData SRR-Net → 7 features → LSTM (false: ground-truth features, faster)
+    approach_in_loop: true     # the compensation stage measured: rendered RGB-D approach frames → FaultData SRR-Net → tracker → depth → Δ → decision (false: not run)
+    approach_cycles: 40        # simulated cycles of that measurement (half misaligned, half aligned)
 
 paper:
   seed: 0                                            # as in quick
@@ -59,4 +61,4 @@ paper:
   srrnet: {arch: yolo11, model: n, imgsz: 640, epochs: 100, batch: 16, snap_imgsz: 640, snap_epochs: 50, baselines: [det, seg], overrides: []}  # ultralytics-like budgets
   grasp_train: {imgsz: 224, epochs: 60, batch: 32, overrides: [train.ema=true]}  # torchvision's MobileNetV3 input size
   slip_train: {epochs: 100, batch: 64, overrides: []}  # windows per step as in quick
-  simulate: {cycles: 2000, trials: 300, snap_in_loop: true}  # the slip decision reads SRR-Net features
+  simulate: {cycles: 2000, trials: 300, snap_in_loop: true, approach_in_loop: true, approach_cycles: 200}  # both chains measured

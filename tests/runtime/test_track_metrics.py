@@ -91,3 +91,29 @@ def test_locate_truth_reports_the_switch(tmp_path):
         del r["sequence"]
     (tmp_path / "t.jsonl").write_text("".join(json.dumps(r) + "\n" for r in truth))
     assert compare_with_truth(tmp_path / "f.jsonl", tmp_path / "t.jsonl", LocateSettings())["tracking"] is None
+
+
+def test_locate_truth_pairs_by_box_and_scores_decisions_away_from_the_tolerance(tmp_path):
+    """A located gripper 5 px from its true centroid but on its box (IoU 0.82) is paired; a decision
+    whose true Δ is 1 mm from T is scored in the overall agreement only."""
+    def frame(stem, hand_shift, true_dx):
+        truth = {"image": stem, "instances": [
+            {"cls": 0, "ripeness": 0.95, "layer": 1, "pixel": [15.0, 15.0], "box": [0, 0, 30, 30], "depth_mm": 400.0,
+             "arm_mm": [true_dx, 0.0, 400.0]},
+            {"cls": 1, "ripeness": None, "layer": 2, "pixel": [15.0, 55.0], "box": [0, 40, 30, 70], "depth_mm": 400.0,
+             "arm_mm": [0.0, 0.0, 400.0]}]}
+        fruit = {"track": 1, "ripeness": 0.95, "ripe": True, "score": 1.0, "box": [0, 0, 30, 30], "pixel": [15.0, 15.0],
+                 "camera_mm": [0, 0, 400], "arm_mm": [true_dx, 0.0, 400.0]}
+        grip = {"track": 1, "score": 0.9, "box": [hand_shift, 40, 30 + hand_shift, 70], "pixel": [15.0 + hand_shift, 55.0],
+                "camera_mm": [0, 0, 400], "arm_mm": [0.0, 0.0, 400.0]}
+        # the located decision is always "compensate"; the truth says so only for Δx > 10 mm
+        return truth, {"frame": f"{stem}.jpg", "fruits": [fruit], "gripper": grip, "target": 1,
+                       "error_mm": [true_dx, 0.0, 0.0], "compensate": True, "compensated_mm": [0, 0, 400]}
+    pairs = [frame("a", 5, 20.0), frame("b", 5, 9.0), frame("c", 0, 2.0)]
+    (tmp_path / "t.jsonl").write_text("".join(json.dumps(t) + "\n" for t, _ in pairs))
+    (tmp_path / "f.jsonl").write_text("".join(json.dumps(f) + "\n" for _, f in pairs))
+    t = compare_with_truth(tmp_path / "f.jsonl", tmp_path / "t.jsonl", LocateSettings())
+    assert (t["instances_paired"], t["instances_unpaired"]) == (6, 0)
+    assert (t["decisions"], t["decision_agreement"]) == (3, pytest.approx(1 / 3))
+    # frame b (true max |Δ| = 9, 1 mm from T) is left out of the margin-filtered agreement
+    assert (t["decisions_away_from_tolerance"], t["decision_agreement_away_from_tolerance"]) == (2, 0.5)
