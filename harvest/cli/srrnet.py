@@ -74,6 +74,8 @@ def eval_srrnet_cmd(
     half: bool = HalfOption,
     dtype: Optional[str] = DtypeOption,
     out: Optional[Path] = OutOption,
+    plots: Optional[Path] = typer.Option(None, "--plots", help="New or empty folder for the PR / F1 / P / R curves, "
+                                         "the confusion matrix and the val mosaics."),
 ) -> None:
     """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
     from harvest.engine.tables import check_out_path
@@ -81,9 +83,11 @@ def eval_srrnet_cmd(
 
     if out is not None:
         check_out_path(out)
+    if plots is not None and plots.exists() and (not plots.is_dir() or any(plots.iterdir())):
+        raise HarvestError("--plots must name a new or empty folder (eval never replaces files)", plots)
     _echo_root(data)
     emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device, multi_label=multi_label,
-                         dtype=dtype, half=half), out)
+                         dtype=dtype, half=half, plots=plots), out)
 
 
 @predict_app.command("srrnet")

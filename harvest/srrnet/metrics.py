@@ -205,6 +205,51 @@ def average_precision(tp: np.ndarray, scores: np.ndarray, num_gt: int) -> np.nda
     return ap
 
 
+def interpolated_pr(tp50: np.ndarray, scores: np.ndarray, num_gt: int) -> np.ndarray:
+    """The precision envelope of one class at IoU 0.5 sampled at the 101 recall points (the curve whose
+    mean is AP50; 0 beyond the largest recall reached). (101,) array; zeros when ``num_gt`` is 0."""
+    if num_gt == 0 or len(scores) == 0:
+        return np.zeros(len(RECALL_POINTS))
+    order = np.argsort(-np.asarray(scores), kind="mergesort")
+    tp_sum = np.cumsum(np.asarray(tp50, bool)[order], dtype=np.float64)
+    recall = tp_sum / num_gt
+    precision = tp_sum / np.arange(1, len(tp_sum) + 1)
+    precision = np.flip(np.maximum.accumulate(np.flip(precision)))
+    idx = np.searchsorted(recall, RECALL_POINTS, side="left")
+    return np.where(idx < len(recall), precision[np.minimum(idx, len(recall) - 1)], 0.0)
+
+
+CONFUSION_CONF = 0.25  # detection confusion matrix: predictions at or above this score (ultralytics' default)
+CONFUSION_IOU = 0.45   # ... paired one to one with ground truth of any class at box IoU >= this
+
+
+def detection_confusion(gt_boxes: np.ndarray, gt_classes: np.ndarray, pred_boxes: np.ndarray,
+                        pred_classes: np.ndarray, num_classes: int, iou_threshold: float = CONFUSION_IOU) -> np.ndarray:
+    """One image's (K+1, K+1) detection confusion counts: rows the true class, columns the predicted one,
+    index K = background. Pairs (any classes) are taken by descending IoU >= ``iou_threshold``, each
+    ground truth and prediction at most once; an unpaired ground truth counts as predicted background
+    (missed), an unpaired prediction as true background (a false detection)."""
+    matrix = np.zeros((num_classes + 1, num_classes + 1), np.int64)
+    iou = box_iou(pred_boxes, gt_boxes) if len(pred_boxes) and len(gt_boxes) else np.zeros((len(pred_boxes), len(gt_boxes)))
+    pi, gi = np.nonzero(iou >= iou_threshold)
+    order = np.argsort(-iou[pi, gi], kind="mergesort")
+    used_p, used_g = set(), set()
+    for k in order:
+        p, g = int(pi[k]), int(gi[k])
+        if p in used_p or g in used_g:
+            continue
+        used_p.add(p)
+        used_g.add(g)
+        matrix[gt_classes[g], pred_classes[p]] += 1
+    for g in range(len(gt_boxes)):
+        if g not in used_g:
+            matrix[gt_classes[g], num_classes] += 1
+    for p in range(len(pred_boxes)):
+        if p not in used_p:
+            matrix[num_classes, pred_classes[p]] += 1
+    return matrix
+
+
 def precision_recall_curves(tp50: np.ndarray, scores: np.ndarray, num_gt: int,
                             conf_points: np.ndarray = CONF_POINTS) -> tuple[np.ndarray, np.ndarray]:
     """Precision and recall of one class at IoU 0.5 for predictions with score ≥ each confidence.
@@ -288,6 +333,7 @@ class DetectionEvaluator:
         self._tp_mask: list[list[np.ndarray]] = [[] for _ in range(num_classes)]
         self._ripeness_err: list[list[np.ndarray]] = [[] for _ in range(num_classes)]
         self._num_gt = np.zeros(num_classes, np.int64)
+        self.confusion = np.zeros((num_classes + 1, num_classes + 1), np.int64)  # see detection_confusion
         self._image_ids: set = set()
         self._with_masks: bool | None = None  # decided by the first image that has predictions
 
@@ -331,6 +377,9 @@ class DetectionEvaluator:
         if pred_masks is not None and len(pred_classes) and gt_masks_all is None:
             raise ValueError(f"image {image_id!r}: predictions have masks but the ground truth has none")
         hw = gt.get("hw")
+        keep = pred_scores >= CONFUSION_CONF
+        self.confusion += detection_confusion(gt_boxes, gt_classes, pred_boxes[keep], pred_classes[keep],
+                                              self.num_classes)
 
         for cls in range(self.num_classes):
             gi = np.flatnonzero(gt_classes == cls)
@@ -354,6 +403,29 @@ class DetectionEvaluator:
             ok = hit >= 0
             errors = np.abs(pred_ripeness[pi[ok]] - gt_ripeness[gi[hit[ok]]])
             self._ripeness_err[cls].append(errors[np.isfinite(errors)])
+
+    def curves(self) -> dict:
+        """Per kind ("box", "mask") and class with ground truth: precision and recall against confidence
+        (IoU 0.5, ``CONF_POINTS``), F1 from them, and the interpolated PR curve (``RECALL_POINTS``) with
+        its AP50 — the data of the PR / F1 / P / R curve plots."""
+        kinds = ["box"] + (["mask"] if self._with_masks else [])
+        out = {"conf": CONF_POINTS, "recall_points": RECALL_POINTS}
+        for kind in kinds:
+            store = self._tp_box if kind == "box" else self._tp_mask
+            per_class = {}
+            for cls, name in enumerate(self.names):
+                n = int(self._num_gt[cls])
+                if n == 0:
+                    continue
+                tp = np.concatenate(store[cls])[:, self._t50] if store[cls] else np.zeros(0, bool)
+                scores = np.concatenate(self._scores[cls]) if self._scores[cls] else np.zeros(0)
+                precision, recall = precision_recall_curves(tp, scores, n)
+                pr = interpolated_pr(tp, scores, n)
+                per_class[name] = {"precision": precision, "recall": recall,
+                                   "f1": 2 * precision * recall / np.maximum(precision + recall, 1e-16),
+                                   "pr": pr, "ap50": float(pr.mean())}
+            out[kind] = per_class
+        return out
 
     def compute(self) -> dict:
         """Metrics per class name and "all"; ``None`` where undefined (no ground truth / no ripeness).

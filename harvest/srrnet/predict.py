@@ -261,7 +261,9 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     summary = PredictSummary(out_dir)
     coco: list[dict] = []
     start = time.perf_counter()
-    for path in images:
+    from harvest.engine.progress import epoch_bar
+
+    for path in epoch_bar(images, len(images), "predict") if len(images) > 1 else images:
         try:
             _refuse_link_out(source, path)
             image = read_image(path)

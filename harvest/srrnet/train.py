@@ -8,8 +8,10 @@ What one run does: the train split through the augmentation pipeline (mosaic clo
 weights and biases) with a linear warm-up and a decaying LR, EMA weights, AMP on CUDA, gradient
 clipping, and after every epoch a validation of the EMA weights (:func:`harvest.srrnet.val.validate`,
 conf 0.001), a ``results.csv`` row, ``weights/last.pt`` (atomic) and ``best.pt`` on the best
-fitness (see ``val.py``), and ``results.png``. ``harvest.engine.loop.fit`` runs the epochs and
-makes ``resume`` exact. Under ``torchrun`` the same call trains with DDP (``ddp.py``).
+fitness (see ``val.py``), and ``results.png``; ``labels.jpg`` before the first epoch, and after the
+last, ``best.pt`` on the whole val split with its plots in the run folder (PR / F1 / P / R curves,
+``confusion_matrix.png``, ``val_batch0_{labels,pred}.jpg``; :mod:`harvest.srrnet.plots`).
+``harvest.engine.loop.fit`` runs the epochs and makes ``resume`` exact. Under ``torchrun`` the same call trains with DDP (``ddp.py``).
 """
 
 from __future__ import annotations
@@ -267,6 +269,9 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         run_dir = new_run_dir("srrnet", out=out)
         write_args(run_dir, cfg, {"data": spec.extra["data"], "weights": str(weights) if weights else None,
                                   "world_size": dist.world_size})
+        from harvest.srrnet.plots import plot_labels
+
+        plot_labels(train_set.entries, names, run_dir / "labels.jpg")
     if not dist.is_main:  # other ranks write their (identical) checkpoints to a scratch folder, deleted at the end
         scratch = Path(tempfile.mkdtemp(prefix=f"harvest-rank{dist.rank}-"))
         run_dir = scratch
@@ -350,13 +355,15 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     if not dist.is_main:
         return {"run_dir": None, "best": None, "last": None, "best_fitness": result["best_fitness"],
                 "results": None, "table": None}
-    final = final_evaluation(result["best"], root, dev, workers=int(t["workers"]))
+    final = final_evaluation(result["best"], root, dev, workers=int(t["workers"]), plots=run_dir)
     return {"run_dir": run_dir, "best": result["best"], "last": result["last"],
             "best_fitness": result["best_fitness"], "results": final.data, "table": final}
 
 
-def final_evaluation(best: Path, data: str | Path, device: torch.device, workers: int = 0):
-    """``best.pt`` scored on the whole val split (what ``harvest eval srrnet`` prints)."""
+def final_evaluation(best: Path, data: str | Path, device: torch.device, workers: int = 0,
+                     plots: Path | None = None):
+    """``best.pt`` scored on the whole val split (what ``harvest eval srrnet`` prints); the evaluation
+    plots into ``plots`` (the run folder)."""
     from harvest.srrnet.val import evaluate_srrnet
 
-    return evaluate_srrnet(best, data, "val", device=str(device), workers=workers)
+    return evaluate_srrnet(best, data, "val", device=str(device), workers=workers, plots=plots)

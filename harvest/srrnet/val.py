@@ -89,7 +89,8 @@ def metrics_row(results: dict) -> dict[str, float]:
 @torch.no_grad()
 def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: float = 0.001, iou: float = 0.7,
              max_det: int = 300, multi_label: bool = True, batch: int = 16, max_images: int = 0,
-             workers: int = 0, ripe_threshold: float = 0.8, precision=None) -> dict:
+             workers: int = 0, ripe_threshold: float = 0.8, precision=None, plots: str | Path | None = None,
+             progress: bool = False) -> dict:
     """Score ``model`` on a letterboxing :class:`~harvest.datasets.seg_dataset.YoloSegDataset`.
 
     Args:
@@ -99,6 +100,9 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
         batch: images per forward pass. max_images: score only the first N images (0: all).
         workers: DataLoader worker processes. precision: the forward pass's
             :class:`~harvest.engine.precision.Precision` (None: fp32); post-processing runs in fp32.
+        plots: a folder for the evaluation plots (:mod:`harvest.srrnet.plots`: PR / F1 / P / R curves,
+            the detection confusion matrix, label and prediction mosaics); None: no plots.
+        progress: a tqdm bar over the batches on a terminal (:func:`harvest.engine.progress.epoch_bar`).
 
     Returns:
         :meth:`DetectionEvaluator.compute` results (per class name and "all"), plus
@@ -106,7 +110,9 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
     """
     from harvest.datasets.seg_dataset import collate
     from harvest.engine.precision import FP32, to_float
+    from harvest.engine.progress import epoch_bar
     from harvest.srrnet.metrics import DetectionEvaluator
+    from harvest.srrnet.plots import MOSAIC_IMAGES, write_eval_plots
     from harvest.srrnet.postprocess import letterboxes_from_batch, postprocess
 
     start = time.perf_counter()
@@ -120,8 +126,9 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
     names = list(dataset.names)
     evaluator = DetectionEvaluator(len(names), names)
     skip = no_ripeness_classes(names)
-    index = 0
-    for batch_items in loader:
+    index, samples = 0, []
+    batches = epoch_bar(loader, len(loader), "val") if progress else loader
+    for batch_items in batches:
         images = batch_items["images"].to(device)
         with (precision or FP32).autocast():
             outputs = to_float(model(images))
@@ -131,9 +138,14 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
                                  end2end=getattr(model, "end2end", None))
         for det in detections:
             entry = dataset.entries[index]
-            evaluator.add(str(entry.image), gt_from_entry(entry), det.as_prediction())
+            gt, pred = gt_from_entry(entry), det.as_prediction()
+            evaluator.add(str(entry.image), gt, pred)
+            if plots is not None and len(samples) < MOSAIC_IMAGES:
+                samples.append((entry.image, gt, pred))
             index += 1
     results = evaluator.compute()
+    if plots is not None:
+        write_eval_plots(evaluator, samples, names, plots)
     results["all"]["seconds"] = round(time.perf_counter() - start, 3)
     return results
 
@@ -141,13 +153,14 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
 def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", imgsz: int | None = None,
                     conf: float | None = None, device: str = "cpu", batch: int | None = None,
                     workers: int = 0, multi_label: bool | None = None, dtype: str | None = None,
-                    half: bool = False):
+                    half: bool = False, plots: str | Path | None = None, progress: bool = True):
     """``harvest eval srrnet``: a checkpoint on a whole split → the per-class metrics :class:`Table`.
 
     ``imgsz`` defaults to the training size stored in the checkpoint, ``conf`` to ``val.conf``
     (0.001), ``multi_label`` (NMS keeps one box per anchor and class above ``conf``; False: one per
     anchor, as ultralytics' predict does) to ``val.multi_label``. The checkpoint's classes must match the dataset's names (order included).
     ``dtype`` / ``half``: the forward pass's precision (:func:`harvest.engine.precision.resolve_precision`).
+    ``plots``: a folder for the evaluation plots (see :func:`validate`). ``progress``: a bar on a terminal.
 
     Raises:
         HarvestError: bad checkpoint, dataset, split or size; class names that differ.
@@ -175,7 +188,8 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     results = validate(model, dataset, dev, conf=threshold, iou=float(vcfg.get("iou", 0.7)),
                        max_det=int(vcfg.get("max_det", 300)), multi_label=multi,
                        batch=int(batch or vcfg.get("batch", 16)), workers=workers,
-                       ripe_threshold=float(post.get("ripe_threshold", 0.8)), precision=precision)
+                       ripe_threshold=float(post.get("ripe_threshold", 0.8)), precision=precision, plots=plots,
+                       progress=progress)
     seconds = results["all"].pop("seconds")
     selection = (f"top-{int(vcfg.get('max_det', 300))} of the one-to-one scores, no NMS"
                  if getattr(model, "end2end", False) else
@@ -184,6 +198,8 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
              f"imgsz {size}, conf {threshold:g}, {selection}, {precision.name}, {seconds:.1f}s",
              f"fitness (0.1·mAP50 + 0.9·mAP50-95, box + mask) {fitness(results):.4f}",
              "AP: COCO 101-point interpolation, IoU 0.50:0.05:0.95, greedy matching by score"]
+    if plots is not None:
+        notes.append(f"plots: PR / F1 / P / R curves, confusion matrix and val mosaics in {plots}")
     if dataset.skipped:
         notes.append(f"{dataset.skipped} unusable image(s) of split '{split}' left out (see 'harvest data check')")
     title = f"srrnet {Path(weights).name} on {split} ({results['all']['images']} images)"

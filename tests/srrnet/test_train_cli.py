@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import cv2
 import pytest
 import torch
 from typer.testing import CliRunner
@@ -15,6 +16,8 @@ from harvest.cli import app
 from harvest.datasets.synth import generate
 
 IMGSZ = 64
+PLOTS = tuple(f"{kind}{curve}_curve.png" for kind in ("Box", "Mask") for curve in ("PR", "F1", "P", "R")) + (
+    "confusion_matrix.png", "val_batch0_labels.jpg", "val_batch0_pred.jpg")
 
 
 def harvest(*args: str, check: bool = True):
@@ -41,6 +44,9 @@ def test_train_eval_predict_smoke(tiny_fault, tmp_path):
     assert "strawberry" in proc.output and "ripeness MAE" in proc.output
     for name in ("args.yaml", "results.csv", "results.png", "weights/last.pt", "weights/best.pt"):
         assert (run / name).is_file(), name
+    # the pictures a detection user checks first, each a decodable image
+    for name in PLOTS + ("labels.jpg",):
+        assert cv2.imread(str(run / name)) is not None, name
     with open(run / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 1
@@ -60,6 +66,13 @@ def test_train_eval_predict_smoke(tiny_fault, tmp_path):
     assert set(data) >= {"strawberry", "hand", "all"}
     assert set(data["strawberry"]["box"]) >= {"P", "R", "mAP50", "mAP50_95"}
     assert "mask" in data["all"] and data["all"]["instances"] > 0
+    plots = tmp_path / "plots"
+    harvest("eval", "srrnet", "--weights", str(run / "weights" / "best.pt"), "--data", str(tiny_fault),
+            "--plots", str(plots))
+    assert sorted(p.name for p in plots.iterdir()) == sorted(PLOTS)
+    refused = harvest("eval", "srrnet", "--weights", str(run / "weights" / "best.pt"), "--data", str(tiny_fault),
+                      "--plots", str(plots), check=False)
+    assert refused.exit_code == 2 and "new or empty folder" in refused.output
 
     pred = tmp_path / "pred"
     proc = harvest("predict", "srrnet", "--weights", str(run / "weights" / "best.pt"), "--source",
