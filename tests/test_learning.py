@@ -18,11 +18,13 @@ from harvest.srrnet.postprocess import postprocess  # noqa: E402
 
 
 def test_srrnet_overfits_four_images():
-    """120 steps on four 64 px images (a strawberry and a gripper each): train-set box mAP50 >= 0.8
-    after the BatchNorm statistics are recomputed on the images (measured under load: 0.88 after
-    100 steps, 1.00 after 200; the untrained network scores ~0)."""
+    """300 steps on four 64 px images (a strawberry and a gripper each): train-set box mAP50 >= 0.8
+    after the BatchNorm statistics are recomputed on the images (the untrained network scores ~0).
+    Measured on an Intel Xeon: 0.88 after 100 steps, 1.00 after 200; on an AMD EPYC the small
+    strawberries learn later (strawberry AP50 0.505 after 120 and 200 steps, 0.752 after 300; hand 1.0),
+    so mean 0.876 at 300 — the step count leaves room on both."""
     torch.set_num_threads(1)
-    _, model, images, targets = overfit(120)
+    _, model, images, targets = overfit(300)
     recalibrate_batchnorm(model, [(images,)], torch.device("cpu"), len(images))
     model.eval()
     with torch.no_grad():

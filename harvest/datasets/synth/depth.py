@@ -126,10 +126,18 @@ APPROACH_OFFSETS_MM = ((4.0, -3.0), (18.0, 4.0), (-5.0, 6.0), (-6.0, -22.0), (2.
 APPROACH_FRAMES = 6
 
 
+class GripperOffImage(ValueError):
+    """An approach scene whose gripper, placed at the designed offset, falls outside the image."""
+
+
 def approach_sequence(rng: np.random.Generator, size: tuple[int, int], camera: Camera, offset_mm: tuple[float, float],
                       frames: int = APPROACH_FRAMES, noise: bool = True):
     """Frames of the gripper rising under one ripe fruit, its centre held at ``offset_mm`` (arm x, y)
-    from the fruit's point, i.e. ``Δ = p − e ≈ offset``. Yields ``(image, instances, depths, depth)``."""
+    from the fruit's point, i.e. ``Δ = p − e ≈ offset``. Yields ``(image, instances, depths, depth)``.
+
+    Raises:
+        GripperOffImage: the scene leaves no room for the gripper at that offset (draw another one).
+    """
     from harvest.datasets.synth.common import apply_camera
     from harvest.datasets.synth.fault import gripper_patch, fault_scene
     from harvest.datasets.synth.scene import render_layers
@@ -163,6 +171,8 @@ def approach_sequence(rng: np.random.Generator, size: tuple[int, int], camera: C
             py0, px0 = max(patch.y0, 0), max(patch.x0, 0)
             sub = patch.mask[py0 - patch.y0:height - patch.y0, px0 - patch.x0:width - patch.x0]
             pr, pc = np.nonzero(sub)
+            if not pr.size:
+                raise GripperOffImage("the gripper patch left the image; draw another scene")
             u_e, v_e = pc.mean() + px0, pr.mean() + py0
             # arm y of a camera point at depth Z on row v: Z·(R[1,1]·(v−cy)/fy + R[1,2]) + t_y
             r = t_arm[1, 1] * (v_e - camera.cy) / camera.fy + t_arm[1, 2]

@@ -23,6 +23,7 @@ from harvest.datasets.synth.episodes import (FEATURES, STATE_NAMES, episode_feat
 from harvest.datasets.synth.fault import HAND_RIPENESS, render_fault_image
 from harvest.datasets.synth.micro import GRASP_CLASSES, render_grasp_frame
 from harvest.engine.csvrows import csv_text
+from harvest.errors import HarvestError
 
 # the paper's class totals in GraspData (389 ripe, 346 empty, 388 unripe): --train/--val are split
 # over the classes in this ratio
@@ -131,8 +132,16 @@ def _write_approach(out_dir: Path, sequences: int, size: tuple[int, int], seed: 
     for s in range(sequences):
         offset = synth_depth.APPROACH_OFFSETS_MM[s % len(synth_depth.APPROACH_OFFSETS_MM)]
         rng = synth_depth.depth_rng(seed, "test", s)
-        for f, (image, instances, depths, depth) in enumerate(
-                synth_depth.approach_sequence(rng, size, camera, offset, noise=noise)):
+        for _ in range(20):  # a scene with no room for the gripper at this offset: the same stream draws another
+            try:
+                sequence = list(synth_depth.approach_sequence(rng, size, camera, offset, noise=noise))
+                break
+            except synth_depth.GripperOffImage:
+                continue
+        else:
+            raise HarvestError(f"could not place the gripper of approach sequence {s} in 20 scenes at {size[0]}x"
+                               f"{size[1]}; use a larger --size")
+        for f, (image, instances, depths, depth) in enumerate(sequence):
             name = f"seq{s:04d}_f{f:03d}"
             rows = [label_row(inst.cls, inst.ripeness, inst.polygon, *size) for inst in instances]
             write_jpeg(img_dir / f"{name}.jpg", image)
