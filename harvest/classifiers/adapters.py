@@ -87,10 +87,11 @@ class LoadedModel:
 
 def _load_eager(path: Path, task: str) -> LoadedModel:
     from harvest.engine.checkpoint import build_from_checkpoint, checkpoint_entry, load_checkpoint
+    from harvest.engine.config import run_config
 
     ckpt = load_checkpoint(path, expect={"task": task})
     model = build_from_checkpoint(ckpt, path)
-    config = ckpt.get("config") or {}
+    config = run_config(ckpt)
     extra = ckpt.get("extra") or {}
     names = list(ckpt.get("names") or [])
     if task == "grasp":
@@ -98,14 +99,14 @@ def _load_eager(path: Path, task: str) -> LoadedModel:
         return LoadedModel(model, "eager", task, names, imgsz, {}, str(path))
     if task == "slip":
         info = {"mean": checkpoint_entry(ckpt, path, "extra.mean"), "std": checkpoint_entry(ckpt, path, "extra.std"),
-                "window": int(extra.get("window", 5))}
+                "window": int(extra.get("window", config["data"]["window"]))}
         return LoadedModel(model, "eager", task, names, None, info, str(path))
     from harvest.export.wrappers import srrnet_export_module
 
     imgsz = int(extra.get("imgsz") or config["train"]["imgsz"])
-    post = config.get("postprocess") or {}
-    info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-            "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
+    post = config["postprocess"]
+    info = {"conf": float(post["conf"]), "iou": float(post["iou"]),
+            "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
             "end2end": bool(getattr(model, "end2end", False))}
     module = srrnet_export_module(model, imgsz, info["max_det"]).eval()
     info["outputs"] = list(module.output_names)
@@ -134,6 +135,7 @@ def _load_exported(path: Path, task: str, kind: str, trust_code: bool) -> Loaded
 
 
 def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> LoadedModel:
+    from harvest.engine.config import default_config
     from harvest.export.metadata import meta_problems
 
     problems = meta_problems(meta, task)  # before any buffer is sized from these fields
@@ -142,14 +144,16 @@ def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> Loa
                            f"'harvest export {task} --format {kind}'", path)
     names = list(meta.get("names") or [])
     if task == "slip":
-        info = {"mean": meta["mean"], "std": meta["std"], "window": int(meta.get("window", 5))}
+        info = {"mean": meta["mean"], "std": meta["std"],
+                "window": int(meta["window"] if "window" in meta else default_config("slip")["data"]["window"])}
         return LoadedModel(module, kind, task, names, None, info, str(path))
     imgsz = int(meta["input"]["shape"][-1])
     info = {}
     if task == "srrnet":
-        post = meta.get("postprocess") or {}
-        info = {"conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-                "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
+        # a key a hand-edited meta.json lacks: the srrnet.yaml default, as for a checkpoint's config
+        post = {**default_config("srrnet")["postprocess"], **(meta.get("postprocess") or {})}
+        info = {"conf": float(post["conf"]), "iou": float(post["iou"]),
+                "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
                 "end2end": bool(post.get("end2end", False)), "outputs": [o["name"] for o in meta["outputs"]]}
     return LoadedModel(module, kind, task, names, imgsz, info, str(path))
 

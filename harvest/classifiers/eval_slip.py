@@ -18,6 +18,7 @@ import numpy as np
 
 from harvest.datasets.slip import (CLASS_NAMES, NUM_CLASSES, SlipSequence, make_windows, read_slip_csv,
                                    resolve_slip_csv)
+from harvest.engine.config import run_config
 from harvest.errors import HarvestError
 
 SPLITS = ("auto", "val", "all")
@@ -149,7 +150,7 @@ def evaluate_slip(weights: str | Path, data: str | Path, *, split: str = "auto",
     used = "val" if (split == "val" or (split == "auto" and same_data)) else "all"
     sequences = read_slip_csv(data)
     if used == "val":
-        parts = prepare_data(data, ckpt["config"])
+        parts = prepare_data(data, run_config(ckpt))
         windows = parts.val
         plot_names = set(parts.val_sequences)
         what = ("validation windows of the training run (paper protocol: they include copies of training "

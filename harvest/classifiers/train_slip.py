@@ -19,6 +19,7 @@ from torch import nn
 
 from harvest.datasets.slip import (CLASS_NAMES, NUM_CLASSES, SlipSplit, read_slip_csv, resolve_slip_csv,
                                    split_windows)
+from harvest.engine.config import run_config
 from harvest.errors import HarvestError
 
 MODEL_NAME = "slip_lstm"
@@ -92,7 +93,7 @@ def prepare_data(data: str | Path, cfg: dict) -> SlipSplit:
         split = split_windows(sequences, window=d["window"], horizon=d["horizon"], rule=d["label_rule"],
                               val_fraction=d["val_fraction"], seed=cfg["train"]["seed"],
                               oversample_train=d["oversample"], paper_protocol=d["paper_protocol"],
-                              oversample_target=d.get("oversample_target", 1.0))  # absent in older runs
+                              oversample_target=d["oversample_target"])
     for item in caught:
         print(f"warning: {item.message}", file=sys.stderr, flush=True)
     return split
@@ -166,7 +167,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
             raise HarvestError("no weights/last.pt in this folder, nothing to resume; check --out", out)
         resume_ckpt = load_checkpoint(last, expect={"task": "slip"})
     cfg = resolve_config(overrides, epochs=epochs, batch=batch, device=device, seed=seed,
-                         paper_protocol=paper_protocol, base=resume_ckpt["config"] if resume_ckpt else None)
+                         paper_protocol=paper_protocol, base=run_config(resume_ckpt) if resume_ckpt else None)
     train = cfg["train"]
     torch_device = select_device(train["device"])
     data = resolve_slip_csv(data)

@@ -155,3 +155,27 @@ def load_config(name: str, overrides: Iterable[str] = (), path: str | Path | Non
     if path is not None:
         cfg = merge_file(cfg, path)
     return apply_overrides(cfg, overrides)
+
+
+def with_defaults(name: str, cfg: dict | None) -> dict:
+    """``cfg`` (e.g. the config a checkpoint saved) over the packaged defaults of config ``name``:
+    every key of the YAML is present, the saved values win. The one way code reads a run's
+    settings, so no caller restates a YAML default (an older run lacks the keys added since)."""
+    return _deep_merge(default_config(name), cfg or {})
+
+
+def run_config(ckpt: dict) -> dict:
+    """The resolved config of a checkpoint's run, completed from the YAML of its task (a task without
+    a packaged config, such as a test's toy task, gets its saved config as it is)."""
+    task = str(ckpt.get("task"))
+    return with_defaults(task, ckpt.get("config")) if task in CONFIG_NAMES else copy.deepcopy(ckpt.get("config") or {})
+
+
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out

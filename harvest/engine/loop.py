@@ -46,7 +46,7 @@ from torch import nn
 
 from harvest.engine import progress
 from harvest.engine.checkpoint import FORMAT, FORMAT_VERSION, all_finite, fitness_or_neg_inf, save_checkpoint
-from harvest.engine.config import flatten
+from harvest.engine.config import flatten, run_config
 from harvest.engine.ema import ModelEMA
 from harvest.engine.run import append_results, truncate_results, versions
 from harvest.engine.seed import capture_rng_state, restore_rng_state
@@ -113,7 +113,7 @@ def check_resume(ckpt: dict, path: str | Path, spec: RunSpec) -> None:
     now = {"task": spec.task, "model": spec.model_name, "data_fingerprint": spec.data_fingerprint}
     then.update({f"model_kwargs.{k}": v for k, v in flatten(ckpt.get("model_kwargs") or {}).items()})
     now.update({f"model_kwargs.{k}": v for k, v in flatten(spec.model_kwargs).items()})
-    then.update({f"config.{k}": v for k, v in flatten(ckpt.get("config") or {}).items()
+    then.update({f"config.{k}": v for k, v in flatten(run_config(ckpt)).items()
                  if k not in RESUME_FREE_KEYS})
     now.update({f"config.{k}": v for k, v in flatten(spec.config).items() if k not in RESUME_FREE_KEYS})
     diffs = [f"{k} (run: {then.get(k)!r}, now: {now.get(k)!r})"

@@ -195,7 +195,7 @@ def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str
     run unless given. ``data_hint`` names the ``--data`` argument in the error.
     """
     from harvest.engine.checkpoint import load_checkpoint
-    from harvest.engine.config import apply_overrides, load_config
+    from harvest.engine.config import apply_overrides, load_config, run_config
 
     explicit = list(explicit)
     if resume is None:
@@ -207,6 +207,6 @@ def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str
     if not last.is_file():
         raise HarvestError("no weights/last.pt here, nothing to resume; pass the run folder as --out", resume)
     ckpt = load_checkpoint(last, expect={"task": task})
-    cfg = apply_overrides(ckpt["config"], explicit)
+    cfg = apply_overrides(run_config(ckpt), explicit)  # keys added since the run began: their defaults
     root = Path(data) if data is not None else Path(ckpt["extra"]["data"])
     return cfg, root, (ckpt, last)

@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from harvest.engine.durable import durable_path, write_error
+from harvest.engine.config import run_config
 from harvest.errors import HarvestError
 from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, quiet_torchscript, write_program_format
 from harvest.export.metadata import META_FILE, build_metadata, dumps
@@ -94,8 +95,7 @@ def _require_onnx():
 def _default_imgsz(task: str, ckpt: dict) -> int | None:
     if task == "slip":
         return None
-    train = (ckpt.get("config") or {}).get("train") or {}
-    return int(train.get("imgsz", 640 if task == "srrnet" else 224))
+    return int(run_config(ckpt)["train"]["imgsz"])
 
 
 def _check_imgsz(task: str, imgsz: int | None) -> None:
@@ -114,7 +114,7 @@ def prepare(task: str, weights: str | Path, imgsz: int | None = None):
 
     Returns:
         (module, ckpt, imgsz, window): the eval-mode export module (SRR-Net fused and wrapped with
-        its decoding), the checkpoint dict, the input size used (None for slip) and the slip window.
+        its decoding), the checkpoint dict, the input size used (None for slip) and the slip window (0 for the others).
     """
     from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
 
@@ -125,10 +125,11 @@ def prepare(task: str, weights: str | Path, imgsz: int | None = None):
         imgsz = _default_imgsz(task, ckpt)
     _check_imgsz(task, imgsz)
     model = build_from_checkpoint(ckpt, weights)
-    window = int((ckpt.get("extra") or {}).get("window", 5))
+    cfg = run_config(ckpt)
+    # the slip window the run trained with (older runs kept it only in the config); unused by the others
+    window = int((ckpt.get("extra") or {}).get("window", cfg["data"]["window"])) if task == "slip" else 0
     if task == "srrnet":
-        post = (ckpt.get("config") or {}).get("postprocess") or {}
-        module = srrnet_export_module(model, imgsz, int(post.get("max_det", 300)))
+        module = srrnet_export_module(model, imgsz, int(cfg["postprocess"]["max_det"]))
     else:
         module = LogitsExport(model)
         # a traced nn.LSTM creates its zero initial state on the tracing device (a CPU constant in
@@ -353,7 +354,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
 
         with _writing(path):  # quantize_export writes and checks in a temporary folder, --out last
             errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
-                                             onnx_exporter or "dynamo", log, config=ckpt.get("config") or {})
+                                             onnx_exporter or "dynamo", log, config=run_config(ckpt))
             opencv = check_opencv(module, path, meta, check_input, int8=True)  # removes --out if it disagrees
         return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record,
                             opencv)

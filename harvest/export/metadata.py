@@ -28,7 +28,7 @@ import json
 import math
 from pathlib import Path
 
-from harvest.engine.config import default_config
+from harvest.engine.config import with_defaults
 from harvest.srrnet.val import no_ripeness_classes
 
 FORMAT = "harvest-export"
@@ -66,7 +66,8 @@ def meta_problems(meta: dict, task: str) -> list[str]:
     if task == "slip":
         features = meta.get("features")
         count = len(features) if isinstance(features, list) and features else 7
-        if not _number(meta.get("window", 5), 1, 1000, True):
+        window = meta["window"] if "window" in meta else with_defaults("slip", None)["data"]["window"]
+        if not _number(window, 1, 1000, True):
             problems.append(f"'window' must be an integer in [1, 1000], got {meta.get('window')!r:.40}")
         for key, low in (("mean", -1e12), ("std", 1e-12)):
             value = meta.get(key)
@@ -118,9 +119,7 @@ OUTPUT_MEANINGS_E2E = dict(
 
 def _section(ckpt: dict, task: str, name: str) -> dict:
     """Config section ``name`` of the checkpoint's run, missing keys filled from the packaged defaults."""
-    merged = dict(default_config(task).get(name) or {})
-    merged.update((ckpt.get("config") or {}).get(name) or {})
-    return merged
+    return with_defaults(task, ckpt.get("config"))[name]
 
 
 def _plain(value):
@@ -161,19 +160,19 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
     }
     if task == "srrnet":
         post = _section(ckpt, "srrnet", "postprocess")
-        kwargs = ckpt.get("model_kwargs") or {}
+        kwargs = {**_section(ckpt, "srrnet", "model"), **(ckpt.get("model_kwargs") or {})}
         meta["input"] = {"name": "images", "shape": list(input_shape), "dtype": "float32", "layout": "NCHW",
                          "channels": "RGB", "value_scale": 1.0 / 255.0, "mean": [0.0, 0.0, 0.0],
                          "std": [1.0, 1.0, 1.0], "resize": "letterbox", "pad_value": 114,
                          "note": "scale the longer side to fit S keeping the aspect ratio, centre it on a "
                                  "grey (114) S x S canvas; the batch dimension is free"}
         meta["postprocess"] = {
-            "conf": float(post.get("conf", 0.25)), "iou": float(post.get("iou", 0.7)),
-            "max_det": int(post.get("max_det", 300)), "ripe_threshold": float(post.get("ripe_threshold", 0.8)),
+            "conf": float(post["conf"]), "iou": float(post["iou"]),
+            "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
             "no_ripeness_classes": list(no_ripeness_classes(names)),
             "mask_threshold": 0.5, "strides": [8, 16, 32],
-            "reg_max": 1 if end2end else int(kwargs.get("reg_max", 16)), "end2end": bool(end2end),
-            "ripeness_max": float(kwargs.get("ripeness_max", 1.1)),
+            "reg_max": 1 if end2end else int(kwargs["reg_max"]), "end2end": bool(end2end),
+            "ripeness_max": float(kwargs["ripeness_max"]),
         }
     elif task == "grasp":
         meta["input"] = {"name": "images", "shape": list(input_shape), "dtype": "float32", "layout": "NCHW",
@@ -196,9 +195,9 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         meta["features"] = list(FEATURES)
         meta["mean"] = [float(v) for v in _plain(extra["mean"])]
         meta["std"] = [float(v) for v in _plain(extra["std"])]
-        meta["window"] = int(extra.get("window", data.get("window", 5)))
-        meta["horizon"] = int(extra.get("horizon", data.get("horizon", 3)))
-        meta["label_rule"] = str(extra.get("label_rule", data.get("label_rule", "max")))
+        meta["window"] = int(extra.get("window", data["window"]))
+        meta["horizon"] = int(extra.get("horizon", data["horizon"]))
+        meta["label_rule"] = str(extra.get("label_rule", data["label_rule"]))
         meta["rule"] = {"consecutive": 2,
                         "text": "2 consecutive 'slipped' -> abort; 2 consecutive 'slipping' -> secondary "
                                 "snap-off (once per cycle); 2 consecutive 'normal' -> carry on"}

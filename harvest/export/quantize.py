@@ -221,19 +221,18 @@ def evaluate_file(task: str, path: Path, data, imgsz: int, meta: dict, config: d
 
     if meta.get("postprocess", {}).get("end2end"):
         raise HarvestError("--int8 does not support end-to-end (YOLO26-family) exports yet; export fp32")
-    vcfg = config.get("val") or {}
-    post = config.get("postprocess") or {}
+    vcfg, post = config["val"], config["postprocess"]
     names = [o["name"] for o in meta["outputs"]]
-    results = validate(_DecodedDict(runner, names), dataset, torch.device("cpu"), conf=float(vcfg.get("conf", 0.001)),
-                       iou=float(vcfg.get("iou", 0.7)), max_det=int(vcfg.get("max_det", 300)),
-                       multi_label=bool(vcfg.get("multi_label", True)), batch=8,
-                       ripe_threshold=float(post.get("ripe_threshold", 0.8)))
+    results = validate(_DecodedDict(runner, names), dataset, torch.device("cpu"), conf=float(vcfg["conf"]),
+                       iou=float(vcfg["iou"]), max_det=int(vcfg["max_det"]),
+                       multi_label=bool(vcfg["multi_label"]), batch=8,
+                       ripe_threshold=float(post["ripe_threshold"]))
     every = results["all"]
     out = {f"{kind}_{key}": float(every[kind][key]) for kind in ("box", "mask") if kind in every
            for key in ("mAP50_95", "mAP50")}
     if every.get("ripeness_MAE") is not None:
         out["ripeness_MAE"] = float(every["ripeness_MAE"])
-    out["images"] = int(every.get("images", len(dataset)))
+    out["images"] = int(every["images"]) if "images" in every else len(dataset)
     return out
 
 

@@ -42,7 +42,7 @@ FAMILY_MASK_ASSIGN = {"yolo11": False, "yolo26": True}
 
 
 def _family(cfg: dict) -> str:
-    return str(cfg.get("model", {}).get("arch", "yolo11"))
+    return str(cfg["model"]["arch"])
 
 
 def min_box_side(cfg: dict) -> float:
@@ -124,12 +124,12 @@ class SRRLoss:
     @classmethod
     def from_config(cls, cfg: dict, num_classes: int, variant: str, no_ripeness_classes: tuple[int, ...] = ()):
         """Build from the srrnet config (its ``loss`` and ``model`` blocks)."""
-        loss_cfg, model_cfg = cfg["loss"], cfg.get("model", {})
+        loss_cfg, model_cfg = cfg["loss"], cfg["model"]
         gains = {k: float(loss_cfg[k]) for k in DEFAULT_GAINS if k in loss_cfg}
-        return cls(num_classes, variant, gains, reg_max=int(model_cfg.get("reg_max", 16)),
-                   topk=int(loss_cfg.get("topk", 10)), alpha=float(loss_cfg.get("alpha", 0.5)),
-                   beta=float(loss_cfg.get("beta", 6.0)), no_ripeness_classes=no_ripeness_classes,
-                   min_box_side=min_box_side(cfg), overlap=str(loss_cfg.get("overlap", "ciou")),
+        return cls(num_classes, variant, gains, reg_max=int(model_cfg["reg_max"]),
+                   topk=int(loss_cfg["topk"]), alpha=float(loss_cfg["alpha"]),
+                   beta=float(loss_cfg["beta"]), no_ripeness_classes=no_ripeness_classes,
+                   min_box_side=min_box_side(cfg), overlap=str(loss_cfg["overlap"]),
                    mask_assign=mask_assign(cfg))
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None

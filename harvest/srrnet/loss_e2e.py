@@ -127,13 +127,12 @@ class E2ELoss:
     @classmethod
     def from_config(cls, cfg: dict, num_classes: int, variant: str, no_ripeness_classes: tuple[int, ...] = ()):
         """Build from the srrnet config (``loss``, ``model`` and ``train.epochs``)."""
-        cfg_direct = {**cfg, "model": {**cfg.get("model", {}), "reg_max": 1}}
+        cfg_direct = {**cfg, "model": {**cfg["model"], "reg_max": 1}}
         base = SRRLoss.from_config(cfg_direct, num_classes, variant, no_ripeness_classes)
         loss_cfg = cfg["loss"]
-        return cls(base, int(cfg["train"]["epochs"]), topk_o2o=int(loss_cfg.get("topk_o2o", 7)),
-                   topk2_o2o=int(loss_cfg.get("topk2_o2o", 1)), o2m_start=float(loss_cfg.get("o2m_start", 0.8)),
-                   o2m_end=float(loss_cfg.get("o2m_end", 0.1)),
-                   ripeness_weighting=str(loss_cfg.get("ripeness_weighting", "constant")))
+        return cls(base, int(cfg["train"]["epochs"]), topk_o2o=int(loss_cfg["topk_o2o"]),
+                   topk2_o2o=int(loss_cfg["topk2_o2o"]), o2m_start=float(loss_cfg["o2m_start"]),
+                   o2m_end=float(loss_cfg["o2m_end"]), ripeness_weighting=str(loss_cfg["ripeness_weighting"]))
 
     def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None,
                  epoch: int = 0) -> dict[str, torch.Tensor]:

@@ -308,7 +308,7 @@ def model_spec(model_cfg: dict, num_classes: int) -> tuple[str, dict]:
     """(registry name, constructor kwargs) from a config's ``model`` section (arch, scale, variant,
     reg_max, num_masks, ripeness_max). ``reg_max`` applies to yolo11 only: yolo26 regresses the
     box distances directly (reg_max 1), whatever the key says."""
-    arch = str(model_cfg.get("arch", "yolo11"))
+    arch = str(model_cfg["arch"])
     name = registry_name(arch, str(model_cfg["scale"]))
     reg_max = 1 if arch == "yolo26" else int(model_cfg["reg_max"])
     return name, {"num_classes": int(num_classes), "variant": model_cfg["variant"], "reg_max": reg_max,

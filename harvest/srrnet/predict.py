@@ -74,22 +74,23 @@ class Predictor:
         """Load ``weights`` (EMA weights, BatchNorm fused); defaults from the run's config.
         ``dtype`` / ``half``: see :func:`harvest.engine.precision.resolve_precision`."""
         from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
+        from harvest.engine.config import run_config
         from harvest.engine.device import select_device
         from harvest.engine.precision import resolve_precision
         from harvest.srrnet.val import check_imgsz
 
         ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
-        cfg = ckpt.get("config") or {}
-        post = cfg.get("postprocess", {})
-        size = check_imgsz(int(imgsz if imgsz is not None else cfg.get("train", {}).get("imgsz", 640)))
-        threshold = float(conf if conf is not None else post.get("conf", 0.25))
+        cfg = run_config(ckpt)
+        post = cfg["postprocess"]
+        size = check_imgsz(int(imgsz if imgsz is not None else cfg["train"]["imgsz"]))
+        threshold = float(conf if conf is not None else post["conf"])
         if not 0.0 <= threshold < 1.0:
             raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
         dev = select_device(device)
         precision = resolve_precision(dtype, half, dev)
         model = build_from_checkpoint(ckpt, weights).fuse().to(dev)
-        return cls(model, ckpt["names"], size, threshold, float(post.get("iou", 0.7)),
-                   int(post.get("max_det", 300)), float(post.get("ripe_threshold", 0.8)), dev, precision)
+        return cls(model, ckpt["names"], size, threshold, float(post["iou"]),
+                   int(post["max_det"]), float(post["ripe_threshold"]), dev, precision)
 
     def prepare(self, image: np.ndarray):
         """(H, W, 3) uint8 RGB → ((1, 3, S, S) float input, Letterbox) — the validation letterbox."""

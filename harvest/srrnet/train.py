@@ -81,7 +81,7 @@ def validate_config(cfg: dict) -> None:
     from harvest.srrnet.assign import OVERLAPS
     from harvest.srrnet.loss_e2e import RIPENESS_WEIGHTINGS
 
-    weighting = cfg["loss"].get("ripeness_weighting", "progloss")
+    weighting = cfg["loss"]["ripeness_weighting"]
     if weighting not in RIPENESS_WEIGHTINGS:
         raise HarvestError(f"unknown loss.ripeness_weighting '{weighting}'; use {' or '.join(RIPENESS_WEIGHTINGS)}",
                            "--set")
@@ -114,7 +114,7 @@ def build_optimizer(model: nn.Module, cfg: dict, num_classes: int, total_steps: 
     t = cfg["train"]
     kind, lr, momentum = t["optimizer"], float(t["lr"]), float(t["momentum"])
     if kind == "auto":
-        long_run = "musgd" if cfg["model"].get("arch", "yolo11") == "yolo26" else "sgd"
+        long_run = "musgd" if cfg["model"]["arch"] == "yolo26" else "sgd"
         kind, lr, momentum = ("adamw", round(0.002 * 5 / (4 + num_classes), 6), 0.9) \
             if total_steps < AUTO_SGD_FROM_STEPS else (long_run, 0.01, 0.9)
     if kind == "musgd":

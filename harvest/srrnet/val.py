@@ -167,15 +167,16 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     """
     from harvest.datasets.seg_dataset import YoloSegDataset
     from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
+    from harvest.engine.config import run_config
     from harvest.engine.device import select_device
     from harvest.engine.precision import resolve_precision
     from harvest.srrnet.evaluate_detections import detections_table
 
     ckpt = load_checkpoint(weights, expect={"task": "srrnet"})
-    cfg = ckpt.get("config") or {}
-    vcfg = cfg.get("val", {})
-    size = check_imgsz(int(imgsz if imgsz is not None else cfg.get("train", {}).get("imgsz", 640)), "--imgsz")
-    threshold = float(conf if conf is not None else vcfg.get("conf", 0.001))
+    cfg = run_config(ckpt)
+    vcfg = cfg["val"]
+    size = check_imgsz(int(imgsz if imgsz is not None else cfg["train"]["imgsz"]), "--imgsz")
+    threshold = float(conf if conf is not None else vcfg["conf"])
     if not 0.0 <= threshold < 1.0:
         raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
     dev = select_device(device)
@@ -183,17 +184,17 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     dataset = YoloSegDataset(data, split, size, augment=False)
     check_names(ckpt, dataset.names, weights, dataset.spec.yaml_path)
     model = build_from_checkpoint(ckpt, weights).to(dev)
-    post = cfg.get("postprocess", {})
-    multi = bool(vcfg.get("multi_label", True)) if multi_label is None else bool(multi_label)
-    results = validate(model, dataset, dev, conf=threshold, iou=float(vcfg.get("iou", 0.7)),
-                       max_det=int(vcfg.get("max_det", 300)), multi_label=multi,
-                       batch=int(batch or vcfg.get("batch", 16)), workers=workers,
-                       ripe_threshold=float(post.get("ripe_threshold", 0.8)), precision=precision, plots=plots,
+    post = cfg["postprocess"]
+    multi = bool(vcfg["multi_label"]) if multi_label is None else bool(multi_label)
+    results = validate(model, dataset, dev, conf=threshold, iou=float(vcfg["iou"]),
+                       max_det=int(vcfg["max_det"]), multi_label=multi,
+                       batch=int(batch or vcfg["batch"]), workers=workers,
+                       ripe_threshold=float(post["ripe_threshold"]), precision=precision, plots=plots,
                        progress=progress)
     seconds = results["all"].pop("seconds")
-    selection = (f"top-{int(vcfg.get('max_det', 300))} of the one-to-one scores, no NMS"
+    selection = (f"top-{int(vcfg['max_det'])} of the one-to-one scores, no NMS"
                  if getattr(model, "end2end", False) else
-                 f"NMS IoU {float(vcfg.get('iou', 0.7)):g} {'multi-label' if multi else 'single-label'}")
+                 f"NMS IoU {float(vcfg['iou']):g} {'multi-label' if multi else 'single-label'}")
     notes = [f"{Path(weights).name} ({ckpt['model']}, variant {ckpt['model_kwargs'].get('variant')}), "
              f"imgsz {size}, conf {threshold:g}, {selection}, {precision.name}, {seconds:.1f}s",
              f"fitness (0.1·mAP50 + 0.9·mAP50-95, box + mask) {fitness(results):.4f}",
