@@ -5,9 +5,12 @@
     fit(model, optimizer, scheduler, train_loader, train_step, evaluate, spec=spec,
         run_dir=run, device=device, generator=gen, epochs=E)
 
-``train_step(model, batch, device) -> {"loss": scalar tensor, other parts...}``; the loop logs the
-epoch mean of every part. ``evaluate(model, device) -> {"fitness": float, metric: float, ...}``;
-the model passed is the EMA copy when EMA is on.
+``train_step(model, batch, device, *, epoch, step) -> {"loss": scalar tensor, other parts...}``; the
+loop logs the epoch mean of every part. ``evaluate(model, device, *, epoch) -> {"fitness": float,
+metric: float, ...}``; the model passed is the EMA copy when EMA is on. ``epoch`` is the 0-based epoch
+being run, ``step`` the optimizer steps taken before this batch: the loop knows them, so a plug-in
+never rebuilds them from a sampler or a counter. A plug-in may leave the keywords out of its
+signature (``train_step(model, batch, device)``); it is then called without them.
 
 Exact resume: data order comes from ``generator`` (handed to the DataLoader/sampler by the task),
 and all RNG states are captured at the end of each epoch, after evaluation, into ``last.pt``. A run
@@ -32,6 +35,7 @@ uninterrupted one would; a stopped run's ``last.pt`` records ``stopped_early`` a
 from __future__ import annotations
 
 import copy
+import inspect
 import math
 import os
 import signal
@@ -165,11 +169,23 @@ def best_checkpoint(ckpt: dict) -> dict:
     return {**ckpt, "optimizer": None, "scaler": {}, "pending_grads": None}
 
 
+def _position_keywords(plugin: Callable, *names: str) -> tuple[str, ...]:
+    """Which of ``names`` (``epoch``, ``step``) the plug-in takes as keywords."""
+    params = inspect.signature(plugin).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return names
+    return tuple(n for n in names if n in params)
+
+
 def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: Callable, device: torch.device,
                     *, scaler, ema, grad_clip: float, max_bad_steps: int, snapshot: dict,
-                    desc: str, accumulate: int = 1, window: int = 0) -> tuple[dict[str, float], int, int, int]:
+                    desc: str, accumulate: int = 1, window: int = 0, epoch: int = 0,
+                    step: int = 0) -> tuple[dict[str, float], int, int, int]:
     """One pass over ``loader``; returns (mean loss parts, optimizer steps taken, bad steps seen,
     batches of the current accumulation window left in the gradients).
+
+    ``epoch`` (0-based) and ``step`` (optimizer steps before this epoch) are handed to
+    ``train_step`` as keywords (``step`` counting the steps taken so far), where it takes them.
 
     ``accumulate`` > 1: the gradients of that many batches are summed (each loss divided by
     ``accumulate``, so a step sees the mean over the nominal batch) before one optimizer step, as
@@ -186,6 +202,7 @@ def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: 
     counted = steps = bad_total = bad_run = 0
     amp = scaler is not None and scaler.is_enabled()
     bar = progress.epoch_bar(loader, total=len(loader), desc=desc)
+    wanted = _position_keywords(train_step, "epoch", "step")
 
     def bad_event():
         nonlocal bad_total, bad_run, window
@@ -201,7 +218,8 @@ def train_one_epoch(model: nn.Module, optimizer, scheduler, loader, train_step: 
 
     for batch in bar:
         with torch.autocast(device_type=device.type, enabled=amp):
-            parts = train_step(model, batch, device)
+            position = {"epoch": epoch, "step": step + steps}
+            parts = train_step(model, batch, device, **{k: position[k] for k in wanted})
         loss = parts["loss"]
         if not bool(torch.isfinite(loss.detach()).all()):
             bad_event()
@@ -321,7 +339,7 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
                                                      scaler=scaler, ema=ema, grad_clip=grad_clip,
                                                      max_bad_steps=max_bad_steps, snapshot=snapshot,
                                                      desc=f"epoch {epoch + 1}/{epochs}", accumulate=accumulate,
-                                                     window=window)
+                                                     window=window, epoch=epoch, step=step)
         step += steps
         bad_steps_total += bad
         if not all_finite(model.state_dict()) or (ema is not None and not all_finite(ema.module.state_dict())):
@@ -329,7 +347,8 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
             _rollback(snapshot, model, optimizer, scheduler, ema)
             optimizer.zero_grad(set_to_none=True)
             window = 0
-        metrics = evaluate(ema.module if ema is not None else model, device)
+        metrics = evaluate(ema.module if ema is not None else model, device,
+                           **({"epoch": epoch} if _position_keywords(evaluate, "epoch") else {}))
         fitness = fitness_or_neg_inf(metrics.get("fitness"))
         improved = fitness > best_fitness
         best_fitness = max(best_fitness, fitness)

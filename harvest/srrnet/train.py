@@ -301,25 +301,21 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     needs_masks = m["variant"] != "det"
     world = dist.world_size
 
-    def train_step(model_, batch_, device_):
+    def train_step(model_, batch_, device_, *, epoch: int, step: int):
         images = batch_["images"].to(device_, non_blocking=True)
         targets = {k: batch_[k].to(device_, non_blocking=True) for k in ("batch_idx", "classes", "boxes", "ripeness")}
         if needs_masks:
             targets["masks"] = batch_["masks"].to(device_, non_blocking=True)
-        # ProgLoss needs the epoch; the sampler began this epoch's permutation before the first batch
-        extra = {"epoch": sampler.epoch - 1} if end2end else {}
+        extra = {"epoch": epoch} if end2end else {}  # ProgLoss weighs the branches by the epoch
         parts = criterion(model_(images), targets, image_size=tuple(images.shape[-2:]), **extra)
         if world > 1:  # DDP averages gradients over processes: scale back to the gradient of the full batch
             parts["loss"] = parts["loss"] * world
         return parts
 
     max_val = int(vcfg["max_images_cpu"]) if dev.type == "cpu" else 0
-    epoch_counter = {"next": start_epoch}
     post = cfg["postprocess"]
 
-    def evaluate(model_, device_):
-        epoch = epoch_counter["next"]
-        epoch_counter["next"] += 1
+    def evaluate(model_, device_, *, epoch: int):
         last_epoch = epoch + 1 == int(t["epochs"])
         if not dist.is_main or not (last_epoch or (epoch + 1) % int(vcfg["every"]) == 0):
             return {"fitness": None}
