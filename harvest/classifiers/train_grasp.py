@@ -12,7 +12,7 @@ from torch.utils.data import DataLoader
 from harvest.classifiers.eval_grasp import score_loader
 from harvest.classifiers.grasp import MODEL_NAME, init_from_imagenet
 from harvest.datasets.grasp import GRASP_NAMES, GraspDataset, balanced_sampler, load_split
-from harvest.engine.run import file_fingerprint, options_to_overrides, resolve_run
+from harvest.engine.run import check_resume_weights, file_fingerprint, options_to_overrides, resolve_run
 from harvest.errors import HarvestError
 
 # command-line options and the config keys they set
@@ -70,9 +70,7 @@ def train_grasp(data: str | Path | None, *, epochs: int | None = None, imgsz: in
     from harvest.engine.schedule import build_scheduler
     from harvest.engine.seed import seed_everything
 
-    if resume is not None and weights is not None:
-        raise HarvestError("--weights initialises a new run; a resumed run continues from its own last.pt — "
-                           "pass one of --resume or --weights")
+    check_resume_weights(resume, weights)
     options = {"epochs": epochs, "imgsz": imgsz, "batch": batch, "device": device, "seed": seed,
                "deterministic": deterministic}
     cfg, root, resumed = resolve_run("grasp", data, options_to_overrides(options, OPTION_KEYS, overrides, "grasp"),

@@ -128,7 +128,7 @@ def _init_weights(model: nn.Module, path: str | Path) -> None:
     model.load_state_dict({k: state[k] for k in own})
 
 
-def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool = False,
+def train_slip(data: str | Path, *, out: str | Path | None = None, resume: str | Path | None = None,
                weights: str | Path | None = None, overrides: Iterable[str] = (), epochs: int | None = None,
                batch: int | None = None, device: str | None = None, seed: int | None = None,
                paper_protocol: bool | None = None, log=print) -> dict:
@@ -136,9 +136,10 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
 
     Args:
         data: the SlipData CSV (or a folder holding ``slip.csv``).
-        out: run folder (``runs/slip/exp*`` when None); with ``resume`` the run to continue.
-        resume: continue ``out`` from ``weights/last.pt`` (same data and settings, or refused).
-        weights: initial weights (a slip checkpoint or state dict); ignored on resume.
+        out: run folder (``runs/slip/exp*`` when None).
+        resume: a run folder (or its ``weights/last.pt``) to continue (same data and settings, or
+            refused), as for the other trainers.
+        weights: initial weights (a slip checkpoint or state dict); refused with ``resume``.
         overrides: ``--set key=value`` items for ``configs/slip.yaml``.
         epochs, batch, device, seed, paper_protocol: command-line options (None = config value).
         log: where progress lines go.
@@ -147,25 +148,18 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
         ``{"run_dir", "best", "last", "best_fitness", "counts", "metrics", "notes"}``; fitness is
         the validation macro-F1.
     """
-    from harvest.engine.checkpoint import load_checkpoint
     from harvest.engine.device import select_device
     from harvest.engine.loop import RunSpec, check_resume, fit
     from harvest.engine.metrics import classification_metrics
     from harvest.engine.plots import CONFUSION_PNG, plot_confusion, plot_results
     from harvest.engine.registry import build_model
-    from harvest.engine.run import new_run_dir, read_results, write_args
+    from harvest.engine.run import check_resume_weights, new_run_dir, read_results, resume_checkpoint, write_args
     from harvest.engine.schedule import build_scheduler
     from harvest.engine.seed import seed_everything
 
     data = Path(data)
-    resume_ckpt = None
-    if resume:
-        if out is None:
-            raise HarvestError("--resume needs the run folder: pass --out RUN_DIR (the folder holding weights/)")
-        last = Path(out) / "weights" / "last.pt"
-        if not last.is_file():
-            raise HarvestError("no weights/last.pt in this folder, nothing to resume; check --out", out)
-        resume_ckpt = load_checkpoint(last, expect={"task": "slip"})
+    check_resume_weights(resume, weights)
+    resume_ckpt, last = resume_checkpoint("slip", resume) if resume is not None else (None, None)
     cfg = resolve_config(overrides, epochs=epochs, batch=batch, device=device, seed=seed,
                          paper_protocol=paper_protocol, base=run_config(resume_ckpt) if resume_ckpt else None)
     train = cfg["train"]
@@ -187,8 +181,8 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
                           "train_sequences": list(split.train_sequences),
                           "val_sequences": list(split.val_sequences)})
     if resume_ckpt is not None:
-        check_resume(resume_ckpt, Path(out) / "weights" / "last.pt", spec)
-        run_dir = Path(out)
+        check_resume(resume_ckpt, last, spec)
+        run_dir = last.parent.parent
     else:
         run_dir = new_run_dir("slip", out)
         write_args(run_dir, cfg, extra={"data": str(data), "counts": spec.extra["counts"],
@@ -197,7 +191,7 @@ def train_slip(data: str | Path, *, out: str | Path | None = None, resume: bool 
 
     generator = seed_everything(train["seed"], train["deterministic"])
     model = build_model(MODEL_NAME).to(torch_device)
-    if weights is not None and resume_ckpt is None:
+    if weights is not None:
         _init_weights(model, weights)
     x_train, y_train = _tensors(split.train, split.mean, split.std)
     x_val, y_val = _tensors(split.val, split.mean, split.std)

@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, TrustCodeOption, emit, eval_app,
-                                extract_app, info_app, reproduce_app, train_app)
+                                extract_app, info_app, reproduce_app, train_app, check_table_out, resume_folder)
 from harvest.errors import HarvestError
 
 # -- slip (classifiers/slip.py, train_slip.py, eval_slip.py) --
@@ -31,7 +31,7 @@ def train_slip_cmd(
     """Train the slip LSTM: windows of 5 frames, label from the next 3, split by sequence."""
     from harvest.classifiers.train_slip import train_slip
 
-    result = train_slip(data, out=out, resume=resume, weights=weights, overrides=overrides or [], epochs=epochs,
+    result = train_slip(data, out=out, resume=resume_folder(resume, out), weights=weights, overrides=overrides or [], epochs=epochs,
                         batch=batch, device=device, seed=seed, paper_protocol=True if paper_protocol else None,
                         log=typer.echo)
     typer.echo(f"best validation macro-F1 {result['best_fitness']:.4f}; weights in {result['run_dir']}/weights/")
@@ -49,10 +49,7 @@ def eval_slip_cmd(
 ) -> None:
     """Per-class P/R/F1 beside the paper's, confusion matrix, per-sequence probability plots."""
     from harvest.classifiers.eval_slip import evaluate_slip
-    from harvest.engine.tables import check_out_path
-
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     tables, info = evaluate_slip(weights, data, split=split, out=out, plots=plots, max_plots=max_plots)
     emit(tables, out)
     if info["plots"]:
@@ -88,10 +85,7 @@ def extract_slip_features_cmd(
 ) -> None:
     """Per frame: SRR-Net masks -> the 7 SlipData features; write SlipData, compare with ground truth."""
     from harvest.classifiers.extract import extract_slip_features
-    from harvest.engine.tables import check_out_path
-
-    if table_out is not None:
-        check_out_path(table_out)
+    check_table_out(table_out)
     emit(extract_slip_features(weights, source, out, imgsz=imgsz, conf=conf, truth=truth, dtype=dtype, half=half,
                                trust_code=trust_code),
          table_out)
@@ -120,10 +114,8 @@ def train_grasp_cmd(
     """Train the grasp classifier (MobileNetV3-Small, 3 classes) on GraspData."""
     from harvest.classifiers.train_grasp import train_grasp
 
-    if resume and out is None:
-        raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
     result = train_grasp(data, epochs=epochs, imgsz=imgsz, batch=batch, device=device, seed=seed,
-                         deterministic=deterministic, out=out, resume=out if resume else None, weights=weights,
+                         deterministic=deterministic, out=out, resume=resume_folder(resume, out), weights=weights,
                          overrides=overrides or [])
     typer.echo(f"best validation accuracy {result['best_fitness']:.4f}; weights in {result['run_dir']}/weights/")
 
@@ -139,10 +131,7 @@ def eval_grasp_cmd(
 ) -> None:
     """Per-class P, R, F1, accuracy and confusion matrix beside the paper's values."""
     from harvest.classifiers.eval_grasp import evaluate_grasp
-    from harvest.engine.tables import check_out_path
-
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(evaluate_grasp(weights, data, split=split, device=device, confusion_png=confusion), out)
 
 
@@ -154,10 +143,7 @@ def info_grasp_cmd(
 ) -> None:
     """Parameters, GFLOPs at --imgsz and a per-stage summary of the grasp classifier."""
     from harvest.classifiers.grasp import grasp_info
-    from harvest.engine.tables import check_out_path
-
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(grasp_info(imgsz, nc), out)
 
 

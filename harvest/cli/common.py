@@ -121,3 +121,21 @@ SlipWeightsOption = typer.Option(None, "--slip-weights", help="Slip LSTM (best.p
 TrustCodeOption = typer.Option(False, "--trust-code", help=TRUST_HELP)
 SnapWeightsOption = typer.Option(None, "--snap-weights", help="SnapData SRR-Net: extract the slip features from "
                                  "the rendered frames (default: the episodes' ground-truth features).")
+
+
+def check_table_out(out: Optional[Path]) -> None:
+    """An ``--out`` table file, checked before any long work (its extension picks the format)."""
+    if out is not None:
+        from harvest.engine.tables import check_out_path
+
+        check_out_path(out)
+
+
+def resume_folder(resume: bool, out: Optional[Path]) -> Optional[Path]:
+    """``--resume`` (a flag) with ``--out RUN_DIR`` → the run folder to continue, or None: the
+    trainers take that folder (``harvest.engine.run.resume_checkpoint``)."""
+    if not resume:
+        return None
+    if out is None:
+        raise HarvestError("--resume needs the run folder: pass --out RUN_DIR (the folder holding weights/last.pt)")
+    return out

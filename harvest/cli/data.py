@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from harvest.cli.common import data_app, emit
+from harvest.cli.common import data_app, emit, check_table_out
 from harvest.errors import HarvestError
 
 # the split keeps images of one group together; shared by every importer
@@ -153,10 +153,7 @@ def data_stats(
 ) -> None:
     """Instances per class, ripeness histogram, box-size histogram, instances per image: tables + one figure."""
     from harvest.datasets.views import dataset_stats, plot_stats
-    from harvest.engine.tables import check_out_path
-
-    if table is not None:
-        check_out_path(table)
+    check_table_out(table)
     if out is not None and out.suffix.lower() != ".png":
         raise HarvestError("--out must be a .png file", out)
     tables, facts = dataset_stats(data, split)

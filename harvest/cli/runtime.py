@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from harvest.cli.common import (GraspWeightsOption, OutOption, SetOption, SlipWeightsOption, SnapWeightsOption,
-                                TrustCodeOption, app, emit, reproduce_app)
+                                TrustCodeOption, app, emit, reproduce_app, check_table_out)
 
 @app.command("simulate")
 def simulate_cmd(
@@ -38,11 +38,9 @@ def reproduce_compensation_cmd(
     out: Optional[Path] = OutOption,
 ) -> None:
     """Table 2: compensate the 20 trials and compare points and MAE/SD with the paper's."""
-    from harvest.engine.tables import check_out_path
     from harvest.runtime.reproduce_compensation import compensation_report
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(compensation_report(trigger, tolerance, overrides or [], trials), out)
 
 
@@ -54,11 +52,9 @@ def reproduce_cycle_time_cmd(
     out: Optional[Path] = OutOption,
 ) -> None:
     """Harvesting time per stage and path: simulated mean ± SD beside the paper's."""
-    from harvest.engine.tables import check_out_path
     from harvest.runtime.reproduce_cycles import cycle_time_report
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(cycle_time_report(cycles, seed, overrides or []), out)
 
 
@@ -74,12 +70,10 @@ def reproduce_success_rate_cmd(
     trust_code: bool = TrustCodeOption,
 ) -> None:
     """Field success of the recovery responses (configured confusions or real models), beside the paper."""
-    from harvest.engine.tables import check_out_path
     from harvest.runtime.models import ModelWeights
     from harvest.runtime.reproduce_cycles import success_rate_table
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     weights = ModelWeights(grasp_weights, slip_weights, snap_weights, trust_code)
     emit(success_rate_table(trials, seed, overrides or [], weights=weights), out)
 

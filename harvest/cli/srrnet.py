@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, emit, eval_app, info_app, predict_app,
-                                reproduce_app, train_app)
+                                reproduce_app, train_app, check_table_out, resume_folder)
 from harvest.errors import HarvestError
 
 # -- train / eval / predict srrnet, reproduce perception (srrnet/train.py, val.py, predict.py, reproduce.py) --
@@ -48,11 +48,10 @@ def train_srrnet_cmd(
     """Train SRR-Net (detection + segmentation + ripeness); under torchrun, one process per GPU (DDP)."""
     from harvest.srrnet.train import train_srrnet
 
-    if resume and out is None:
-        raise HarvestError("--resume needs --out RUN_DIR: the run folder to continue")
+    run = resume_folder(resume, out)
     _echo_root(data)
     result = train_srrnet(data, arch=arch, model=model, variant=variant, epochs=epochs, imgsz=imgsz, batch=batch,
-                          device=device, seed=seed, workers=workers, out=out, resume=out if resume else None,
+                          device=device, seed=seed, workers=workers, out=out, resume=run,
                           weights=weights, overrides=overrides or [])
     if result["table"] is not None:
         emit(result["table"], None)
@@ -78,11 +77,9 @@ def eval_srrnet_cmd(
                                          "the confusion matrix and the val mosaics."),
 ) -> None:
     """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
-    from harvest.engine.tables import check_out_path
     from harvest.srrnet.val import evaluate_srrnet
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     if plots is not None and plots.exists() and (not plots.is_dir() or any(plots.iterdir())):
         raise HarvestError("--plots must name a new or empty folder (eval never replaces files)", plots)
     _echo_root(data)
@@ -125,11 +122,9 @@ def reproduce_perception_cmd(
     out: Optional[Path] = OutOption,
 ) -> None:
     """Train YOLOv11-like det, YOLOv11-seg-like seg and SRR-Net on the same data and budget; paper's table beside."""
-    from harvest.engine.tables import check_out_path
     from harvest.srrnet.reproduce import reproduce_perception
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(reproduce_perception(data, epochs=epochs, imgsz=imgsz, model=model, batch=batch, seed=seed,
                               device=device, runs=runs), out)
 
@@ -147,11 +142,9 @@ def info_srrnet_cmd(
     out: Optional[Path] = OutOption,
 ) -> None:
     """Parameters (and, for yolo26, after fuse()), GFLOPs at --imgsz and a per-layer summary of SRR-Net."""
-    from harvest.engine.tables import check_out_path
     from harvest.srrnet.info import srrnet_info
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(srrnet_info(model, variant, nc, imgsz, arch=arch), out)
 
 
@@ -172,11 +165,9 @@ def eval_detections_cmd(
     out: Optional[Path] = OutOption,
 ) -> None:
     """Score a COCO results file (from any tool) with SRR-Net's metrics: box/mask P, R, mAP50, mAP50-95, ripeness MAE."""
-    from harvest.engine.tables import check_out_path
     from harvest.srrnet.evaluate_detections import eval_detections_table
 
-    if out is not None:
-        check_out_path(out)
+    check_table_out(out)
     emit(eval_detections_table(pred, data, split, category_offset), out)
 
 

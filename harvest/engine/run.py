@@ -186,6 +186,25 @@ def options_to_overrides(options: dict, keys: dict[str, str], overrides=(), task
     return out + overrides
 
 
+def resume_checkpoint(task: str, resume) -> tuple[dict, Path]:
+    """(checkpoint, last.pt) of the run to continue: ``resume`` is the run folder or its ``last.pt``.
+    The one place every trainer resolves a ``--resume``."""
+    from harvest.engine.checkpoint import load_checkpoint
+
+    resume = Path(resume)
+    last = resume / "weights" / "last.pt" if resume.is_dir() else resume
+    if not last.is_file():
+        raise HarvestError("no weights/last.pt here, nothing to resume; pass the run folder as --out", resume)
+    return load_checkpoint(last, expect={"task": task}), last
+
+
+def check_resume_weights(resume, weights) -> None:
+    """``--weights`` initialises a new run: refused beside ``--resume`` (every trainer)."""
+    if resume is not None and weights is not None:
+        raise HarvestError("--weights initialises a new run; a resumed run continues from its own last.pt — "
+                           "pass one of --resume or --weights")
+
+
 def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str):
     """(config, data path, (checkpoint, last.pt) or None) for a fresh or a resumed run of ``task``.
 
@@ -194,7 +213,6 @@ def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str
     ``explicit`` overrides applied on top (the caller refuses the ones that differ), data from the
     run unless given. ``data_hint`` names the ``--data`` argument in the error.
     """
-    from harvest.engine.checkpoint import load_checkpoint
     from harvest.engine.config import apply_overrides, load_config, run_config
 
     explicit = list(explicit)
@@ -202,11 +220,7 @@ def resolve_run(task: str, data, explicit: Iterable[str], resume, data_hint: str
         if data is None:
             raise HarvestError(f"--data {data_hint} is required (or --resume --out RUN_DIR to continue a run)")
         return load_config(task, explicit), Path(data), None
-    resume = Path(resume)
-    last = resume / "weights" / "last.pt" if resume.is_dir() else resume
-    if not last.is_file():
-        raise HarvestError("no weights/last.pt here, nothing to resume; pass the run folder as --out", resume)
-    ckpt = load_checkpoint(last, expect={"task": task})
+    ckpt, last = resume_checkpoint(task, resume)
     cfg = apply_overrides(run_config(ckpt), explicit)  # keys added since the run began: their defaults
     root = Path(data) if data is not None else Path(ckpt["extra"]["data"])
     return cfg, root, (ckpt, last)

@@ -27,7 +27,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader
 
-from harvest.engine.run import options_to_overrides, resolve_run
+from harvest.engine.run import check_resume_weights, options_to_overrides, resolve_run
 from harvest.errors import HarvestError
 
 # command-line options and the config keys they set
@@ -218,9 +218,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     from harvest.srrnet.model import model_spec
     from harvest.srrnet.val import metrics_row, no_ripeness_classes, validate
 
-    if resume is not None and weights is not None:
-        raise HarvestError("--weights initialises a new run; a resumed run continues from its own last.pt — "
-                           "pass one of --resume or --weights")
+    check_resume_weights(resume, weights)
     options = {"arch": arch, "model": model, "variant": variant, "epochs": epochs, "imgsz": imgsz, "batch": batch,
                "device": device, "seed": seed, "workers": workers}
     cfg, root, resumed = resolve_run("srrnet", data, options_to_overrides(options, OPTION_KEYS, overrides, "srrnet"),
