@@ -71,7 +71,7 @@ class LoadedModel:
         kind: ``eager`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``. task: ``grasp`` | ``slip`` | ``srrnet``.
         names: class names (index = class id). imgsz: square input side (None for slip).
         info: task extras: slip ``mean``/``std``/``window``; srrnet ``conf``/``iou``/``max_det``/
-            ``ripe_threshold``/``end2end`` (True: the module returns top-k detections,
+            ``ripe_threshold``/``family`` (its ``end_to_end``: the module returns top-k detections,
             :class:`harvest.export.wrappers.SRRNetE2EExport`) and ``outputs`` (the module's output names, in order).
         path: the file it came from.
     """
@@ -102,12 +102,13 @@ def _load_eager(path: Path, task: str) -> LoadedModel:
                 "window": int(extra.get("window", config["data"]["window"]))}
         return LoadedModel(model, "eager", task, names, None, info, str(path))
     from harvest.export.wrappers import srrnet_export_module
+    from harvest.srrnet.families import family_of
 
     imgsz = int(extra.get("imgsz") or config["train"]["imgsz"])
     post = config["postprocess"]
     info = {"conf": float(post["conf"]), "iou": float(post["iou"]),
             "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
-            "end2end": bool(getattr(model, "end2end", False))}
+            "family": family_of(model)}
     module = srrnet_export_module(model, imgsz, info["max_det"]).eval()
     info["outputs"] = list(module.output_names)
     return LoadedModel(module, "eager", task, names, imgsz, info, str(path))
@@ -137,6 +138,7 @@ def _load_exported(path: Path, task: str, kind: str, trust_code: bool) -> Loaded
 def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> LoadedModel:
     from harvest.engine.config import default_config
     from harvest.export.metadata import meta_problems
+    from harvest.srrnet.families import META_KEY
 
     problems = meta_problems(meta, task)  # before any buffer is sized from these fields
     if problems:
@@ -154,8 +156,20 @@ def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> Loa
         post = {**default_config("srrnet")["postprocess"], **(meta.get("postprocess") or {})}
         info = {"conf": float(post["conf"]), "iou": float(post["iou"]),
                 "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
-                "end2end": bool(post.get("end2end", False)), "outputs": [o["name"] for o in meta["outputs"]]}
+                "family": _exported_family(meta, bool(post.get(META_KEY, False))),
+                "outputs": [o["name"] for o in meta["outputs"]]}
     return LoadedModel(module, kind, task, names, imgsz, info, str(path))
+
+
+def _exported_family(meta: dict, end_to_end: bool):
+    """The SRR-Net family of an exported file: by its registry name; a file whose name is unknown
+    here gets a shipped family with the same post-processing as its flag says."""
+    from harvest.srrnet.families import families, family_of_model_name
+
+    fam = family_of_model_name(meta.get("model") or "")
+    if fam is not None and fam.end_to_end == end_to_end:
+        return fam
+    return next(f for f in families().values() if f.end_to_end == end_to_end)
 
 
 def load_model(path: str | Path, task: str, trust_code: bool = False) -> LoadedModel:
@@ -280,11 +294,11 @@ class SnapFeatures:
     Args:
         model: the export layout: (1, 3, S, S) float in [0, 1], letterboxed → (boxes (1, A, 4) xyxy
             input px, scores (1, A, C), mask_coeffs (1, A, K), protos (1, K, S/4, S/4), ...), or with
-            ``end2end`` the end-to-end layout (boxes (1, k, 4), scores (1, k), classes (1, k),
+            ``end_to_end`` the end-to-end layout (boxes (1, k, 4), scores (1, k), classes (1, k),
             mask_coeffs (1, k, K), protos, ...: top-k detections, no NMS).
         imgsz: S. names: class names; must include ``strawberry`` and ``background``.
         conf, iou, max_det: detection threshold, NMS IoU, detections kept.
-        end2end: the model is an end-to-end (YOLO26-family) export: keep score > conf, no NMS.
+        end_to_end: the model is an end-to-end (YOLO26-family) export: keep score > conf, no NMS.
         precision: the forward pass's :class:`~harvest.engine.precision.Precision` (default fp32).
 
     ``__call__(image)``: (H, W, 3) uint8 RGB → (7,) float64 features: strawberry, gripper and
@@ -296,7 +310,7 @@ class SnapFeatures:
     """
 
     def __init__(self, model, imgsz: int, names: Sequence[str], conf: float = 0.25, iou: float = 0.7,
-                 max_det: int = 100, end2end: bool = False, precision: Precision = FP32):
+                 max_det: int = 100, end_to_end: bool = False, precision: Precision = FP32):
         lowered = [str(n).lower() for n in names]
         if "strawberry" not in lowered or "background" not in lowered:
             raise HarvestError(f"this SRR-Net's classes are {list(names)}; slip features need a model "
@@ -306,7 +320,7 @@ class SnapFeatures:
         self.imgsz = int(imgsz)
         self.strawberry, self.background = lowered.index("strawberry"), lowered.index("background")
         self.conf, self.iou, self.max_det = float(conf), float(iou), int(max_det)
-        self.end2end = bool(end2end)
+        self.end_to_end = bool(end_to_end)
         self.precision = precision
         self.canvas = np.full((self.imgsz, self.imgsz, 3), PAD_VALUE, np.uint8)
         self._chw = torch.from_numpy(self.canvas).permute(2, 0, 1)
@@ -346,7 +360,7 @@ class SnapFeatures:
 
     def masks(self, outputs) -> tuple[np.ndarray, np.ndarray]:
         """(fruit, background) (h', w') bool masks on the letterboxed content from the model outputs."""
-        if self.end2end:  # top-k detections by descending score already: threshold only
+        if self.end_to_end:  # top-k detections by descending score already: threshold only
             boxes, scores, classes, coeffs, protos = (out[0] for out in outputs[:5])
             anchor = (scores > self.conf).nonzero()[:, 0][:self.max_det]
             cls = classes[anchor]
@@ -401,7 +415,7 @@ def load_snap_features(path: str | Path, conf: Optional[float] = None, imgsz: Op
     if conf is not None and not 0.0 <= float(conf) <= 1.0:
         raise HarvestError(f"--conf {conf} must be a score in [0, 1], e.g. 0.25")
     return SnapFeatures(module, size, loaded.names, conf=loaded.info["conf"] if conf is None else conf,
-                        iou=loaded.info["iou"], end2end=loaded.info.get("end2end", False), precision=precision)
+                        iou=loaded.info["iou"], end_to_end=loaded.info["family"].end_to_end, precision=precision)
 
 
 class SRRNetOutputs:
@@ -414,9 +428,11 @@ class SRRNetOutputs:
     same top-k selection and ``score > conf`` threshold apply; per-anchor outputs go to the same NMS.
     """
 
-    def __init__(self, module, output_names: Sequence[str], end2end: bool, num_classes: int):
+    def __init__(self, module, output_names: Sequence[str], family, num_classes: int):
         self.module, self.output_names = module, list(output_names)
-        self.end2end, self.num_classes = bool(end2end), int(num_classes)
+        # the model's family (family_of reads it): top-k rows of an end-to-end one, or per-anchor NMS
+        self.family, self.num_classes = family, int(num_classes)
+        self.end_to_end = bool(family.end_to_end)
 
     def eval(self) -> "SRRNetOutputs":
         return self
@@ -424,7 +440,7 @@ class SRRNetOutputs:
     def __call__(self, images: torch.Tensor) -> dict:
         out = self.module(images)
         out = dict(zip(self.output_names, out if isinstance(out, (tuple, list)) else (out,)))
-        if self.end2end:
+        if self.end_to_end:
             scores = torch.zeros(*out["scores"].shape, self.num_classes, dtype=out["scores"].dtype)
             out["scores"] = scores.scatter_(-1, out.pop("classes").long()[..., None], out["scores"][..., None])
             out.pop("anchors", None)
@@ -445,7 +461,7 @@ def load_srrnet_predictor(path: str | Path, conf: Optional[float] = None):
     if conf is not None and not 0.0 <= float(conf) < 1.0:
         raise HarvestError(f"--conf {conf} must be a score in [0, 1), e.g. 0.25")
     info = loaded.info
-    model = SRRNetOutputs(loaded.module, info["outputs"], info["end2end"], len(loaded.names))
+    model = SRRNetOutputs(loaded.module, info["outputs"], info["family"], len(loaded.names))
     return Predictor(model, loaded.names, loaded.imgsz, conf=info["conf"] if conf is None else float(conf),
                      iou=info["iou"], max_det=info["max_det"], ripe_threshold=info["ripe_threshold"])
 

@@ -17,7 +17,8 @@ from typing import Callable
 from harvest.errors import HarvestError
 
 _MODELS: dict[str, Callable] = {}
-_MODEL_MODULES = ("harvest.srrnet.model", "harvest.srrnet.model26", "harvest.classifiers.grasp", "harvest.classifiers.slip")
+_MODEL_MODULES = ("harvest.srrnet.model", "harvest.srrnet.model26", "harvest.srrnet.families",
+                  "harvest.classifiers.grasp", "harvest.classifiers.slip")
 
 
 def register_model(name: str) -> Callable[[Callable], Callable]:

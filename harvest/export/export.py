@@ -92,6 +92,14 @@ def _require_onnx():
     return onnx, onnxruntime
 
 
+def _end_to_end(module) -> bool:
+    """Whether an export module gives final detections: its SRR-Net family says (classifiers: no)."""
+    from harvest.srrnet.families import family_of
+
+    fam = family_of(module)
+    return bool(fam is not None and fam.end_to_end)
+
+
 def _default_imgsz(task: str, ckpt: dict) -> int | None:
     if task == "slip":
         return None
@@ -344,7 +352,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     outputs = outputs if isinstance(outputs, tuple) else (outputs,)
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
-                          end2end=getattr(module, "end2end", False))
+                          end_to_end=_end_to_end(module))
     from harvest.export.formats import check_replace
 
     check_replace(path, meta, overwrite)

@@ -11,9 +11,10 @@ Common keys::
 Task keys:
 
 - srrnet ``postprocess``: conf, iou, max_det, ripe_threshold, no_ripeness_classes (ids whose
-  ripeness is meaningless, e.g. ``hand``), mask_threshold 0.5, strides, reg_max, end2end (true:
-  the outputs are the top max_det detections of an NMS-free YOLO26-family model; keep those with
-  score > conf, no NMS; false: per-anchor outputs that need NMS).
+  ripeness is meaningless, e.g. ``hand``), mask_threshold 0.5, strides, reg_max, and the family's
+  flag ``harvest.srrnet.families.META_KEY`` (true: the outputs are the top max_det detections of an
+  NMS-free YOLO26-family model; keep those with score > conf, no NMS; false: per-anchor outputs that
+  need NMS).
 - grasp ``rule``: the abort rule (same error class on 2 consecutive frames).
 - slip ``features`` (column order), ``mean``/``std`` (standardise each frame: (x − mean) / std),
   ``window``, ``horizon``, ``label_rule`` and ``rule`` (the consecutive-prediction rules).
@@ -29,6 +30,7 @@ import math
 from pathlib import Path
 
 from harvest.engine.config import with_defaults
+from harvest.srrnet.families import META_KEY
 from harvest.srrnet.val import no_ripeness_classes
 
 FORMAT = "harvest-export"
@@ -134,7 +136,7 @@ def _plain(value):
 
 
 def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[int],
-                   output_shapes: dict[str, list[int]], end2end: bool = False) -> dict:
+                   output_shapes: dict[str, list[int]], end_to_end: bool = False) -> dict:
     """The ``meta.json`` payload for an export of ``ckpt``.
 
     Args:
@@ -143,7 +145,7 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         source: the checkpoint path (only its file name is recorded).
         input_shape: the example input's shape, e.g. [1, 3, 640, 640] (dim 0 is the batch).
         output_shapes: output name → shape on that input, in output order.
-        end2end: the SRR-Net outputs are final detections (``OUTPUT_MEANINGS_E2E``).
+        end_to_end: the SRR-Net outputs are final detections (``OUTPUT_MEANINGS_E2E``).
     """
     import torch
 
@@ -155,7 +157,7 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         "model_kwargs": _plain(ckpt.get("model_kwargs") or {}), "names": names,
         "harvest_version": str(__version__), "torch_version": str(torch.__version__),
         "source": Path(source).name, "epoch": int(ckpt.get("epoch", 0) or 0),
-        "outputs": [{"name": n, "shape": list(s), "meaning": (OUTPUT_MEANINGS_E2E if end2end else OUTPUT_MEANINGS)[n]}
+        "outputs": [{"name": n, "shape": list(s), "meaning": (OUTPUT_MEANINGS_E2E if end_to_end else OUTPUT_MEANINGS)[n]}
                     for n, s in output_shapes.items()],
     }
     if task == "srrnet":
@@ -171,7 +173,7 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
             "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
             "no_ripeness_classes": list(no_ripeness_classes(names)),
             "mask_threshold": 0.5, "strides": [8, 16, 32],
-            "reg_max": 1 if end2end else int(kwargs["reg_max"]), "end2end": bool(end2end),
+            "reg_max": 1 if end_to_end else int(kwargs["reg_max"]), META_KEY: bool(end_to_end),
             "ripeness_max": float(kwargs["ripeness_max"]),
         }
     elif task == "grasp":

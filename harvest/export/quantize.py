@@ -178,7 +178,6 @@ class _DecodedDict:
     """An SRR-Net export (per-anchor layout) as the dict :func:`harvest.srrnet.val.validate` expects:
     ``boxes``/``scores`` already decoded, plus ``mask_coeffs``, ``protos``, ``ripeness``."""
 
-    end2end = False
 
     def __init__(self, runner: Callable, output_names: Sequence[str]):
         self.runner, self.output_names = runner, list(output_names)
@@ -219,7 +218,9 @@ def evaluate_file(task: str, path: Path, data, imgsz: int, meta: dict, config: d
         return {"accuracy": float(measured["accuracy"]), "images": len(dataset)}
     from harvest.srrnet.val import validate
 
-    if meta.get("postprocess", {}).get("end2end"):
+    from harvest.srrnet.families import META_KEY
+
+    if (meta.get("postprocess") or {}).get(META_KEY):
         raise HarvestError("--int8 does not support end-to-end (YOLO26-family) exports yet; export fp32")
     vcfg, post = config["val"], config["postprocess"]
     names = [o["name"] for o in meta["outputs"]]

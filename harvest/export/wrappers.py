@@ -98,7 +98,7 @@ class SRRNetE2EExport(nn.Module):
         imgsz: input side S in pixels (multiple of 32). max_det: detections per image (k ≤ A).
     """
 
-    end2end = True
+    end2end = True  # saved in TorchScript files (consumers read it): the name stays
 
     def __init__(self, model: nn.Module, imgsz: int, max_det: int = 300):
         super().__init__()
@@ -223,13 +223,16 @@ def export_forms(model: nn.Module, imgsz: int) -> nn.Module:
 
 
 def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300) -> nn.Module:
-    """The export wrapper of an eval-mode SRR-Net of either family, fused here and in its export forms
-    (:func:`export_forms`): per-anchor outputs (:class:`SRRNetExport`) for YOLO11, final detections
-    (:class:`SRRNetE2EExport`) for YOLO26."""
+    """The export wrapper of an eval-mode SRR-Net, fused here and in its export forms
+    (:func:`export_forms`), as its family says (``Family.export_module``): per-anchor outputs
+    (:class:`SRRNetExport`) for YOLO11, final detections (:class:`SRRNetE2EExport`) for YOLO26."""
+    from harvest.srrnet.families import family_of
+
     model = export_forms(model.fuse(), imgsz)
-    if getattr(model, "end2end", False):
-        return SRRNetE2EExport(model, imgsz, max_det)
-    return SRRNetExport(model, imgsz)
+    fam = family_of(model)
+    if fam.export_wrapper is not None:
+        return fam.export_wrapper(model, int(imgsz), int(max_det))
+    return SRRNetE2EExport(model, imgsz, max_det) if fam.end_to_end else SRRNetExport(model, imgsz)
 
 
 class LogitsExport(nn.Module):

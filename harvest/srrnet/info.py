@@ -22,6 +22,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from harvest.errors import HarvestError
 from harvest.srrnet.blocks import fuse_model
+from harvest.srrnet.families import family, family_of
 from harvest.srrnet.model import SCALES, VARIANTS, registry_name
 
 
@@ -77,7 +78,7 @@ def inference_form(model: torch.nn.Module) -> torch.nn.Module:
     ultralytics' ``fuse()``); not the sub-pixel prototype rewrite of ``SRRNet.fuse()``, which adds
     derived tensors and needs fewer FLOPs."""
     fused = copy.deepcopy(model).eval()
-    if getattr(fused, "end2end", False):
+    if family_of(fused).end_to_end:
         fused.head.drop_one_to_many()
     return fuse_model(fused, subpixel=False)
 
@@ -125,7 +126,7 @@ def srrnet_info(scale: str = "n", variant: str = "srr", num_classes: int = 2, im
     notes = [f"{params:,} parameters ({params_fused:,} fused for inference), {gflops:.1f} GFLOPs (fused, "
              f"2 FLOPs per multiply-add); {gflops_thop:.1f} counted as ultralytics/thop does (transposed "
              "conv per output pixel)"]
-    if arch == "yolo26":
+    if family(arch).end_to_end:
         notes += ["fused = BatchNorm folded, one-to-many and semantic branches dropped (inference keeps the "
                   "one-to-one head: top-k, no NMS); layer rows and the head row count the training form",
                   "ultralytics 8.4.190 reference with 2 classes (SPEC §2): yolo26n-seg 3,053,510 (2,689,274 "

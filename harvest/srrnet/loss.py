@@ -33,28 +33,24 @@ from harvest.srrnet.ops import bbox2dist, box_ciou, crop_mask, dfl_expectation, 
 DEFAULT_GAINS = {"box": 7.5, "cls": 0.5, "dfl": 1.5, "l1": 1.5, "mask": 7.5, "ripeness": 5.0, "semantic": 7.5}
 
 
-# px: GT sides below this are widened for the assigner's candidate choice when loss.min_box_side is
-# null — ultralytics 8.4 floors sides at its second stride (16 px). Per family: the YOLO26 profile
-# follows 8.4; the paper's YOLO11 profile keeps the assigner of the ultralytics it was trained with.
-FAMILY_MIN_BOX_SIDE = {"yolo11": 0.0, "yolo26": 16.0}
-# loss.mask_assign null: ultralytics 8.4 scores anchors by box and mask overlap for YOLO26-seg only
-FAMILY_MASK_ASSIGN = {"yolo11": False, "yolo26": True}
 
+def _family(cfg: dict):
+    """The family object of the config's ``model.arch`` (its assigner defaults)."""
+    from harvest.srrnet.families import family
 
-def _family(cfg: dict) -> str:
-    return str(cfg["model"]["arch"])
+    return family(str(cfg["model"]["arch"]))
 
 
 def min_box_side(cfg: dict) -> float:
     """The assigner's small-box floor in px: ``loss.min_box_side``, or the family's default when null."""
     value = cfg["loss"].get("min_box_side")
-    return FAMILY_MIN_BOX_SIDE.get(_family(cfg), 0.0) if value is None else float(value)
+    return _family(cfg).min_box_side if value is None else float(value)
 
 
 def mask_assign(cfg: dict) -> bool:
     """Whether seg/srr assignment averages in the predicted masks' IoU: ``loss.mask_assign``, or the family's default."""
     value = cfg["loss"].get("mask_assign")
-    return FAMILY_MASK_ASSIGN.get(_family(cfg), False) if value is None else bool(value)
+    return _family(cfg).mask_assign if value is None else bool(value)
 
 
 @dataclass
@@ -132,8 +128,9 @@ class SRRLoss:
                    min_box_side=min_box_side(cfg), overlap=str(loss_cfg["overlap"]),
                    mask_assign=mask_assign(cfg))
 
-    def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None
-                 ) -> dict[str, torch.Tensor]:
+    def __call__(self, outputs: dict, targets: dict, image_size: tuple[int, int] | None = None,
+                 epoch: int = 0) -> dict[str, torch.Tensor]:
+        # ``epoch``: taken for the families' common call (the one-to-many loss does not change with it)
         image_size = tuple(targets["images"].shape[-2:]) if image_size is None else tuple(image_size)
         b = outputs["cls_logits"].shape[0]
         points, stride = self.anchors(outputs, image_size)

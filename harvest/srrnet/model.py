@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from harvest.engine.registry import register_model
-from harvest.errors import HarvestError
+from harvest.srrnet.families import Family, family, register_family
 from harvest.srrnet.blocks import C2PSA, C3k2, DFL, SPPF, Conv, DWConv, Proto, fuse_model
 
 VARIANTS = ("srr", "seg", "det")
@@ -221,7 +221,8 @@ class Head(nn.Module):
 class SRRNet(nn.Module):
     """YOLO11-style network for detection, segmentation and ripeness.
 
-    The YOLO26 family (:class:`SRRNet26`) subclasses it with its own layer table and head.
+    The YOLO26 family (:class:`SRRNet26`) subclasses it with its own layer table and head; what else
+    differs between the families (loss, post-processing, export) is in :mod:`harvest.srrnet.families`.
 
     Args:
         num_classes: number of classes (2 on FaultData: strawberry, hand).
@@ -239,7 +240,6 @@ class SRRNet(nn.Module):
 
     layer_table = LAYERS
     head_class = Head
-    end2end = False  # outputs need NMS (one-to-many head)
 
     def __init__(self, num_classes: int = 2, scale: str = "n", variant: str = "srr", reg_max: int = 16,
                  num_masks: int = 32, ripeness_max: float = 1.1):
@@ -291,28 +291,17 @@ class SRRNet(nn.Module):
         return self.to(memory_format=torch.channels_last)
 
 
-# --arch / model.arch → the registry's name prefix: srrnet_n (YOLO11, the paper's) or srrnet26_n (YOLO26)
-ARCHS = {"yolo11": "srrnet", "yolo26": "srrnet26"}
-
-
 def registry_name(arch: str, scale: str) -> str:
-    """The registered constructor of ``arch`` (yolo11 | yolo26) at ``scale`` (n | s | m)."""
-    if arch not in ARCHS:
-        raise HarvestError(f"unknown SRR-Net architecture '{arch}'; valid: {', '.join(ARCHS)}", "--arch")
-    if scale not in SCALES:
-        raise HarvestError(f"unknown model scale '{scale}'; valid: {', '.join(SCALES)}", "--model")
-    return f"{ARCHS[arch]}_{scale}"
+    """The registered constructor of family ``arch`` (``model.arch``: yolo11 | yolo26) at ``scale``
+    (n | s | m): srrnet_n (YOLO11, the paper's), srrnet26_n (YOLO26). Asks the family object."""
+    return family(arch).registry_name(scale)
 
 
 def model_spec(model_cfg: dict, num_classes: int) -> tuple[str, dict]:
     """(registry name, constructor kwargs) from a config's ``model`` section (arch, scale, variant,
-    reg_max, num_masks, ripeness_max). ``reg_max`` applies to yolo11 only: yolo26 regresses the
-    box distances directly (reg_max 1), whatever the key says."""
-    arch = str(model_cfg["arch"])
-    name = registry_name(arch, str(model_cfg["scale"]))
-    reg_max = 1 if arch == "yolo26" else int(model_cfg["reg_max"])
-    return name, {"num_classes": int(num_classes), "variant": model_cfg["variant"], "reg_max": reg_max,
-                  "num_masks": int(model_cfg["num_masks"]), "ripeness_max": float(model_cfg["ripeness_max"])}
+    reg_max, num_masks, ripeness_max); a family may fix ``reg_max`` (yolo26 regresses the box
+    distances directly: 1, whatever the key says). Asks the family object of ``model.arch``."""
+    return family(str(model_cfg["arch"])).model_spec(model_cfg, num_classes)
 
 
 def output_names(variant: str) -> tuple[str, ...]:
@@ -359,3 +348,16 @@ def srrnet_s(num_classes: int = 2, variant: str = "srr", **kwargs) -> SRRNet:
 def srrnet_m(num_classes: int = 2, variant: str = "srr", **kwargs) -> SRRNet:
     """SRR-Net at YOLO11 scale m (~22 M parameters for seg with 2 classes)."""
     return _build("m", num_classes, variant, **kwargs)
+
+
+def _one_to_many_loss(cfg: dict, num_classes: int, variant: str, no_ripeness_classes: tuple[int, ...]):
+    from harvest.srrnet.loss import SRRLoss
+
+    return SRRLoss.from_config(cfg, num_classes, variant, no_ripeness_classes=no_ripeness_classes)
+
+
+# The paper's family: NMS over one-to-many outputs, SGD for long runs, the assigner of the ultralytics
+# it was trained with (no small-box floor, box overlap only). Everything else asks this object.
+YOLO11 = register_family(Family(
+    name="yolo11", registry_prefix="srrnet", model_class=SRRNet, end_to_end=False, reg_max=None,
+    min_box_side=0.0, mask_assign=False, long_run_optimizer="sgd", loss=_one_to_many_loss))

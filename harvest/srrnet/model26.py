@@ -10,8 +10,8 @@ from one code path, as for ``srrnet_n`` …; ``--arch yolo26`` / ``model.arch: y
 
 Interface (relied on by the loss, post-processing and export; keep it)
 -----------------------------------------------------------------------
-The model exposes ``end2end = True``, ``reg_max = 1``, ``strides`` (8, 16, 32), ``num_classes``,
-``variant``. A = H·W·(1/8² + 1/16² + 1/32²) anchors, level-major then row-major (as YOLO11's).
+The model exposes ``reg_max = 1``, ``strides`` (8, 16, 32), ``num_classes``, ``variant``; its family
+object (:data:`harvest.srrnet.families.YOLO26`, ``end_to_end`` True) holds the rest. A = H·W·(1/8² + 1/16² + 1/32²) anchors, level-major then row-major (as YOLO11's).
 
 Training mode, and eval mode before :meth:`SRRNet26.fuse`: ``forward(images)`` returns a dict with
 
@@ -46,6 +46,7 @@ import torch
 from torch import nn
 
 from harvest.engine.registry import register_model
+from harvest.srrnet.families import Family, register_family
 from harvest.srrnet.blocks import SPPF, C3k2, Proto26
 from harvest.srrnet.model import LAYERS, Head, SRRNet, output_names
 
@@ -130,7 +131,6 @@ class SRRNet26(SRRNet):
 
     layer_table = LAYERS26
     head_class = Head26
-    end2end = True
 
     def __init__(self, num_classes: int = 2, scale: str = "n", variant: str = "srr", reg_max: int = 1,
                  num_masks: int = 32, ripeness_max: float = 1.1):
@@ -170,3 +170,17 @@ def srrnet26_s(num_classes: int = 2, variant: str = "srr", **kwargs) -> SRRNet26
 def srrnet26_m(num_classes: int = 2, variant: str = "srr", **kwargs) -> SRRNet26:
     """SRR-Net on YOLO26 at scale m (seg, 2 classes: ~27.0 M parameters, ~23.5 M fused)."""
     return _build("m", num_classes, variant, **kwargs)
+
+
+def _end_to_end_loss(cfg: dict, num_classes: int, variant: str, no_ripeness_classes: tuple[int, ...]):
+    from harvest.srrnet.loss_e2e import E2ELoss
+
+    return E2ELoss.from_config(cfg, num_classes, variant, no_ripeness_classes=no_ripeness_classes)
+
+
+# What YOLO26 changes besides LAYERS26 and Head26 (harvest.srrnet.families lists it all): top-k
+# post-processing without NMS (and the detections export that goes with it), ProgLoss, MuSGD for long
+# runs, and ultralytics 8.4's assigner (GT sides floored at its second stride, 16 px; box + mask overlap).
+YOLO26 = register_family(Family(
+    name="yolo26", registry_prefix="srrnet26", model_class=SRRNet26, end_to_end=True, reg_max=1,
+    min_box_side=16.0, mask_assign=True, long_run_optimizer="musgd", loss=_end_to_end_loss))

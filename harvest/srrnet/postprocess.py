@@ -199,7 +199,7 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
                 conf: float = 0.25, iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
                 multi_label: bool = False, with_masks: bool = True, no_ripeness_classes: Sequence[int] = (),
                 reg_max: int | None = None, strides: tuple[int, ...] = (8, 16, 32),
-                end2end: bool | None = None) -> list[Detections]:
+                end2end: bool | None = None, family=None) -> list[Detections]:
     """Raw model outputs of a batch → one :class:`Detections` per image.
 
     Args:
@@ -213,12 +213,17 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
         ripe_threshold: ripeness ≥ this → ``ripe``. multi_label: see :func:`nms`.
         with_masks: assemble masks (seg/srr). no_ripeness_classes: classes reported with NaN ripeness.
         reg_max: DFL bins (None: read from the outputs).
-        end2end: the outputs come from a one-to-one head: :func:`topk_select` (then ``conf``)
-            instead of NMS; ``iou`` and ``multi_label`` do not apply. None: True when the outputs
-            carry ``o2o_*`` keys or direct box distances (reg_max 1, the YOLO26 family).
+        family: the model's :class:`~harvest.srrnet.families.Family`: its ``end_to_end`` picks
+            :func:`topk_select` (then ``conf``) instead of NMS; ``iou`` and ``multi_label`` do not apply.
+        end2end: the same choice as a flag, for callers without the family. Neither given: the
+            family module reads it from the outputs (:func:`~harvest.srrnet.families.outputs_are_end_to_end`).
     """
-    if end2end is None:
-        end2end = "o2o_box_logits" in outputs or ("box_logits" in outputs and outputs["box_logits"].shape[-1] == 4)
+    from harvest.srrnet.families import outputs_are_end_to_end
+
+    if family is not None:
+        end2end = family.end_to_end
+    elif end2end is None:
+        end2end = outputs_are_end_to_end(outputs)
     outputs = one_to_one(outputs)
     if "boxes" in outputs:  # an exported model's decoded layout (harvest.export.wrappers.SRRNetExport)
         boxes, scores = outputs["boxes"].float(), outputs["scores"].float()

@@ -105,16 +105,16 @@ class Predictor:
 
     @torch.no_grad()
     def __call__(self, image: np.ndarray):
-        from harvest.srrnet.postprocess import postprocess
-
         from harvest.engine.precision import to_float
+        from harvest.srrnet.families import family_of
+        from harvest.srrnet.postprocess import postprocess
 
         tensor, box = self.prepare(image)
         with self.precision.autocast():
             outputs = to_float(self.model(tensor.to(self.device)))
         return postprocess(outputs, tuple(tensor.shape[-2:]), [box], conf=self.conf, iou=self.iou,
                            max_det=self.max_det, ripe_threshold=self.ripe_threshold,
-                           no_ripeness_classes=self.no_ripeness, end2end=getattr(self.model, "end2end", None))[0]
+                           no_ripeness_classes=self.no_ripeness, family=family_of(self.model))[0]
 
 
 def mask_polygons(mask: np.ndarray, min_points: int = 3) -> list[list[list[float]]]:

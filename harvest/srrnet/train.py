@@ -44,12 +44,13 @@ MUSGD_BOOSTED = ("head.cls.", "head.o2o_cls.", "head.proto.semantic.")
 def validate_config(cfg: dict) -> None:
     """Refuse impossible settings before any data is read (``train.imgsz`` is rounded up to a multiple of
     32 in place)."""
-    from harvest.srrnet.model import ARCHS, SCALES, VARIANTS
+    from harvest.srrnet.families import families
+    from harvest.srrnet.model import SCALES, VARIANTS
     from harvest.srrnet.val import check_imgsz
 
     t, m = cfg["train"], cfg["model"]
-    if m["arch"] not in ARCHS:
-        raise HarvestError(f"unknown model.arch '{m['arch']}'; use one of {', '.join(ARCHS)}", "--arch")
+    if m["arch"] not in families():
+        raise HarvestError(f"unknown model.arch '{m['arch']}'; use one of {', '.join(families())}", "--arch")
     if m["scale"] not in SCALES:
         raise HarvestError(f"unknown model scale '{m['scale']}'; use one of {', '.join(SCALES)}", "--model")
     if m["variant"] not in VARIANTS:
@@ -114,7 +115,9 @@ def build_optimizer(model: nn.Module, cfg: dict, num_classes: int, total_steps: 
     t = cfg["train"]
     kind, lr, momentum = t["optimizer"], float(t["lr"]), float(t["momentum"])
     if kind == "auto":
-        long_run = "musgd" if cfg["model"]["arch"] == "yolo26" else "sgd"
+        from harvest.srrnet.families import family
+
+        long_run = family(cfg["model"]["arch"]).long_run_optimizer
         kind, lr, momentum = ("adamw", round(0.002 * 5 / (4 + num_classes), 6), 0.9) \
             if total_steps < AUTO_SGD_FROM_STEPS else (long_run, 0.01, 0.9)
     if kind == "musgd":
@@ -213,9 +216,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     from harvest.engine.schedule import build_scheduler
     from harvest.engine.seed import seed_everything
     from harvest.srrnet import ddp
-    from harvest.srrnet.loss import SRRLoss
-    from harvest.srrnet.loss_e2e import E2ELoss
-    from harvest.srrnet.model import model_spec
+    from harvest.srrnet.families import family
     from harvest.srrnet.val import metrics_row, no_ripeness_classes, validate
 
     check_resume_weights(resume, weights)
@@ -235,7 +236,8 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
     val_set = YoloSegDataset(root, "val", t["imgsz"], augment=False, cache=bool(t["cache"]), verbose=dist.is_main)
     names = list(train_set.names)
     skip = no_ripeness_classes(names)
-    model_name, model_kwargs = model_spec(m, len(names))
+    fam = family(m["arch"])
+    model_name, model_kwargs = fam.model_spec(m, len(names))
     spec = RunSpec(task="srrnet", model_name=model_name, model_kwargs=model_kwargs, names=names,
                    config=cfg, data_fingerprint=data_fingerprint(train_set, val_set),
                    extra={"data": str(train_set.spec.yaml_path.resolve()), "imgsz": int(t["imgsz"])})
@@ -294,8 +296,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         // accumulate if t["warmup_epochs"] > 0 else 0
     scheduler = build_scheduler(optimizer, total_steps=total_steps, warmup_steps=warmup, kind=t["schedule"],
                                 final_fraction=float(t["final_lr_fraction"]), warmup_shape=t["warmup_shape"])
-    end2end = bool(getattr(net, "end2end", False))
-    criterion = (E2ELoss if end2end else SRRLoss).from_config(cfg, len(names), m["variant"], no_ripeness_classes=skip)
+    criterion = fam.build_loss(cfg, len(names), m["variant"], no_ripeness_classes=skip)
     needs_masks = m["variant"] != "det"
     world = dist.world_size
 
@@ -304,8 +305,8 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         targets = {k: batch_[k].to(device_, non_blocking=True) for k in ("batch_idx", "classes", "boxes", "ripeness")}
         if needs_masks:
             targets["masks"] = batch_["masks"].to(device_, non_blocking=True)
-        extra = {"epoch": epoch} if end2end else {}  # ProgLoss weighs the branches by the epoch
-        parts = criterion(model_(images), targets, image_size=tuple(images.shape[-2:]), **extra)
+        # the epoch: YOLO26's ProgLoss weighs its branches by it
+        parts = criterion(model_(images), targets, image_size=tuple(images.shape[-2:]), epoch=epoch)
         if world > 1:  # DDP averages gradients over processes: scale back to the gradient of the full batch
             parts["loss"] = parts["loss"] * world
         return parts

@@ -24,6 +24,7 @@ import torch
 from torch.utils.data import DataLoader, Subset
 
 from harvest.errors import HarvestError
+from harvest.srrnet.families import family_of
 
 FITNESS_WEIGHTS = {"mAP50": 0.1, "mAP50_95": 0.9}
 METRIC_KEYS = ("P", "R", "mAP50", "mAP50_95")
@@ -135,7 +136,7 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
         detections = postprocess(outputs, tuple(images.shape[-2:]), letterboxes_from_batch(batch_items), conf=conf,
                                  iou=iou, max_det=max_det, ripe_threshold=ripe_threshold,
                                  multi_label=multi_label, no_ripeness_classes=skip,
-                                 end2end=getattr(model, "end2end", None))
+                                 family=family_of(model))
         for det in detections:
             entry = dataset.entries[index]
             gt, pred = gt_from_entry(entry), det.as_prediction()
@@ -193,7 +194,7 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
                        progress=progress)
     seconds = results["all"].pop("seconds")
     selection = (f"top-{int(vcfg['max_det'])} of the one-to-one scores, no NMS"
-                 if getattr(model, "end2end", False) else
+                 if family_of(model).end_to_end else
                  f"NMS IoU {float(vcfg['iou']):g} {'multi-label' if multi else 'single-label'}")
     notes = [f"{Path(weights).name} ({ckpt['model']}, variant {ckpt['model_kwargs'].get('variant')}), "
              f"imgsz {size}, conf {threshold:g}, {selection}, {precision.name}, {seconds:.1f}s",
