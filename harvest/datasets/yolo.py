@@ -506,12 +506,3 @@ def scan_split(spec: DatasetSpec, split: str, decode: bool = False) -> tuple[lis
     """Every image of ``split`` with its label (no cache), plus the split-level problems (orphan labels)."""
     images = list_images(spec, split)
     return scan_entries(spec, split, images, decode), orphan_labels(spec, split, images)
-
-
-def __getattr__(name: str):
-    # the torch Dataset lives in seg_dataset.py (this module stays torch-free for checks and the CLI)
-    if name in ("YoloSegDataset", "collate", "LoadedSample"):
-        from harvest.datasets import seg_dataset
-
-        return getattr(seg_dataset, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

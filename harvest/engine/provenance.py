@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from harvest.engine.tables import atomic_write_text
+from harvest.engine.durable import durable_write_text as atomic_write_text
 
 
 def cpu_model() -> str:

@@ -21,7 +21,7 @@ from typing import Iterable
 import yaml
 
 from harvest.engine.csvrows import csv_text
-from harvest.engine.tables import atomic_write_text
+from harvest.engine.durable import durable_write_text as atomic_write_text
 from harvest.errors import HarvestError
 
 RESULTS = "results.csv"

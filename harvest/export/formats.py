@@ -45,7 +45,10 @@ import torch
 from harvest.engine.durable import durable_file, durable_path
 from harvest.engine.trust import check_trust, file_kind  # noqa: F401  (file_kind: this module's API too)
 from harvest.errors import HarvestError
+from harvest.export.files import (EXTRA_HINT, _as_list, _require_onnx, load_onnx, load_torchscript, relative_error,
+                                  write_onnx, write_torchscript)
 from harvest.export.metadata import META_FILE, dumps
+from harvest.export.wrappers import example_input
 
 FORMATS = ("torchscript", "exported", "aoti", "onnx")
 SUFFIX = {"torchscript": ".torchscript", "exported": ".pt2", "aoti": ".aoti.pt2", "onnx": ".onnx"}
@@ -57,15 +60,6 @@ KINDS = ("checkpoint", *FORMATS)
 # torch 2.14 warns on every torch.jit.load/save/trace/script: "`torch.jit.load` is deprecated. Please
 # switch to `torch.export`". We keep TorchScript as a format the user asked for, so our own calls
 # filter exactly that notice (nothing else): see the README on what the deprecation means.
-_JIT_DEPRECATION = r"`torch\.jit\.\w+` is deprecated"
-
-
-@contextlib.contextmanager
-def quiet_torchscript() -> Iterator[None]:
-    """Suppress torch's TorchScript deprecation notice (only that FutureWarning) inside the block."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=_JIT_DEPRECATION, category=FutureWarning)
-        yield
 
 
 # ------------------------------------------------------------------------------- replacing a file
@@ -188,7 +182,6 @@ def write_onnx_dynamo(program, input_name: str, output_names: list[str], meta: d
     Raises:
         HarvestError: onnx, onnxruntime or onnxscript missing.
     """
-    from harvest.export.export import EXTRA_HINT, _require_onnx
     from harvest.export.onnx_rewrite import rewrite_exported
 
     onnx, _ = _require_onnx()
@@ -296,15 +289,13 @@ def load_exported_file(path: str | Path, threads: int | None = None, allow_spinn
     """Any file written by ``harvest export``, recognised by its content (:func:`file_kind`).
 
     Args:
-        threads, allow_spinning: ONNX Runtime session options (see :func:`harvest.export.export.load_onnx`).
+        threads, allow_spinning: ONNX Runtime session options (see :func:`harvest.export.files.load_onnx`).
         trust_code: allow the formats that run code when loaded (TorchScript, .pt2, .aoti.pt2).
 
     Raises:
         HarvestError: a code-running format without ``trust_code``, not an exported file (a
             checkpoint, or something else), or no readable ``meta.json``.
     """
-    from harvest.export.export import load_onnx, load_torchscript
-
     path = Path(path)
     kind = check_trust(path, trust_code)
     if kind not in FORMATS:
@@ -351,3 +342,31 @@ def write_program_format(fmt: str, module: torch.nn.Module, example: torch.Tenso
         write_onnx_dynamo(program, meta["input"]["name"], list(module.output_names), meta, path)
     else:
         raise ValueError(f"not a torch.export-based format: {fmt}")
+
+
+def _example(task: str, imgsz: int | None, window: int, batch: int, seed: int) -> torch.Tensor:
+    return example_input(task, imgsz or 0, batch=batch, window=window, seed=seed)
+
+
+def check_parity(module: torch.nn.Module, path: Path, fmt: str, x: torch.Tensor) -> dict[str, float]:
+    """Relative error per output of the file at ``path`` against ``module`` on input ``x``."""
+    with torch.no_grad():
+        eager = _as_list(module(x))
+    exported = load_exported_file(path, trust_code=True).numpy(x)  # the file this export just wrote
+    if len(exported) != len(eager):
+        raise RuntimeError(f"{path} returns {len(exported)} outputs, the eager model {len(eager)}")
+    if hasattr(module, "align_rows"):  # end-to-end SRR-Net: match detections by (anchor, class) first
+        exported, eager = module.align_rows(exported, eager)
+    return {name: relative_error(a, b) for name, a, b in zip(module.output_names, exported, eager)}
+
+
+def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, window: int, meta: dict,
+               path: Path, onnx_exporter: str = "dynamo") -> None:
+    """Write ``module`` as ``fmt`` to ``path`` (TorchScript traced on a batch of 1, the
+    ``torch.export`` formats on a batch of 2, so their batch stays free)."""
+    if fmt == "torchscript":
+        write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
+    elif fmt == "onnx" and onnx_exporter == "legacy":
+        write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
+    else:
+        write_program_format(fmt, module, _example(task, imgsz, window, batch=2, seed=0), meta, path)

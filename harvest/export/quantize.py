@@ -53,7 +53,7 @@ def check_int8_options(task: str, fmt: str, data) -> None:
     try:
         import onnxruntime.quantization  # noqa: F401
     except ImportError:
-        from harvest.export.export import EXTRA_HINT
+        from harvest.export.files import EXTRA_HINT
 
         raise HarvestError(f"--int8 needs onnxruntime's quantization tools: {EXTRA_HINT}") from None
 
@@ -261,7 +261,7 @@ def quantize_export(task: str, module: torch.nn.Module, meta: dict, path: Path, 
     import onnx
 
     from harvest.engine.durable import durable_path
-    from harvest.export.export import _example, check_parity, write_file
+    from harvest.export.formats import _example, check_parity, write_file
     from harvest.export.metadata import META_FILE, dumps
 
     log = log or (lambda message: None)
