@@ -9,7 +9,6 @@ import typer
 
 from harvest.cli.common import (DtypeOption, HalfOption, OutOption, SetOption, TrustCodeOption, emit, eval_app,
                                 extract_app, info_app, reproduce_app, train_app, check_table_out, resume_folder)
-from harvest.errors import HarvestError
 
 # -- slip (classifiers/slip.py, train_slip.py, eval_slip.py) --
 
