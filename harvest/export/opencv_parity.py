@@ -63,6 +63,9 @@ def opencv_4_10_reason(model) -> str | None:
     """Why OpenCV 4.10 cannot read ``model`` (an ``onnx.ModelProto``), or None when it can."""
     ops = {node.op_type for node in model.graph.node}
     reasons = [why for op, why in OPENCV_4_10_UNREADABLE.items() if op in ops]
+    scalars = {init.name for init in model.graph.initializer if len(init.dims) == 0}
+    if any(node.op_type == "DequantizeLinear" and node.input[0] in scalars for node in model.graph.node):
+        reasons.append("OpenCV 4.10 cannot import the DequantizeLinear of a 0-d tensor ('axis' is 1)")
     return "; ".join(reasons) or None
 
 

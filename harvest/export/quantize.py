@@ -156,6 +156,7 @@ def _is_bin_values(array: np.ndarray) -> bool:
 def quantize_file(fp32_path: Path, int8_path: Path, inputs: list[np.ndarray], input_name: str,
                   exclude: Sequence[str] = (), per_channel: bool = True) -> None:
     """ONNX Runtime static quantization of ``fp32_path`` into ``int8_path`` (QDQ, MinMax calibration)."""
+    import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
@@ -167,9 +168,26 @@ def quantize_file(fp32_path: Path, int8_path: Path, inputs: list[np.ndarray], in
         source = pre
     except Exception:  # noqa: BLE001 - pre-processing is an optimisation; quantize the plain graph
         source = fp32_path
+    exclude = list(exclude) + scalar_constant_nodes(onnx.load(str(source)))
     quantize_static(str(source), str(int8_path), ArrayReader(input_name, inputs), quant_format=QuantFormat.QDQ,
                     per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                    calibrate_method=CalibrationMethod.MinMax, nodes_to_exclude=list(exclude))
+                    calibrate_method=CalibrationMethod.MinMax, nodes_to_exclude=exclude)
+
+
+def scalar_constant_nodes(model) -> list[str]:
+    """Names of the nodes that take a 0-d constant (an initializer or a ``Constant`` node's output):
+    quantized, such a constant becomes the ``DequantizeLinear`` of a 0-d tensor, which OpenCV 4.10
+    cannot import ("'axis' is 1"; SRR-Net's proto tail and DFL scale, measured with
+    ``tests/export/opencv_check.py``). They stay float: a scalar Add/Mul costs nothing in fp32.
+
+    Args:
+        model: an ``onnx.ModelProto``.
+    """
+    scalars = {init.name for init in model.graph.initializer if len(init.dims) == 0}
+    scalars |= {out for node in model.graph.node if node.op_type == "Constant"
+                for a in node.attribute if a.name == "value" and len(a.t.dims) == 0 for out in node.output}
+    return [node.name for node in model.graph.node
+            if node.name and node.op_type != "Constant" and any(name in scalars for name in node.input)]
 
 
 # --------------------------------------------------------------------------------- evaluation

@@ -186,15 +186,33 @@ def test_drop_default_hardsigmoid_attributes_keeps_the_function():
         np.testing.assert_array_equal(a, b)
 
 
-# not understood yet (issue 23, part 2): OpenCV 4.10 stops reading SRR-Net's INT8 file with "'axis' is 1"
-# (the grasp INT8 files load); the export does not predict it, so it does not warn either
-UNEXPLAINED_4_10 = {("srrnet", e, "int8") for e in ("dynamo", "legacy")}
-
-
 def _cases_4_10():
-    return [pytest.param(c, marks=[pytest.mark.slow, pytest.mark.xfail(
-        reason="OpenCV 4.10 cannot read SRR-Net INT8 ('axis' is 1); cause not found yet", strict=True)])
-        if c in UNEXPLAINED_4_10 else pytest.param(c, marks=pytest.mark.slow) for c in FP32 + INT8]
+    return [pytest.param(c, marks=pytest.mark.slow) for c in FP32 + INT8]
+
+
+@pytest.mark.slow
+def test_int8_srrnet_has_no_quantized_scalar(exports):
+    """OpenCV 4.10 stopped reading SRR-Net's INT8 files with "'axis' is 1": the DequantizeLinear of a
+    0-d constant (the proto tail's scalar Mul/Add, the DFL's Div). Nodes taking a 0-d constant stay
+    float (quantize.scalar_constant_nodes); the 4.10 verdict would name such a node otherwise."""
+    for exporter in ("dynamo", "legacy"):
+        result, _ = exports(("srrnet", exporter, "int8"))
+        proto = onnx.load(str(result.path))
+        scalars = {i.name for i in proto.graph.initializer if len(i.dims) == 0}
+        quantized = [n.name for n in proto.graph.node if n.op_type == "DequantizeLinear" and n.input[0] in scalars]
+        assert not quantized, (exporter, quantized)
+        assert opencv_4_10_reason(proto) is None and result.opencv["opencv_4_10"] == {"loads": True}
+
+
+def test_opencv_4_10_verdict_names_a_quantized_scalar():
+    from onnx import TensorProto, helper
+
+    nodes = [helper.make_node("DequantizeLinear", ["q", "s", "z"], ["c"]), helper.make_node("Mul", ["x", "c"], ["y"])]
+    inits = [helper.make_tensor("q", TensorProto.UINT8, [], [3]), helper.make_tensor("s", TensorProto.FLOAT, [], [0.5]),
+             helper.make_tensor("z", TensorProto.UINT8, [], [0])]
+    io = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [2]) for n in "xy"]
+    graph = helper.make_graph(nodes, "g", io[:1], io[1:], initializer=inits)
+    assert "0-d tensor" in opencv_4_10_reason(helper.make_model(graph))
 
 
 @pytest.mark.parametrize("case", _cases_4_10(), ids="-".join)
