@@ -163,7 +163,7 @@ def main(argv=None) -> int:
                 "locate": results, "goals": goals, "command": command}
     if dirty:
         data_out["uncommitted_changes"] = True
-    paths = write_result(args.results, "locate_trained", data_out, md)
+    paths = write_result(args.results, "locate_trained", data_out, md, allow_dirty=args.allow_dirty)
     print(md)
     print("wrote", *paths)
     return 0

@@ -347,7 +347,8 @@ def main(argv: list[str] | None = None) -> None:
         out = Path(args.results)
         out.mkdir(parents=True, exist_ok=True)
         plot_curves(curves, out / "real_data.png", setup)
-        write_result(out, "real_data", summary, markdown + "\n\n![val curves](real_data.png)", threads=args.threads)
+        write_result(out, "real_data", summary, markdown + "\n\n![val curves](real_data.png)", threads=args.threads,
+                     allow_dirty=args.allow_dirty)
         print(f"wrote {out / 'real_data'}.md, .json and .png")
 
 

@@ -43,6 +43,11 @@ def load_average() -> list[float] | None:
         return None
 
 
+# the code whose state an artifact records (git pathspecs from the repository's top)
+CODE_PATHS = (":/harvest", ":/benchmarks", ":/pyproject.toml")
+ALLOW_DIRTY_ENV = "HARVEST_ALLOW_DIRTY"
+
+
 def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(["git", *args], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=5)
@@ -57,7 +62,8 @@ def provenance(threads: int | None = None, device: str = "cpu") -> dict[str, Any
     Keys: ``date`` (UTC, ISO 8601), ``cpu``, ``logical_cores``, ``threads`` (torch intra-op threads
     in use, or the ``threads`` given), ``load_average`` (1/5/15 min at the time of writing),
     ``gpu`` (name or None), ``versions`` (python, torch, torchvision, numpy, harvest), ``git_sha``,
-    ``git_dirty`` (uncommitted changes to tracked files), ``command`` (this process's argv).
+    ``git_dirty`` (uncommitted or untracked files in the code that measures: :data:`CODE_PATHS`; a
+    changed artifact or docs page does not count), ``command`` (this process's argv).
     """
     import torch
 
@@ -66,7 +72,7 @@ def provenance(threads: int | None = None, device: str = "cpu") -> dict[str, Any
     gpu = None
     if device.startswith("cuda") and torch.cuda.is_available():
         gpu = torch.cuda.get_device_name(torch.device(device))
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    status = _git("status", "--porcelain", "--", *CODE_PATHS)
     return {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "cpu": cpu_model(),
@@ -92,16 +98,37 @@ def provenance_line(record: dict[str, Any]) -> str:
 
 
 def write_result(out_dir: str | Path, name: str, data: Any, markdown: str, threads: int | None = None,
-                 device: str = "cpu") -> tuple[Path, Path]:
+                 device: str = "cpu", allow_dirty: bool | None = None) -> tuple[Path, Path]:
     """Write ``<out_dir>/<name>.json`` ({"provenance", "results": data}) and ``<name>.md``
-    (a title, the provenance line, then ``markdown``). Returns both paths."""
+    (a title, the provenance line, then ``markdown``). Returns both paths.
+
+    Into the repository's ``docs/results`` only from committed code: with uncommitted changes under
+    :data:`CODE_PATHS` it exits with one ``error:`` line unless ``allow_dirty`` (default: the
+    environment variable ``HARVEST_ALLOW_DIRTY=1``); such an artifact says "(uncommitted changes)".
+    """
     out_dir = Path(out_dir)
     record = provenance(threads, device)
+    if allow_dirty is None:
+        allow_dirty = os.environ.get(ALLOW_DIRTY_ENV) == "1"
+    if record.get("git_dirty") and not allow_dirty and _in_results(out_dir):
+        raise SystemExit(f"error: {out_dir}: harvest/, benchmarks/ or pyproject.toml have uncommitted changes; commit first (an "
+                         f"artifact must name the code that wrote it) or set {ALLOW_DIRTY_ENV}=1 (the artifact "
+                         "is then marked)")
     json_path, md_path = out_dir / f"{name}.json", out_dir / f"{name}.md"
     atomic_write_text(json_path, json.dumps({"provenance": record, "results": data}, indent=2,
                                             default=_json_default) + "\n")
     atomic_write_text(md_path, f"# {name}\n\n{provenance_line(record)}\n\n{markdown.rstrip()}\n")
     return json_path, md_path
+
+
+def _in_results(out_dir: Path) -> bool:
+    """``out_dir`` is the checkout's ``docs/results`` or a folder below it."""
+    top = _git("rev-parse", "--show-toplevel")
+    if not top:
+        return False
+    results = (Path(top) / "docs" / "results").resolve()
+    target = out_dir.resolve()
+    return target == results or results in target.parents
 
 
 def _json_default(obj: Any) -> Any:
