@@ -8,6 +8,6 @@ stderr and exit status 2; ``HARVEST_DEBUG=1`` shows the traceback instead.
 # common first: it sets the OpenMP default before anything imports torch. Each command module
 # registers its commands on the groups when imported, in this order (the order `--help` lists).
 from harvest.cli.common import app
-from harvest.cli import runtime, data, srrnet, classifiers, export  # noqa: F401  (registration order)
+from harvest.cli import runtime, data, srrnet, classifiers, export, benchmark  # noqa: F401  (registration order)
 
 __all__ = ["app"]

@@ -226,7 +226,12 @@ def evaluate_file(task: str, path: Path, data, imgsz: int, meta: dict, config: d
     "mask_mAP50", "ripeness_MAE"}`` (all classes), grasp ``{"accuracy"}``."""
     from harvest.export.formats import load_exported_file
 
-    runner = load_exported_file(path)
+    return evaluate_runner(task, load_exported_file(path), data, imgsz, meta, config, split)
+
+
+def evaluate_runner(task: str, runner, data, imgsz: int, meta: dict, config: dict, split: str = "val") -> dict:
+    """:func:`evaluate_file` for a loaded model: ``runner`` maps a float32 batch to the export layout's
+    tuple of tensors (an :class:`~harvest.export.formats.ExportedFile`, or the eager export module)."""
     dataset = _dataset(task, data, imgsz, split)
     if task == "grasp":
         from torch.utils.data import DataLoader
