@@ -160,7 +160,8 @@ def srrnet_detector(weights: Path, device: str = "cpu", conf: Optional[float] = 
     """SRR-Net as the bridge's detector: ``(rgb -> FrameDetections, class names, ripe threshold)``.
 
     ``weights``: a harvest checkpoint ``.pt`` (loaded ``weights_only``; runs on ``device``) or an
-    ``.onnx`` file from ``harvest export srrnet --format onnx`` (ONNX Runtime on the CPU; the checkpoint,
+    ``.onnx`` / ``.xml`` file from ``harvest export srrnet --format onnx|openvino`` (ONNX Runtime or
+    OpenVINO on the CPU; the checkpoint,
     model code and training stack are not needed). Formats that run code when loaded (TorchScript,
     ``.pt2``) are refused: the suffix must match the file's content. The detector also serves
     :class:`~harvest.runtime.locate.PerceptionSource`."""
@@ -170,10 +171,11 @@ def srrnet_detector(weights: Path, device: str = "cpu", conf: Optional[float] = 
         raise HarvestError("weights not found; pass weights/best.pt from 'harvest train srrnet' or an .onnx file "
                            "from 'harvest export srrnet --format onnx'", weights)
     suffix, kind = weights.suffix.lower(), file_kind(weights)
-    expected = {".pt": "checkpoint", ".onnx": "onnx"}.get(suffix)
+    expected = {".pt": "checkpoint", ".onnx": "onnx", ".xml": "openvino"}.get(suffix)
     if expected is None or kind != expected:
         what = f"a {suffix or 'suffix-less'} file" if expected is None else f"a {suffix} file holding {kind}"
-        raise HarvestError(f"locate takes an SRR-Net checkpoint (.pt) or an ONNX export (.onnx), not {what}; "
+        raise HarvestError(f"locate takes an SRR-Net checkpoint (.pt), an ONNX (.onnx) or OpenVINO (.xml) export, "
+                           f"not {what}; "
                            "TorchScript and .pt2 files run code when loaded — export with --format onnx", weights)
     if kind == "checkpoint":
         from harvest.srrnet.predict import Predictor
@@ -181,8 +183,8 @@ def srrnet_detector(weights: Path, device: str = "cpu", conf: Optional[float] = 
         predictor = Predictor.from_checkpoint(weights, device=device, conf=conf)
     else:
         if device not in ("cpu", "auto"):
-            raise HarvestError(f"--device {device} applies to a checkpoint; an ONNX file runs on the CPU "
-                               "(ONNX Runtime) — drop --device or pass the .pt checkpoint", weights)
+            raise HarvestError(f"--device {device} applies to a checkpoint; an exported file runs on the CPU "
+                               "(ONNX Runtime, OpenVINO) — drop --device or pass the .pt checkpoint", weights)
         from harvest.classifiers.adapters import load_srrnet_predictor
 
         predictor = load_srrnet_predictor(weights, conf=conf)

@@ -116,7 +116,7 @@ def _load_exported(path: Path, task: str, kind: str, trust_code: bool) -> Loaded
     from harvest.export.formats import load_exported_file
 
     label = {"torchscript": "TorchScript", "exported": "ExportedProgram", "aoti": "AOTInductor",
-             "onnx": "ONNX"}[kind]
+             "onnx": "ONNX", "openvino": "OpenVINO"}[kind]
     try:
         loaded = load_exported_file(path, trust_code=trust_code)
     except HarvestError as exc:  # the reason, with this task's export command as the fix

@@ -70,7 +70,7 @@ train_app = _group("Train SRR-Net, the grasp classifier or the slip classifier."
 eval_app = _group("Score models and prediction files against labelled data.")
 predict_app = _group("Run a trained model on images or video.")
 extract_app = _group("Derive datasets from model outputs.")
-export_app = _group("Export models to TorchScript, torch.export, AOTInductor or ONNX for a robot.")
+export_app = _group("Export models to TorchScript, torch.export, AOTInductor, ONNX or OpenVINO for a robot.")
 info_app = _group("Parameter counts, GFLOPs and layer summaries.")
 reproduce_app = _group("Reproduce the paper's tables (measured beside paper).")
 for _name, _sub in [("data", data_app), ("train", train_app), ("eval", eval_app), ("predict", predict_app),

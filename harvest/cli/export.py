@@ -14,9 +14,10 @@ from harvest.errors import HarvestError
 
 ExportWeights = typer.Option(..., "--weights", help="Checkpoint from 'harvest train' (weights/best.pt).")
 ExportFormat = typer.Option("torchscript", "--format", help="torchscript | exported (torch.export .pt2) | aoti "
-                            "(AOTInductor CPU package) | onnx (onnx needs harvestflex[export]).")
+                            "(AOTInductor CPU package) | onnx (needs harvestflex[export]) | openvino (IR .xml + "
+                            ".bin; needs harvestflex[export,openvino]).")
 ExportOut = typer.Option(None, "--out", help="Output file (default: the weights' path with .torchscript/.pt2/"
-                         ".aoti.pt2/.onnx, .int8.onnx with --int8).")
+                         ".aoti.pt2/.onnx/.xml, .int8.onnx with --int8).")
 OnnxExporter = typer.Option(None, "--onnx-exporter", help="dynamo (default: torch.onnx.export(dynamo=True)) | "
                             "legacy (the TorchScript-based exporter).")
 Int8 = typer.Option(False, "--int8", help="ONNX only: static INT8 quantization (QDQ) calibrated on --data, "

@@ -7,6 +7,7 @@
 | ``torchscript``| ``torch.jit`` archive (``code/``, ``constants.pkl``) | no: compiled TorchScript runs, ``__setstate__`` included |
 | ``exported``  | ``torch.export`` archive (``.pt2``)          | no: its loader unpickles constants and rebuilds Python objects |
 | ``aoti``      | AOTInductor package (``.aoti.pt2``)          | no: it holds a native shared library (``.so``) that is loaded |
+| ``openvino``  | OpenVINO IR (``.xml`` + its ``.bin``)        | yes: a graph of operators and weights, no code (no extensions loaded) |
 
 The kind comes from the zip's entry names (or, for ONNX, the first protobuf tag), never from the
 file's name, and is read with :mod:`zipfile` alone: nothing of the file is unpickled, compiled or
@@ -67,7 +68,7 @@ def kind_from_entries(names: list[str]) -> str:
 
 
 def file_kind(path: str | Path) -> str:
-    """``checkpoint`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx`` | ``unknown``, from the
+    """``checkpoint`` | ``torchscript`` | ``exported`` | ``aoti`` | ``onnx`` | ``openvino`` | ``unknown``, from the
     file's bytes (see the module docstring)."""
     names = zip_entries(path)
     if names is not None:
@@ -78,7 +79,22 @@ def file_kind(path: str | Path) -> str:
     except OSError:
         return "unknown"
     # ONNX ModelProto: field 1 (ir_version, varint) first, written as tag byte 0x08
-    return "onnx" if head[:1] == b"\x08" and len(head) == 2 else "unknown"
+    if head[:1] == b"\x08" and len(head) == 2:
+        return "onnx"
+    return "openvino" if _is_openvino_xml(path) else "unknown"
+
+
+def _is_openvino_xml(path: str | Path) -> bool:
+    """An OpenVINO IR ``.xml``: an XML document whose root element is ``<net``."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(512).lstrip()
+    except OSError:
+        return False
+    if head.startswith(b"<?xml"):
+        end = head.find(b"?>")
+        head = head[end + 2:].lstrip() if end >= 0 else b""
+    return head.startswith(b"<net ")
 
 
 def escaping_entry(names: list[str]) -> str | None:

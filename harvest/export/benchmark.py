@@ -7,7 +7,8 @@ measures it, as ultralytics' ``yolo benchmark`` does:
 1. the checkpoint is exported (in a temporary folder, removed afterwards) to every format this
    machine runs — :data:`CANDIDATES`: eager fp32, eager bf16 (only on a CPU with bf16 units; skipped
    with the reason elsewhere), TorchScript, ``torch.export`` (.pt2), AOTInductor, ONNX Runtime fp32 and,
-   with ``--data``, INT8 (calibrated on its train split) — each export parity-checked as usual;
+   with ``--data``, INT8 (calibrated on its train split), OpenVINO (where the extra is installed; fp32
+   inference precision) — each export parity-checked as usual;
 2. every candidate runs on the same fixed batch-1 input, **interleaved** (each round runs each once,
    so a change in machine load hits all alike), ``rounds`` times after ``warmup`` rounds; the table
    gives the median and the 10th percentile and the ratio to eager fp32 in the same run; the load
@@ -24,6 +25,7 @@ compare ratios only within one run.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import tempfile
 import time
@@ -37,7 +39,7 @@ import torch
 from harvest.errors import HarvestError
 
 TOLERANCE = 0.01  # the verdict: fastest candidate within this of eager fp32's score
-CANDIDATES = ("eager", "eager-bf16", "torchscript", "exported", "aoti", "onnx", "onnx-int8")
+CANDIDATES = ("eager", "eager-bf16", "torchscript", "exported", "aoti", "onnx", "onnx-int8", "openvino")
 ISA_FLAGS = ("avx2", "avx512f", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_tile", "amx_bf16", "amx_int8")
 GEMM_SIDE = 2048
 
@@ -168,6 +170,9 @@ def run_benchmark(task: str, weights: str | Path, data: str | Path | None = None
                     rows[name].note = "skipped: this CPU has no bf16 units (avx512_bf16 / amx_bf16)"
                     continue
                 runners[name] = _Autocast(module)
+            elif name == "openvino" and importlib.util.find_spec("openvino") is None:
+                rows[name].note = "skipped: OpenVINO is not installed (pip install 'harvestflex[openvino]')"
+                continue
             elif name == "onnx-int8" and (data is None or task == "slip" or end2end):
                 rows[name].note = ("skipped: needs --data (calibration)" if data is None
                                    else "skipped: no INT8 export for this model")
@@ -176,7 +181,8 @@ def run_benchmark(task: str, weights: str | Path, data: str | Path | None = None
                 fmt = "onnx" if name == "onnx-int8" else name
                 log(f"benchmark: exporting {name}")
                 try:
-                    result = export_model(task, weights, fmt, out=Path(tmp) / f"model.{name}", imgsz=imgsz,
+                    out = Path(tmp) / (f"model.{name}" + (".xml" if name == "openvino" else ""))
+                    result = export_model(task, weights, fmt, out=out, imgsz=imgsz,
                                           int8=name == "onnx-int8", data=data if name == "onnx-int8" else None,
                                           calib=32)
                     loaded = load_exported_file(result.path, trust_code=True)  # written by this process

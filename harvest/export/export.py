@@ -29,6 +29,9 @@ with the warning ``harvest export`` prints.
 from __future__ import annotations
 
 import contextlib
+import copy
+import os
+import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -301,8 +304,12 @@ def _check_options(task: str, fmt: str, onnx_exporter: str | None, int8: bool, d
         from harvest.export.quantize import check_int8_options
 
         check_int8_options(task, fmt, data)
-    if fmt == "onnx":
+    if fmt in ("onnx", "openvino"):
         _require_onnx()  # fail before the (slow) model build when the extra is missing
+    if fmt == "openvino":
+        from harvest.export.openvino import require_openvino
+
+        require_openvino()
 
 
 def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | None = None,
@@ -347,6 +354,12 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     from harvest.export.formats import check_replace
 
     check_replace(path, meta, overwrite)
+    if fmt == "openvino":  # its .bin is written too: never over a file of something else
+        from harvest.export.openvino import weights_path
+
+        if weights_path(path).exists() and not overwrite and not path.is_file():
+            raise HarvestError(f"{weights_path(path).name} exists beside --out and is not part of an earlier export "
+                               "of this model; choose another --out, or pass --overwrite", weights_path(path))
     check_input = _example(task, imgsz, window, batch=2, seed=1)
     if int8:
         from harvest.export.quantize import quantize_export
@@ -360,7 +373,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     # written under a temporary name beside --out, checked there (parity, then OpenCV DNN for ONNX), renamed
     # last: an export killed or failing while its file is written or checked leaves no file at --out (an
     # earlier one stays) and no temporary file (it is removed on every exception)
-    with _writing(path), durable_path(path, keep_suffix=True) as staging:
+    with _writing(path), durable_path(path, keep_suffix=True) as staging, _weights_beside(fmt, staging, path):
         write_file(fmt, module, task, imgsz, window, meta, staging, onnx_exporter or "dynamo")
         errors = check_parity(module, staging, fmt, check_input)
         opencv = check_opencv(module, staging, meta, check_input) if fmt == "onnx" else None
@@ -412,6 +425,23 @@ def check_opencv(module: torch.nn.Module, path: Path, meta: dict, x: torch.Tenso
 
 
 @contextlib.contextmanager
+def _weights_beside(fmt: str, staging: Path, path: Path) -> Iterator[None]:
+    """OpenVINO: the staged ``.xml``'s ``.bin`` gets its final name when the block succeeds (just before
+    the ``.xml`` does) and is removed when it fails; nothing for the one-file formats."""
+    if fmt != "openvino":
+        yield
+        return
+    from harvest.export.openvino import weights_path
+
+    try:
+        yield
+        os.replace(weights_path(staging), weights_path(path))
+    except BaseException:
+        weights_path(staging).unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
 def _writing(path: Path) -> Iterator[None]:
     """Any write failure inside the block becomes one error naming ``path`` (--out), not the temporary
     file it happened in: a :class:`~harvest.engine.durable.WriteError` (full disk, permissions) with
@@ -430,7 +460,13 @@ def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, 
                path: Path, onnx_exporter: str = "dynamo") -> None:
     """Write ``module`` as ``fmt`` to ``path`` (TorchScript traced on a batch of 1, the
     ``torch.export`` formats on a batch of 2, so their batch stays free)."""
-    if fmt == "torchscript":
+    if fmt == "openvino":  # from this module's ONNX graph (harvest/export/openvino.py)
+        from harvest.export.openvino import write_openvino
+
+        with tempfile.TemporaryDirectory(prefix="harvest-openvino-") as tmp:
+            write_openvino(lambda onnx_path: write_file("onnx", module, task, imgsz, window, copy.deepcopy(meta),
+                                                        onnx_path, onnx_exporter), meta, path, Path(tmp))
+    elif fmt == "torchscript":
         write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
     elif fmt == "onnx" and onnx_exporter == "legacy":
         write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
@@ -442,6 +478,10 @@ def summary_lines(result: ExportResult) -> list[str]:
     """What ``harvest export`` prints: the file, its input and outputs, and the parity check."""
     meta = result.metadata
     size_mb = result.path.stat().st_size / 1e6
+    if result.fmt == "openvino":  # the .xml and its .bin
+        from harvest.export.openvino import weights_path
+
+        size_mb += weights_path(result.path).stat().st_size / 1e6
     kind = result.fmt + (" int8" if result.quantization else "")
     batch = f"batch fixed to {meta['input']['fixed_batch']}" if "fixed_batch" in meta["input"] else "batch free"
     lines = [f"wrote {result.path} ({kind}, {size_mb:.1f} MB, {result.seconds:.1f} s)",

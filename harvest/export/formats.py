@@ -47,8 +47,9 @@ from harvest.engine.trust import check_trust, file_kind  # noqa: F401  (file_kin
 from harvest.errors import HarvestError
 from harvest.export.metadata import META_FILE, dumps
 
-FORMATS = ("torchscript", "exported", "aoti", "onnx")
-SUFFIX = {"torchscript": ".torchscript", "exported": ".pt2", "aoti": ".aoti.pt2", "onnx": ".onnx"}
+FORMATS = ("torchscript", "exported", "aoti", "onnx", "openvino")
+SUFFIX = {"torchscript": ".torchscript", "exported": ".pt2", "aoti": ".aoti.pt2", "onnx": ".onnx",
+          "openvino": ".xml"}
 ONNX_EXPORTERS = ("dynamo", "legacy")  # torch.onnx.export(dynamo=True) | the TorchScript-based exporter
 DYNAMO_OPSET = 18  # the dynamo exporter's own minimum; ONNX Runtime >= 1.14 runs it
 MAX_BATCH = 1024   # upper bound of the exported batch dimension (any bound works; torch.export wants one)
@@ -88,6 +89,10 @@ def stored_meta(path: str | Path) -> dict | None:
                         texts.append(archive.read(name).decode("utf-8"))
                     elif name.endswith("wrapper_metadata.json"):  # AOTInductor: the package metadata
                         texts.append(json.loads(archive.read(name)).get(META_FILE, ""))
+        elif file_kind(path) == "openvino":
+            from harvest.export.openvino import stored_meta as openvino_meta
+
+            return openvino_meta(path)
         elif file_kind(path) == "onnx":
             import onnx
 
@@ -304,17 +309,19 @@ def load_exported_file(path: str | Path, threads: int | None = None, allow_spinn
             checkpoint, or something else), or no readable ``meta.json``.
     """
     from harvest.export.export import load_onnx, load_torchscript
+    from harvest.export.openvino import load_openvino
 
     path = Path(path)
     kind = check_trust(path, trust_code)
     if kind not in FORMATS:
         what = "a training checkpoint" if kind == "checkpoint" else "not a file harvest export writes"
         raise HarvestError(f"this is {what} ({kind}); expected a TorchScript, ExportedProgram (.pt2), "
-                           "AOTInductor (.aoti.pt2) or ONNX file from 'harvest export'", path)
+                           "AOTInductor (.aoti.pt2), ONNX or OpenVINO (.xml) file from 'harvest export'", path)
     loaders = {"torchscript": lambda p: load_torchscript(p, trust_code=trust_code),
                "exported": lambda p: load_exported_program(p, trust_code=trust_code),
                "aoti": lambda p: load_aoti(p, trust_code=trust_code),
-               "onnx": lambda p: load_onnx(p, threads=threads, allow_spinning=allow_spinning)}
+               "onnx": lambda p: load_onnx(p, threads=threads, allow_spinning=allow_spinning),
+               "openvino": lambda p: load_openvino(p, threads=threads)}
     try:
         handle, meta = loaders[kind](path)
     except json.JSONDecodeError as exc:
