@@ -1,4 +1,4 @@
-"""The README's "COCO files and instance-mask PNGs" commands, run as written on tiny fixtures (issue 14).
+"""The "COCO files and instance-mask PNGs" commands of docs/data.md (moved from the README, issue 25), run as written on tiny fixtures (issue 14).
 
 import → data check → data show → data stats → train srrnet → eval srrnet for a COCO file and for a
 folder of instance-ID PNGs, then export-coco. Only the training size changes (imgsz 64, 1 epoch).
@@ -17,11 +17,12 @@ from harvest_cli import run_harvest
 from import_fixtures import write_coco, write_instance_pngs
 
 REPO = Path(__file__).resolve().parents[2]
+PAGE = REPO / "docs" / "data.md"
 BLOCK = re.compile(r"### COCO files and instance-mask PNGs.*?```bash\n(.*?)```", re.S)
 
 
 def readme_commands() -> list[list[str]]:
-    block = BLOCK.search((REPO / "README.md").read_text(encoding="utf-8")).group(1)
+    block = BLOCK.search(PAGE.read_text(encoding="utf-8")).group(1)
     commands = []
     for line in block.splitlines():
         line = line.split("   #", 1)[0].strip()
@@ -40,7 +41,7 @@ def test_readme_import_commands_end_to_end(tmp_path, monkeypatch):
     verbs = [" ".join(c[:2]) for c in commands]
     for needed in ("data coco", "data masks", "data check", "data show", "train srrnet", "eval srrnet",
                    "data export-coco"):
-        assert needed in verbs, f"README block lost '{needed}'"
+        assert needed in verbs, f"docs/data.md block lost '{needed}'"
     outputs = {}
     for argv in commands:
         proc = run_harvest(*argv, env={"XDG_CACHE_HOME": str(tmp_path / "xdg")}, timeout=900)

@@ -1,4 +1,4 @@
-"""The README's consumer example runs where harvest cannot be imported, and agrees with harvest;
+"""The consumer example of docs/export.md runs where harvest cannot be imported, and agrees with harvest;
 the ``harvest export`` CLI."""
 
 import json

@@ -1,4 +1,4 @@
-"""The consumer example printed in the README runs as written, without harvest importable: with the
+"""The consumer example printed in docs/export.md (the quick start the README links) runs as written, without harvest importable: with the
 torch.export file it loads, and with each commented ``--format`` alternative in its place."""
 
 import re
@@ -14,18 +14,19 @@ from harvest.export.export import export_model
 from harvest.export.formats import SUFFIX
 
 REPO = Path(__file__).resolve().parents[2]
-BLOCK = re.compile(r"## Export to a robot.*?```python\n(.*?)```", re.S)
+PAGE = REPO / "docs" / "export.md"  # the README's "Export to a robot" block moved here (issue 25)
+BLOCK = re.compile(r"## Quick start \(the README's commands and the tested consumer\).*?```python\n(.*?)```", re.S)
 HARNESS = "import runpy, sys; sys.modules['harvest'] = None; runpy.run_path(sys.argv[1], run_name='__main__')"
 LOAD_LINE = re.compile(r"^model = torch\.export\.load\(.*$", re.M)
 
 
 def _block_for(fmt: str) -> str:
-    """The README block, its loading line replaced by the commented one of ``fmt`` (as a user would)."""
-    code = BLOCK.search((REPO / "README.md").read_text(encoding="utf-8")).group(1)
+    """The page's block, its loading line replaced by the commented one of ``fmt`` (as a user would)."""
+    code = BLOCK.search(PAGE.read_text(encoding="utf-8")).group(1)
     assert 'post["conf"]' in code and LOAD_LINE.search(code)
     if fmt != "exported":
         alternative = re.search(rf"^# --format {fmt}: (.*)$", code, re.M)
-        assert alternative, f"the README block has no '# --format {fmt}:' line"
+        assert alternative, f"the docs/export.md block has no '# --format {fmt}:' line"
         code = LOAD_LINE.sub(lambda _: alternative.group(1), code)
     # an untrained model scores below the packaged conf 0.25: keep every anchor so the loop runs
     return code.replace('post["conf"]', "0.0")
