@@ -13,7 +13,9 @@ the figure (sign kept: ``+0.017`` needs 0.017, ``−0.032`` needs -0.032; thousa
 The pointer is a JSON pointer (RFC 6901: ``/`` between keys, ``~1`` for a ``/`` inside a key,
 ``~0`` for ``~``; ``\\|`` for a ``|``, which would end a table cell) into a ``.json`` or ``.yaml`` file, or ``ROW::COLUMN`` of a Markdown table (the
 one row whose first cell is ROW in a table with the column COLUMN). ``x100`` scales a fraction to a
-percentage. ``test_every_bound_figure_fails_when_mutated`` changes each bound figure by one unit of
+percentage. A pointer may end in ``@mean``, ``@sd`` (sample SD), ``@max`` or ``@min`` of a list of
+numbers (the repeats or seeds of a run), or ``@N``, the N-th number of a text value; a text value
+holding one number is read as that number. ``test_every_bound_figure_fails_when_mutated`` changes each bound figure by one unit of
 its last digit, up and down, and asserts the check fails for all of them.
 
 **Pooled figures** (the older, looser one, for what is not bound yet). A figure table preceded by
@@ -107,9 +109,39 @@ def _md_cell(text: str, ptr: str) -> float:
     return float(numbers[0].replace(",", ""))
 
 
+REDUCE = re.compile(r"@(mean|sd|max|min|\d+)$")
+
+
+def _reduce(value, how: str):
+    """``@mean``, ``@sd`` (sample SD), ``@max``, ``@min`` of a list of numbers (or of the numbers of a text
+    value); ``@N``: the N-th number of a text value."""
+    if how.isdigit():
+        numbers = numbers_in(str(value).replace("\u2212", "-"))
+        if not isinstance(value, str) or int(how) >= len(numbers):
+            raise LookupError(f"{value!r} has no number {how}")
+        return float(numbers[int(how)].replace(",", ""))
+    if isinstance(value, str):  # repeats the artifact stored as text: "1.00, 0.99, 1.04"
+        value = [float(n.replace(",", "")) for n in numbers_in(value.replace("\u2212", "-"))]
+    if not isinstance(value, list) or not value or not all(isinstance(v, (int, float)) for v in value):
+        raise LookupError(f"@{how} needs a list of numbers, got {value!r}")
+    if how == "mean":
+        return sum(value) / len(value)
+    if how == "sd":
+        mean = sum(value) / len(value)
+        return (sum((v - mean) ** 2 for v in value) / (len(value) - 1)) ** 0.5
+    return max(value) if how == "max" else min(value)
+
+
 def artifact_value(rel: str, ptr: str) -> float:
     doc = _load(rel)
+    reduce = REDUCE.search(ptr)
+    if reduce:
+        ptr = ptr[:reduce.start()]
     value = _md_cell(doc, ptr) if isinstance(doc, str) else _pointer(doc, ptr)
+    if reduce:
+        value = _reduce(value, reduce.group(1))
+    elif isinstance(value, str) and len(numbers_in(value)) == 1:  # a number the artifact stored as text
+        value = float(numbers_in(value)[0].replace(",", ""))
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise LookupError(f"{rel}#{ptr} is {value!r}, not a number")
     return float(value)
@@ -204,6 +236,8 @@ def test_the_binding_itself():
     text = "x 0.866<!-- fig: docs/results/demo/summary.json#/figures/slip macro-F1 (val) --> y"
     assert check_bound(text) == [] and check_bound(text.replace("0.866", "0.867")) != []
     assert check_bound("1<!-- fig: docs/results/demo/summary.json#/figures/nothing -->")  # a wrong key fails
+    assert _reduce([1.0, 2.0, 3.0], "mean") == 2.0 and _reduce([1.0, 2.0, 3.0], "sd") == 1.0
+    assert _reduce([0.2, 0.9], "max") == 0.9 and _reduce("1.01 \u00b1 0.03 (1.00)", "1") == 0.03
 
 
 # ---------------------------------------------------------------- pooled figures
