@@ -13,7 +13,7 @@ the figure (sign kept: ``+0.017`` needs 0.017, ``−0.032`` needs -0.032; thousa
 The pointer is a JSON pointer (RFC 6901: ``/`` between keys, ``~1`` for a ``/`` inside a key,
 ``~0`` for ``~``; ``\\|`` for a ``|``, which would end a table cell) into a ``.json`` or ``.yaml`` file, or ``ROW::COLUMN`` of a Markdown table (the
 one row whose first cell is ROW in a table with the column COLUMN). ``x100`` scales a fraction to a
-percentage. A pointer may end in ``@mean``, ``@sd`` (sample SD), ``@max`` or ``@min`` of a list of
+percentage. A pointer may end in ``@mean``, ``@sd`` (sample SD), ``@max``, ``@min`` or ``@len`` (how many) of a list of
 numbers (the repeats or seeds of a run), or ``@N``, the N-th number of a text value; a text value
 holding one number is read as that number. ``test_every_bound_figure_fails_when_mutated`` changes each bound figure by one unit of
 its last digit, up and down, and asserts the check fails for all of them.
@@ -46,7 +46,7 @@ PAGES = [README] + sorted((ROOT / "docs").glob("*.md"))
 MARKED_TABLES = {README: ("Headline figures",), ROOT / "docs" / "reproduction.md": None,
                  ROOT / "docs" / "measurements.md": None}  # None: every section of the page
 MARKER = re.compile(r"<!--\s*figures:\s*(.*?)\s*-->")
-NUMBER = re.compile(r"(?<![\w.])-?\d[\d,]*(?:\.\d+)?")
+NUMBER = re.compile(r"(?<![\w.])(?<!\w-)-?\d[\d,]*(?:\.\d+)?")  # not the 95 of mAP50-95
 BOUND = re.compile(r"(?<![\w.])(?P<num>[+\-\u2212]?\d[\d,]*(?:\.\d+)?)\s*"
                    r"<!--\s*fig(?:\s+x(?P<scale>\d+))?:\s*(?P<file>[^#\s]+)#(?P<ptr>.*?)\s*-->")
 ANY_FIG_COMMENT = re.compile(r"<!--\s*fig\b(?!ures)")
@@ -109,7 +109,7 @@ def _md_cell(text: str, ptr: str) -> float:
     return float(numbers[0].replace(",", ""))
 
 
-REDUCE = re.compile(r"@(mean|sd|max|min|\d+)$")
+REDUCE = re.compile(r"@(mean|sd|max|min|len|\d+)$")
 
 
 def _reduce(value, how: str):
@@ -124,6 +124,8 @@ def _reduce(value, how: str):
         value = [float(n.replace(",", "")) for n in numbers_in(value.replace("\u2212", "-"))]
     if not isinstance(value, list) or not value or not all(isinstance(v, (int, float)) for v in value):
         raise LookupError(f"@{how} needs a list of numbers, got {value!r}")
+    if how == "len":
+        return len(value)
     if how == "mean":
         return sum(value) / len(value)
     if how == "sd":
