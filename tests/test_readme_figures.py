@@ -13,7 +13,7 @@ the figure (sign kept: ``+0.017`` needs 0.017, ``−0.032`` needs -0.032; thousa
 The pointer is a JSON pointer (RFC 6901: ``/`` between keys, ``~1`` for a ``/`` inside a key,
 ``~0`` for ``~``; ``\\|`` for a ``|``, which would end a table cell) into a ``.json`` or ``.yaml`` file, or ``ROW::COLUMN`` of a Markdown table (the
 one row whose first cell is ROW in a table with the column COLUMN). ``x100`` scales a fraction to a
-percentage. A pointer may end in ``@mean``, ``@sd`` (sample SD), ``@max``, ``@min`` or ``@len`` (how many) of a list of
+percentage (``x-1`` flips a drop into a change, ``/60`` turns seconds into minutes). A pointer may end in ``@mean``, ``@sd`` (sample SD), ``@max``, ``@min`` or ``@len`` (how many) of a list of
 numbers (the repeats or seeds of a run), or ``@N``, the N-th number of a text value; a text value
 holding one number is read as that number. ``test_every_bound_figure_fails_when_mutated`` changes each bound figure by one unit of
 its last digit, up and down, and asserts the check fails for all of them.
@@ -48,7 +48,7 @@ MARKED_TABLES = {README: ("Headline figures",), ROOT / "docs" / "reproduction.md
 MARKER = re.compile(r"<!--\s*figures:\s*(.*?)\s*-->")
 NUMBER = re.compile(r"(?<![\w.])(?<!\w-)-?\d[\d,]*(?:\.\d+)?")  # not the 95 of mAP50-95
 BOUND = re.compile(r"(?<![\w.])(?P<num>[+\-\u2212]?\d[\d,]*(?:\.\d+)?)\s*"
-                   r"<!--\s*fig(?:\s+x(?P<scale>\d+))?:\s*(?P<file>[^#\s]+)#(?P<ptr>.*?)\s*-->")
+                   r"<!--\s*fig(?:\s+(?P<scale>[x/]-?\d+(?:\.\d+)?))?:\s*(?P<file>[^#\s]+)#(?P<ptr>.*?)\s*-->")
 ANY_FIG_COMMENT = re.compile(r"<!--\s*fig\b(?!ures)")
 
 
@@ -120,12 +120,12 @@ def _reduce(value, how: str):
         if not isinstance(value, str) or int(how) >= len(numbers):
             raise LookupError(f"{value!r} has no number {how}")
         return float(numbers[int(how)].replace(",", ""))
+    if how == "len" and isinstance(value, (list, dict)):
+        return len(value)
     if isinstance(value, str):  # repeats the artifact stored as text: "1.00, 0.99, 1.04"
         value = [float(n.replace(",", "")) for n in numbers_in(value.replace("\u2212", "-"))]
     if not isinstance(value, list) or not value or not all(isinstance(v, (int, float)) for v in value):
         raise LookupError(f"@{how} needs a list of numbers, got {value!r}")
-    if how == "len":
-        return len(value)
     if how == "mean":
         return sum(value) / len(value)
     if how == "sd":
@@ -164,9 +164,15 @@ def bound_figures(text: str) -> list[dict]:
     found = []
     for m in BOUND.finditer(text):
         found.append({"token": m.group("num"), "span": m.span("num"), "file": m.group("file"),
-                      "ptr": m.group("ptr"), "scale": int(m.group("scale") or 1),
+                      "ptr": m.group("ptr"), "scale": _scale(m.group("scale")),
                       "line": text.count("\n", 0, m.start()) + 1})
     return found
+
+
+def _scale(text: str | None) -> float:
+    if not text:
+        return 1.0
+    return float(text[1:]) if text[0] == "x" else 1.0 / float(text[1:])
 
 
 def check_bound(text: str) -> list[str]:
