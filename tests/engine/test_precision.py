@@ -126,23 +126,45 @@ def test_eval_half_without_cpu_bf16_says_so_and_scores_in_fp32(fault, checkpoint
     assert "warning: this CPU has no bf16 arithmetic" in result.output and ", fp32, " in result.output
 
 
+def _raw_outputs(predictor, image) -> dict:
+    """The model's raw outputs as ``predictor(image)`` computes them (its own autocast), caught by a hook."""
+    caught = {}
+    handle = predictor.model.register_forward_hook(lambda module, args, out: caught.update(out=out))
+    try:
+        predictor(image)
+    finally:
+        handle.remove()
+    return caught["out"]
+
+
+def _check_bf16_predictor(fp32, bf16, image) -> None:
+    """``bf16(image)`` runs the network in bf16 (its own autocast, not the caller's) and its outputs
+    differ from ``fp32(image)``'s by bf16 rounding only (within 5 % of each output's scale)."""
+    want, got = _raw_outputs(fp32, image), _raw_outputs(bf16, image)
+    assert want["cls_logits"].dtype is torch.float32
+    assert got["cls_logits"].dtype is torch.bfloat16, "the bf16 Predictor ran its forward pass in fp32"
+    got = P.to_float(got)
+    for key in ("cls_logits", "ripeness", "protos"):
+        scale = want[key].abs().max()
+        assert (got[key].float() - want[key]).abs().max() <= 0.05 * scale, key
+
+
 def test_predictor_in_bf16_matches_fp32_closely(checkpoint, native_bf16):
-    """bf16 autocast changes scores by bf16 rounding only: the same boxes, scores within 2 %."""
+    """bf16 autocast inside ``Predictor.__call__`` changes outputs by bf16 rounding only; a Predictor
+    that ignores its dtype (the broken variant: precision fp32) fails the same check."""
     from harvest.srrnet.predict import Predictor
 
     image = (np.random.default_rng(0).random((64, 80, 3)) * 255).astype(np.uint8)
     fp32 = Predictor.from_checkpoint(checkpoint, conf=0.0, device="cpu")
     bf16 = Predictor.from_checkpoint(checkpoint, conf=0.0, device="cpu", dtype="bf16")
     assert bf16.precision.name == "bf16"
-    tensor, _ = fp32.prepare(image)
-    with torch.no_grad():
-        want = fp32.model(tensor)
-        with bf16.precision.autocast():
-            got = P.to_float(bf16.model(tensor))
-    for key in ("cls_logits", "ripeness", "protos"):
-        assert got[key].dtype is torch.float32
-        scale = want[key].abs().max()
-        assert (got[key] - want[key]).abs().max() <= 0.05 * scale, key
+    _check_bf16_predictor(fp32, bf16, image)
+    det32, det16 = fp32(image), bf16(image)
+    assert len(det16) > 0 and det16.boxes.shape[1:] == det32.boxes.shape[1:]
+    broken = Predictor.from_checkpoint(checkpoint, conf=0.0, device="cpu", dtype="bf16")
+    broken.precision = P.FP32  # a Predictor that drops its dtype
+    with pytest.raises(AssertionError, match="ran its forward pass in fp32"):
+        _check_bf16_predictor(fp32, broken, image)
 
 
 def test_adapters_take_a_precision_for_checkpoints_only(checkpoint, tmp_path, native_bf16):
