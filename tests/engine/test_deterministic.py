@@ -89,9 +89,29 @@ def test_trainers_run_with_deterministic_algorithms(runs, task):
         assert yaml.safe_load((out / "args.yaml").read_text())["config"]["train"]["deterministic"] is True
 
 
+def _assert_stepped(ckpt: dict) -> None:
+    """The run's optimizer took steps: without this, a trainer that never steps would give bit-identical
+    weights for one seed (its initialisation) and other weights for another seed, and pass."""
+    state = (ckpt.get("optimizer") or {}).get("state") or {}
+    assert state, "the optimizer holds no state: the trainer never stepped"
+    steps = [float(s["step"]) for s in state.values() if "step" in s]
+    assert all(step >= 1 for step in steps), f"optimizer steps {steps}"
+    assert int(ckpt["step"]) >= 1
+
+
+def _last(run_dir) -> dict:
+    return torch.load(run_dir / "weights" / "last.pt", map_location="cpu", weights_only=True)
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_same_seed_gives_bit_identical_weights(runs, task):
     root, _ = runs
+    for name in ("a", "b"):
+        _assert_stepped(_last(root / name / task))
+    never_stepped = {**_last(root / "a" / task)}
+    never_stepped["optimizer"] = {**never_stepped["optimizer"], "state": {}}  # the broken variant
+    with pytest.raises(AssertionError, match="never stepped"):
+        _assert_stepped(never_stepped)
     first, second = _weights(root / "a" / task), _weights(root / "b" / task)
     assert first.keys() == second.keys()
     differing = [k for k in first if not torch.equal(first[k], second[k])]
