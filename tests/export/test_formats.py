@@ -170,11 +170,48 @@ def tiny_data(tmp_path_factory):
     return root
 
 
+def _int8_deviation(int8_path, fp32_path) -> tuple[str, float]:
+    """The float output on which the INT8 file strays furthest from the fp32 one, on 16 fixed inputs:
+    (name, mean |int8 - fp32| / SD of fp32). Quantization noise keeps it near 0.1 at most; a model
+    that computes something else (garbage weights) lands near 0.3 or far above."""
+    import onnxruntime as ort
+
+    x = np.random.default_rng(1).random((16, 3, 64, 64)).astype(np.float32)
+
+    def run(path):
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        return {o.name: v for o, v in zip(session.get_outputs(), session.run(None, {session.get_inputs()[0].name: x}))}
+
+    want, got = run(fp32_path), run(int8_path)
+    deviations = {k: float(np.abs(got[k] - v).mean() / (v.std() + 1e-12)) for k, v in want.items() if v.dtype.kind == "f"}
+    return max(deviations.items(), key=lambda kv: kv[1])
+
+
+def _garbled(path, out):
+    """The broken variant: the same INT8 graph with its int8 weights shuffled (same values, wrong places)."""
+    import onnx
+    from onnx import numpy_helper
+
+    model, rng = onnx.load(str(path)), np.random.default_rng(0)
+    for init in model.graph.initializer:
+        if init.data_type == onnx.TensorProto.INT8:
+            flat = numpy_helper.to_array(init).copy().reshape(-1)
+            rng.shuffle(flat)
+            init.CopyFrom(numpy_helper.from_array(flat.reshape(init.dims), init.name))
+    onnx.save(model, str(out))
+    return out
+
+
 @pytest.mark.parametrize("task", ["grasp", "srrnet"])
 def test_int8_onnx_carries_its_evaluation(checkpoints, tiny_data, tmp_path, task):
     data = tiny_data / ("fault" if task == "srrnet" else "grasp")
     result = export_model(task, checkpoints[task], "onnx", out=tmp_path / "m.int8.onnx", int8=True, data=data, calib=4)
     assert result.parity_ok  # the fp32 graph it was quantized from
+    # the INT8 file computes what the fp32 file computes, up to quantization noise; garbage weights do not
+    fp32 = export_model(task, checkpoints[task], "onnx", out=tmp_path / "m.onnx").path
+    name, deviation = _int8_deviation(result.path, fp32)
+    assert deviation <= 0.2, f"INT8 output {name} strays {deviation:.3f} SD from fp32"
+    assert _int8_deviation(_garbled(result.path, tmp_path / "garbled.onnx"), fp32)[1] > 0.2
     meta = load_exported_file(result.path).meta
     record = meta["quantization"]
     assert record == json.loads(json.dumps(result.quantization))
