@@ -17,16 +17,17 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/harvest demo
 
-# Fast suite (slow tests deselected); `make test-all` runs everything.
+# Fast suite (slow tests deselected); `make test-all` runs everything. -rs lists every skipped test with
+# its reason (e.g. the ultralytics-venv tests without `make ulvenv`), so CI output says what did not run.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -rs -m "not slow"
 
 # Only the slow tests (tiny end-to-end demo, paper-sized LSTM, perception reproduction, ...).
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -rs -m slow
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -rs
 
 # OpenCV 4.10 (Ubuntu 24.04 / ROS 2 Jazzy's version) in its own venv, for the slow test that runs every
 # exported ONNX file through it (tests/export/test_opencv_parity.py; HARVEST_CV410_PYTHON points elsewhere).
