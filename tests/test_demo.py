@@ -26,6 +26,38 @@ TINY = [
 ]
 
 
+# What the tiny demo's models must beat. Chance on its validation sets: grasp 5 + 5 + 5 frames, so a
+# constant (or untrained) classifier scores 1/3; the slip LSTM's majority class alone gives a macro-F1
+# below 0.3; an untrained SRR-Net scores box mAP50-95 ~0.001. Measured on the 2-core dev CPU (issue 25):
+# YOLO11 family grasp 0.600, slip macro-F1 0.647, FaultData box 0.038, SnapData mask 0.166; YOLO26
+# family: see LEARNED26.
+LEARNED = {"FaultData box mAP50-95 (all)": 0.01, "SnapData mask mAP50-95 (all)": 0.05,
+           "grasp accuracy (val)": 0.45, "slip macro-F1 (val)": 0.45}
+
+
+def _assert_learned(figures: dict, floors: dict = LEARNED) -> None:
+    """Every trained model of the demo beats chance by a margin, and the field simulation reports all
+    five scenarios as percentages."""
+    low = {k: figures.get(k) for k, floor in floors.items() if not figures.get(k, 0) > floor}
+    assert not low, f"figures at or below chance: {low} (floors {floors})"
+    field = [k for k in figures if k.startswith("field success with the trained models")]
+    assert len(field) == 5 and all(0 <= figures[k] <= 100 for k in field), figures
+
+
+def test_the_learned_check_rejects_chance_figures():
+    """The broken variant: the figures of models that learned nothing (a constant grasp classifier, a
+    majority-class LSTM, an untrained SRR-Net) fail the check the tiny demos must pass."""
+    field = {f"field success with the trained models: {s} (%)": 50.0
+             for s in ("empty_grasp", "misgrasp", "normal", "slipping", "slipped")}
+    chance = {"FaultData box mAP50-95 (all)": 0.001, "SnapData mask mAP50-95 (all)": 0.004,
+              "grasp accuracy (val)": 1 / 3, "slip macro-F1 (val)": 0.27, **field}
+    for key in LEARNED:
+        learned_but_one = {**{k: 2 * v for k, v in LEARNED.items()}, **field, key: chance[key]}
+        with pytest.raises(AssertionError, match="at or below chance"):
+            _assert_learned(learned_but_one)
+    _assert_learned({**{k: 2 * v for k, v in LEARNED.items()}, **field})
+
+
 def test_demo_refuses_a_non_empty_folder(tmp_path):
     (tmp_path / "x.txt").write_text("keep me")
     with pytest.raises(HarvestError, match="new or empty"):
@@ -76,13 +108,9 @@ def test_demo_end_to_end_on_tiny_data(tmp_path):
     assert all(Path(weights).is_file() for weights in summary["weights"].values())
     assert (out / "data" / "slip_extracted.csv").is_file()
     assert summary["plots"], "the demo draws plots"
-    # figures, not only files: every model learned something (constant predictors score below these)
+    # figures, not only files: every model learned something (see _assert_learned)
     figures = summary["figures"]
-    assert figures["FaultData box mAP50-95 (all)"] > 0, figures
-    assert figures["grasp accuracy (val)"] > 0.34, figures
-    assert figures["slip macro-F1 (val)"] > 0.34, figures
-    field = [k for k in figures if k.startswith("field success with the trained models")]
-    assert len(field) == 5 and all(0 <= figures[k] <= 100 for k in field), figures
+    _assert_learned(figures)
     # the compensation stage measured through the FaultData SRR-Net (4 rendered cycles)
     assert figures["compensation: cycles with a measured Δ"].endswith("/4"), figures
     measured = json.loads((out / "tables" / "compensation.json").read_text())
@@ -108,6 +136,4 @@ def test_demo_end_to_end_with_the_yolo26_family(tmp_path):
         assert ckpt["model"] == "srrnet26_n", (key, ckpt["model"])
     features = (out / "data" / "slip_extracted.csv").read_text().splitlines()
     assert len(features) > 1  # header + rows extracted by the end-to-end snap model
-    figures = summary["figures"]
-    assert 0.0 <= figures["FaultData box mAP50-95 (all)"] <= 1.0, figures  # scored on the one-to-one head
-    assert len([k for k in figures if k.startswith("field success with the trained models")]) == 5
+    _assert_learned(summary["figures"])  # scored on the one-to-one head
