@@ -32,7 +32,9 @@ before torch opens the file); ONNX loads from anywhere.
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
+import tempfile
 import warnings
 import zipfile
 from dataclasses import dataclass
@@ -50,8 +52,9 @@ from harvest.export.files import (EXTRA_HINT, _as_list, _require_onnx, load_onnx
 from harvest.export.metadata import META_FILE, dumps
 from harvest.export.wrappers import example_input
 
-FORMATS = ("torchscript", "exported", "aoti", "onnx")
-SUFFIX = {"torchscript": ".torchscript", "exported": ".pt2", "aoti": ".aoti.pt2", "onnx": ".onnx"}
+FORMATS = ("torchscript", "exported", "aoti", "onnx", "openvino")
+SUFFIX = {"torchscript": ".torchscript", "exported": ".pt2", "aoti": ".aoti.pt2", "onnx": ".onnx",
+          "openvino": ".xml"}
 ONNX_EXPORTERS = ("dynamo", "legacy")  # torch.onnx.export(dynamo=True) | the TorchScript-based exporter
 DYNAMO_OPSET = 18  # the dynamo exporter's own minimum; ONNX Runtime >= 1.14 runs it
 MAX_BATCH = 1024   # upper bound of the exported batch dimension (any bound works; torch.export wants one)
@@ -82,6 +85,10 @@ def stored_meta(path: str | Path) -> dict | None:
                         texts.append(archive.read(name).decode("utf-8"))
                     elif name.endswith("wrapper_metadata.json"):  # AOTInductor: the package metadata
                         texts.append(json.loads(archive.read(name)).get(META_FILE, ""))
+        elif file_kind(path) == "openvino":
+            from harvest.export.openvino import stored_meta as openvino_meta
+
+            return openvino_meta(path)
         elif file_kind(path) == "onnx":
             import onnx
 
@@ -296,16 +303,19 @@ def load_exported_file(path: str | Path, threads: int | None = None, allow_spinn
         HarvestError: a code-running format without ``trust_code``, not an exported file (a
             checkpoint, or something else), or no readable ``meta.json``.
     """
+    from harvest.export.openvino import load_openvino
+
     path = Path(path)
     kind = check_trust(path, trust_code)
     if kind not in FORMATS:
         what = "a training checkpoint" if kind == "checkpoint" else "not a file harvest export writes"
         raise HarvestError(f"this is {what} ({kind}); expected a TorchScript, ExportedProgram (.pt2), "
-                           "AOTInductor (.aoti.pt2) or ONNX file from 'harvest export'", path)
+                           "AOTInductor (.aoti.pt2), ONNX or OpenVINO (.xml) file from 'harvest export'", path)
     loaders = {"torchscript": lambda p: load_torchscript(p, trust_code=trust_code),
                "exported": lambda p: load_exported_program(p, trust_code=trust_code),
                "aoti": lambda p: load_aoti(p, trust_code=trust_code),
-               "onnx": lambda p: load_onnx(p, threads=threads, allow_spinning=allow_spinning)}
+               "onnx": lambda p: load_onnx(p, threads=threads, allow_spinning=allow_spinning),
+               "openvino": lambda p: load_openvino(p, threads=threads)}
     try:
         handle, meta = loaders[kind](path)
     except json.JSONDecodeError as exc:
@@ -364,7 +374,13 @@ def write_file(fmt: str, module: torch.nn.Module, task: str, imgsz: int | None, 
                path: Path, onnx_exporter: str = "dynamo") -> None:
     """Write ``module`` as ``fmt`` to ``path`` (TorchScript traced on a batch of 1, the
     ``torch.export`` formats on a batch of 2, so their batch stays free)."""
-    if fmt == "torchscript":
+    if fmt == "openvino":  # from this module's ONNX graph (harvest/export/openvino.py)
+        from harvest.export.openvino import write_openvino
+
+        with tempfile.TemporaryDirectory(prefix="harvest-openvino-") as tmp:
+            write_openvino(lambda onnx_path: write_file("onnx", module, task, imgsz, window, copy.deepcopy(meta),
+                                                        onnx_path, onnx_exporter), meta, path, Path(tmp))
+    elif fmt == "torchscript":
         write_torchscript(module, _example(task, imgsz, window, batch=1, seed=0), dumps(meta), path)
     elif fmt == "onnx" and onnx_exporter == "legacy":
         write_onnx(module, _example(task, imgsz, window, batch=1, seed=0), meta, path)
