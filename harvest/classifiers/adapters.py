@@ -162,14 +162,11 @@ def _exported_model(module, meta: dict, path: Path, task: str, kind: str) -> Loa
 
 
 def _exported_family(meta: dict, end_to_end: bool):
-    """The SRR-Net family of an exported file: by its registry name; a file whose name is unknown
-    here gets a shipped family with the same post-processing as its flag says."""
-    from harvest.srrnet.families import families, family_of_model_name
+    """The SRR-Net family of an exported file as its post-processing needs it (``meta.json``'s flag),
+    without importing the model code."""
+    from harvest.srrnet.families import FileFamily
 
-    fam = family_of_model_name(meta.get("model") or "")
-    if fam is not None and fam.end_to_end == end_to_end:
-        return fam
-    return next(f for f in families().values() if f.end_to_end == end_to_end)
+    return FileFamily(str(meta.get("model") or ""), end_to_end)
 
 
 def load_model(path: str | Path, task: str, trust_code: bool = False) -> LoadedModel:
@@ -321,6 +318,7 @@ class SnapFeatures:
         self.strawberry, self.background = lowered.index("strawberry"), lowered.index("background")
         self.conf, self.iou, self.max_det = float(conf), float(iou), int(max_det)
         self.end_to_end = bool(end_to_end)
+        self.end2end = self.end_to_end  # the attribute's former name, read by callers
         self.precision = precision
         self.canvas = np.full((self.imgsz, self.imgsz, 3), PAD_VALUE, np.uint8)
         self._chw = torch.from_numpy(self.canvas).permute(2, 0, 1)

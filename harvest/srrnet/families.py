@@ -97,6 +97,15 @@ class Family:
         return self.loss(cfg, num_classes, variant, tuple(no_ripeness_classes))
 
 
+@dataclass(frozen=True)
+class FileFamily:
+    """What post-processing needs of the family of an exported file whose network is not loaded
+    (an ONNX detector must not import the model code): its registry name and ``end_to_end``."""
+
+    model_name: str
+    end_to_end: bool
+
+
 _FAMILIES: dict[str, Family] = {}
 
 
@@ -139,12 +148,12 @@ def family_of_model_name(model_name: str) -> Family | None:
 def family_of(model, default: Family | None = None) -> Family | None:
     """The family of a model: its ``family`` attribute when it holds one, else its class (or nearest
     base class) among the registered ones, else that of the model a wrapper holds (``.model``:
-    export wrappers, ``TupleOutputs``); ``default`` for anything else (an exported file's runner)."""
-    _import_family_modules()
+    export wrappers, ``TupleOutputs``); ``default`` for anything else (an exported file's runner).
+    Only registered families are asked: a model's module registered its family when it was imported."""
     by_class = {fam.model_class: fam for fam in _FAMILIES.values()}
     for _ in range(4):  # wrappers nest a few deep at most
         own = getattr(model, "family", None)
-        if isinstance(own, Family):
+        if isinstance(own, (Family, FileFamily)):
             return own
         for cls in type(model).__mro__:
             if cls in by_class:
