@@ -11,7 +11,7 @@ What one frame costs, from a 640×480 uint8 RGB micro-camera frame to the monito
   inside) → NMS → masks → the 7 features → LSTM window of 5 → softmax → ``SlipMonitor.update``;
   the SRR-Net-features and the LSTM steps are also timed alone.
 
-Both as the runtime runs them (``harvest.classifiers.adapters``), once with the eager modules and
+Both as the runtime runs them (``harvest.export.adapters``), once with the eager modules and
 once with TorchScript (``torch.jit.trace`` of the very modules ``harvest export`` traces),
 interleaved (benchmarks/common.py). The baseline is eager: ratios below 1 mean TorchScript is
 faster. Without weights, freshly initialised models are timed (latency does not depend on weight
@@ -81,7 +81,7 @@ def build_paths(grasp_ckpt: Path, snap_ckpt: Path, slip_ckpt: Path, conf: float 
     """{"eager" | "torchscript": (GraspClassifier, SnapFeatures, SlipPredictor)} on the same weights."""
     import torch
 
-    from harvest.classifiers.adapters import GraspClassifier, SnapFeatures, _Logits, load_model
+    from harvest.export.adapters import GraspClassifier, SnapFeatures, _Logits, load_model
     from harvest.classifiers.slip import SlipPredictor
     from harvest.export.wrappers import LogitsExport
 

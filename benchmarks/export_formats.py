@@ -28,7 +28,8 @@ NEW_FORMATS = ("exported", "aoti", "onnx-int8")
 def format_candidates(task: str, ckpt: Path, imgsz: int | None, folder: Path, threads: int, formats: list[str],
                       spinning: bool, calib_data: Path | None, calib: int, x) -> tuple[dict, dict, list[str]]:
     """(name → callable, name → export seconds, notes) for the :data:`NEW_FORMATS` in ``formats``."""
-    from harvest.export.export import export_model, prepare, write_file
+    from harvest.export.export import export_model, prepare
+    from harvest.export.formats import write_file
     from harvest.export.formats import SUFFIX, load_exported_file
 
     out, seconds, notes = {}, {}, []

@@ -71,7 +71,8 @@ def candidates_for(task: str, imgsz: int | None, folder: Path, threads: int, for
     """name → zero-argument callable for one model (eager + each exported format); ``key`` (a
     :data:`MODELS` key, default ``task``) picks the model and the file names, ``weights`` (default:
     fresh random ones) and the INT8 calibration data serve the formats of export_formats.py."""
-    from harvest.export.export import export_model, load_onnx, load_torchscript, prepare
+    from harvest.export.export import export_model, prepare
+    from harvest.export.files import load_onnx, load_torchscript
     from harvest.export.wrappers import example_input
 
     key = key or task

@@ -25,7 +25,8 @@ from typing import Callable, Iterable, Optional
 from harvest.datasets.synth.common import parse_size
 from harvest.engine.config import load_config
 from harvest.engine.provenance import provenance, provenance_line
-from harvest.engine.tables import Table, atomic_write_text, fmt
+from harvest.engine.durable import durable_write_text as atomic_write_text
+from harvest.engine.tables import Table, fmt
 from harvest.errors import HarvestError
 from harvest.reproduce_all import ReproduceInputs, reproduce_all
 

@@ -165,7 +165,7 @@ def srrnet_detector(weights: Path, device: str = "cpu", conf: Optional[float] = 
     model code and training stack are not needed). Formats that run code when loaded (TorchScript,
     ``.pt2``) are refused: the suffix must match the file's content. The detector also serves
     :class:`~harvest.runtime.locate.PerceptionSource`."""
-    from harvest.export.formats import file_kind
+    from harvest.engine.trust import file_kind
 
     if not weights.is_file():
         raise HarvestError("weights not found; pass weights/best.pt from 'harvest train srrnet' or an .onnx file "
@@ -185,7 +185,7 @@ def srrnet_detector(weights: Path, device: str = "cpu", conf: Optional[float] = 
         if device not in ("cpu", "auto"):
             raise HarvestError(f"--device {device} applies to a checkpoint; an exported file runs on the CPU "
                                "(ONNX Runtime, OpenVINO) — drop --device or pass the .pt checkpoint", weights)
-        from harvest.classifiers.adapters import load_srrnet_predictor
+        from harvest.export.adapters import load_srrnet_predictor
 
         predictor = load_srrnet_predictor(weights, conf=conf)
     names = list(predictor.names)

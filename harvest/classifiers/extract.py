@@ -3,7 +3,7 @@
     extract_slip_features("snap/best.pt", "SNAP_DIR", "slip.csv")
 
 Per micro-camera frame of the snap-off stage the SnapData-fine-tuned SRR-Net segments strawberry
-and background; :class:`harvest.classifiers.adapters.SnapFeatures` turns its masks into the 7
+and background; :class:`harvest.export.adapters.SnapFeatures` turns its masks into the 7
 SlipData features. The frames come from ``SEQUENCES_DIR`` in one of three layouts:
 
 1. ``states.csv`` (what ``harvest data synth snap`` writes): ``sequence,frame,image[,state]``
@@ -191,8 +191,9 @@ def extract_slip_features(weights: str | Path, source: str | Path, out: str | Pa
         dtype, half: the SRR-Net forward pass's precision (bf16 on the CPU; a checkpoint only).
         trust_code: allow an exported TorchScript / .pt2 / .aoti.pt2 SRR-Net (they run code when loaded).
     """
-    from harvest.classifiers.adapters import load_snap_features
-    from harvest.engine.tables import Table, atomic_write_text
+    from harvest.export.adapters import load_snap_features
+    from harvest.engine.durable import durable_write_text as atomic_write_text
+    from harvest.engine.tables import Table
 
     from harvest.engine.trust import check_trust
 

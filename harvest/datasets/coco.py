@@ -11,7 +11,7 @@ Import (CVAT, Roboflow, LaboroTomato style)::
 - Polygons: one part is written as it is (normalised); several parts are joined into one polygon
   with zero-width bridges (``polygons.join_parts``), because a YOLO-seg line holds one polygon.
 - RLE, compressed (string counts) or uncompressed (list counts), is decoded by the toolkit's own
-  ``srrnet.rle`` (no pycocotools) and traced into one polygon, pieces and holes bridged
+  ``datasets.rle`` (no pycocotools) and traced into one polygon, pieces and holes bridged
   (``polygons.mask_to_polygon``). Its ``size`` must be the image's ``[height, width]``.
 - An annotation without a segmentation becomes its ``bbox`` as a 4-point polygon (counted).
 - **Decision: ``iscrowd: 1`` regions are dropped, with a count.** The YOLO layout and the loader
@@ -229,7 +229,7 @@ def _ripeness(ann: dict, where: str, path: Path, cls: int, cat_name: str, opts: 
 
 def _points(ann: dict, where: str, path: Path, width: int, height: int, counts: Counter) -> np.ndarray | None:
     """The annotation's one polygon in normalised (K, 2), or None when it has no area in the image."""
-    from harvest.srrnet.rle import rle_decode, rle_runs
+    from harvest.datasets.rle import rle_decode, rle_runs
 
     seg = ann.get("segmentation")
     size = np.array([width, height], np.float64)
@@ -407,7 +407,7 @@ def dataset_to_coco(data: str | Path, split: str) -> dict:
         HarvestError: an image or label of the split has a problem (run ``harvest data check``).
     """
     from harvest.datasets.yolo import load_data_yaml, scan_split
-    from harvest.srrnet.rle import polygons_to_mask
+    from harvest.datasets.rle import polygons_to_mask
 
     spec = load_data_yaml(data)
     entries, _ = scan_split(spec, split)
@@ -452,7 +452,7 @@ def export_coco(data: str | Path, out: str | Path | None = None, splits: list[st
         The files written.
     """
     from harvest.datasets.yolo import load_data_yaml
-    from harvest.engine.tables import atomic_write_text
+    from harvest.engine.durable import durable_write_text as atomic_write_text
 
     spec = load_data_yaml(data)
     splits = splits or list(spec.splits)

@@ -93,7 +93,7 @@ def export_yolo(data: str | Path, out: str | Path, splits: list[str] | None = No
     """
     from harvest.datasets.writer import require_new_folder
     from harvest.datasets.yolo import NO_RIPENESS_CLASSES, load_data_yaml, scan_split
-    from harvest.engine.tables import atomic_write_text
+    from harvest.engine.durable import durable_write_text as atomic_write_text
 
     if ripeness not in RIPENESS_MODES:
         raise HarvestError(f"--ripeness must be {' or '.join(RIPENESS_MODES)}, got '{ripeness}'")

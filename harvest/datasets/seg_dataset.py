@@ -34,6 +34,7 @@ from torch.utils.data import Dataset
 
 from harvest.datasets.cache import load_split
 from harvest.datasets.images import read_image
+from harvest.datasets.rle import fill_polygon
 from harvest.datasets.sample import Sample
 from harvest.datasets.transforms import AUGMENT_DEFAULTS, augment, letterbox, tight_boxes
 from harvest.datasets.yolo import DatasetSpec, ImageEntry, load_data_yaml
@@ -149,49 +150,21 @@ class YoloSegDataset(Dataset):
                             params.scale, (float(params.pad[0]), float(params.pad[1])), params.orig_size)
 
 
-def _fill_polygon(mask: np.ndarray, poly: np.ndarray) -> None:
-    """Set the pixels of (h, w) ``mask`` whose centre lies inside ``poly`` (even-odd rule, exact).
-
-    Scanline fill: each pixel row's centre line is intersected with every edge (half-open in y, so
-    a vertex on the line is counted once); pixels with centres in [x_a, x_b) of each pair are set.
-    """
-    h, w = mask.shape
-    x, y = poly[:, 0].astype(np.float64), poly[:, 1].astype(np.float64)
-    x2, y2 = np.roll(x, -1), np.roll(y, -1)
-    rows = np.arange(max(0, int(np.floor(y.min()))), min(h, int(np.ceil(y.max())) + 1))
-    if len(rows) == 0:
-        return
-    cy = rows[:, None] + 0.5
-    crosses = ((y <= cy) & (cy < y2)) | ((y2 <= cy) & (cy < y))
-    dy = np.where(y2 != y, y2 - y, 1.0)
-    xi = np.where(crosses, x + (cy - y) / dy * (x2 - x), np.inf)
-    xi.sort(axis=1)
-    if xi.shape[1] % 2:  # pair up intersections: an odd edge count gets an unused inf column
-        xi = np.concatenate([xi, np.full((len(rows), 1), np.inf)], axis=1)
-    starts, ends = xi[:, 0::2], xi[:, 1::2]
-    valid = np.isfinite(starts) & np.isfinite(ends)
-    r = np.broadcast_to(np.arange(len(rows))[:, None], starts.shape)[valid]
-    a = np.clip(np.ceil(starts[valid] - 0.5), 0, w).astype(np.int64)
-    b = np.clip(np.ceil(ends[valid] - 0.5), 0, w).astype(np.int64)
-    diff = np.zeros((len(rows), w + 1), np.int32)
-    np.add.at(diff, (r, a), 1)
-    np.add.at(diff, (r, b), -1)
-    mask[rows] |= (np.cumsum(diff[:, :w], axis=1) > 0).astype(np.uint8)
-
-
 def polygon_masks(polygons: list[np.ndarray], height: int, width: int, stride: int = 1) -> np.ndarray:
     """Rasterise pixel polygons of an image of (height, width) at 1/``stride`` resolution.
 
     Returns:
         (N, ceil(height/stride), ceil(width/stride)) uint8 in {0, 1}; a mask pixel is set exactly
-        when its centre lies inside the polygon (so a mask's area matches the polygon's area).
+        when its centre lies inside the polygon (so a mask's area matches the polygon's area). The
+        fill is :func:`harvest.datasets.rle.fill_polygon`, the one evaluation rasterises ground
+        truth with, so training and evaluation masks of a polygon are the same pixels.
     """
     mh, mw = -(-height // stride), -(-width // stride)
-    out = np.zeros((len(polygons), mh, mw), np.uint8)
+    out = np.zeros((len(polygons), mh, mw), bool)
     for i, poly in enumerate(polygons):
         if len(poly) >= 3:
-            _fill_polygon(out[i], np.asarray(poly, np.float64) / stride)
-    return out
+            fill_polygon(out[i], np.asarray(poly, np.float64).reshape(-1, 2) / stride)
+    return out.view(np.uint8)
 
 
 def collate(items: list[LoadedSample], mask_stride: int = 4) -> dict:

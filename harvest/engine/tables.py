@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from harvest.engine.csvrows import csv_text
-from harvest.engine.durable import durable_write_text as atomic_write_text  # re-exported: callers import it from here
+from harvest.engine.durable import durable_write_text as atomic_write_text
 from harvest.errors import HarvestError
 
 OUT_FORMATS = (".json", ".csv", ".md")

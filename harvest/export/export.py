@@ -43,8 +43,6 @@ from harvest.engine.durable import durable_path, write_error
 from harvest.engine.config import run_config
 from harvest.errors import HarvestError
 from harvest.export.files import _as_list, _require_onnx, load_onnx, set_onnx_metadata
-# load_torchscript, relative_error: the readers' home is files.py; callers (tests, benchmarks) import them from here too
-from harvest.export.files import load_torchscript, relative_error  # noqa: F401
 from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, _example, check_parity, write_file
 from harvest.export.metadata import META_FILE, build_metadata
 from harvest.export.wrappers import LogitsExport, srrnet_export_module

@@ -45,7 +45,7 @@ import numpy as np
 import torch
 
 from harvest.engine.durable import durable_file, durable_path
-from harvest.engine.trust import check_trust, file_kind  # noqa: F401  (file_kind: this module's API too)
+from harvest.engine.trust import check_trust, file_kind
 from harvest.errors import HarvestError
 from harvest.export.files import (EXTRA_HINT, _as_list, _require_onnx, load_onnx, load_torchscript, relative_error,
                                   write_onnx, write_torchscript)

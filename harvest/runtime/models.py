@@ -1,6 +1,6 @@
 """Real models in the simulated cycle: synthetic micro-camera frames through trained classifiers.
 
-Torch-free: the models arrive as plain callables (built by ``harvest.classifiers.adapters``, which
+Torch-free: the models arrive as plain callables (built by ``harvest.export.adapters``, which
 is imported only when weights are given). Two frame functions for :func:`simulator.simulate`:
 
 - :class:`RenderedGraspFrames` renders one deflating-stage frame of the cycle's true grasp class
@@ -202,7 +202,7 @@ class ModelWeights:
 def frame_functions(weights: ModelWeights, sim) -> Tuple[Optional[Callable], Optional[Callable]]:
     """``(grasp_frame, slip_frame)`` for :func:`simulator.simulate` from model files; None = config confusion.
 
-    Loads each model once (imports torch through ``harvest.classifiers.adapters``).
+    Loads each model once (imports torch through ``harvest.export.adapters``).
 
     Raises:
         HarvestError: ``snap`` without ``slip``, or an unusable model file.
@@ -211,7 +211,7 @@ def frame_functions(weights: ModelWeights, sim) -> Tuple[Optional[Callable], Opt
         raise HarvestError("--snap-weights feeds the slip model: add --slip-weights SLIP.pt")
     if not weights.any:
         return None, None
-    from harvest.classifiers import adapters
+    from harvest.export import adapters
 
     grasp_frame = slip_frame = None
     if weights.grasp is not None:

@@ -15,7 +15,8 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from harvest.engine.config import load_config
 from harvest.engine.csvrows import csv_text
-from harvest.engine.tables import Table, atomic_write_text
+from harvest.engine.durable import durable_write_text as atomic_write_text
+from harvest.engine.tables import Table
 from harvest.errors import HarvestError
 from harvest.reference import paper_tables
 from harvest.runtime.controller import HARVESTED, STAGES, CycleRecord

@@ -37,7 +37,7 @@ import numpy as np
 from harvest.errors import HarvestError
 from harvest.datasets.images import pixel_limit
 from harvest.engine.jsontext import parse_json
-from harvest.srrnet.rle import polygons_to_mask, rle_decode, rle_encode, rle_runs
+from harvest.datasets.rle import polygons_to_mask, rle_decode, rle_encode, rle_runs
 
 CATEGORY_OFFSET = 1  # COCO category_id = class id + 1 (module docstring: the one convention)
 ENTRY_KEYS = ("image_id", "category_id", "bbox", "score")
@@ -249,7 +249,7 @@ def detections_to_coco(image_id: str, boxes, scores, classes, masks=None, ripene
 
 def write_coco_results(path: str | Path, entries: list[dict]) -> Path:
     """Write a COCO results list as JSON (atomically: a crash never leaves half a file)."""
-    from harvest.engine.tables import atomic_write_text
+    from harvest.engine.durable import durable_write_text as atomic_write_text
 
     path = Path(path)
     atomic_write_text(path, json.dumps(entries, separators=(",", ":")) + "\n")

@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from harvest.srrnet.rle import polygons_to_mask
+from harvest.datasets.rle import polygons_to_mask
 
 COCO_IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
 RECALL_POINTS = np.linspace(0.0, 1.0, 101)

@@ -346,6 +346,6 @@ def _write_image(path: Path, image: np.ndarray) -> None:
 
 
 def _write_json(path: Path, record: dict) -> None:
-    from harvest.engine.tables import atomic_write_text
+    from harvest.engine.durable import durable_write_text as atomic_write_text
 
     atomic_write_text(path, json.dumps(record, indent=1) + "\n")

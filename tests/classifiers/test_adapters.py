@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from harvest.classifiers import adapters
+from harvest.export import adapters
 from harvest.datasets.grasp import preprocess
 from harvest.datasets.synth import features_from_masks, render_grasp_frame
 from harvest.datasets.transforms import letterbox

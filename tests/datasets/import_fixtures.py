@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from harvest.srrnet.rle import mask_to_counts, rle_encode
+from harvest.datasets.rle import mask_to_counts, rle_encode
 
 W, H = 96, 64
 COCO_CATEGORIES = [{"id": 1, "name": "b_green"}, {"id": 2, "name": "b_half_ripened"},

@@ -14,7 +14,7 @@ from harvest.datasets.coco import convert_coco, export_coco
 from harvest.datasets.synth.common import rasterize_polygon
 from harvest.datasets.yolo import load_data_yaml, read_label_file
 from harvest.errors import HarvestError
-from harvest.srrnet.rle import polygons_to_mask, rle_encode
+from harvest.datasets.rle import polygons_to_mask, rle_encode
 
 from conftest import make_dataset
 from import_fixtures import CLASSES, H, RIPENESS_MAP, W, write_coco

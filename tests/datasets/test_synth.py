@@ -13,7 +13,8 @@ from typer.testing import CliRunner
 
 from harvest.cli import app
 from harvest.datasets.synth import generate, render_fault_image, simulate_episode, window_labels
-from harvest.datasets.synth.common import mask_to_polygon, rasterize_polygon
+from harvest.datasets.polygons import mask_to_polygon
+from harvest.datasets.synth.common import rasterize_polygon
 from harvest.datasets.synth.episodes import FEATURE_SIZE, episode_features, features_from_masks, render_snap_episode
 from harvest.datasets.synth.micro import EMPTY, RIPE, UNRIPE, _grasp_frame, micro_masks
 from harvest.datasets.synth.scene import Patch, render_layers

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from harvest.engine.durable import durable_file, durable_path, durable_write_bytes, durable_write_text
-from harvest.engine.tables import atomic_write_text
+from harvest.engine.durable import durable_write_text as atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[2]
 PAYLOAD_BYTES = 4 * 1024 * 1024  # large enough that a kill lands inside a write most of the time

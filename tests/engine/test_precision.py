@@ -168,7 +168,7 @@ def test_predictor_in_bf16_matches_fp32_closely(checkpoint, native_bf16):
 
 
 def test_adapters_take_a_precision_for_checkpoints_only(checkpoint, tmp_path, native_bf16):
-    from harvest.classifiers.adapters import _precision, load_model
+    from harvest.export.adapters import _precision, load_model
 
     loaded = load_model(checkpoint, "srrnet")
     assert _precision(loaded, "bf16", False).name == "bf16"

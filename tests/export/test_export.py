@@ -12,7 +12,8 @@ import torch
 
 from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
 from harvest.errors import HarvestError
-from harvest.export.export import export_model, load_onnx, load_torchscript, prepare, relative_error
+from harvest.export.export import export_model, prepare
+from harvest.export.files import load_onnx, load_torchscript, relative_error
 from harvest.export.formats import load_exported_file
 from harvest.export.wrappers import example_input
 from harvest.srrnet.postprocess import decode

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from harvest.classifiers.adapters import load_snap_features
+from harvest.export.adapters import load_snap_features
 from harvest.datasets.synth import generate, render_grasp_frame
 from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
-from harvest.export.export import export_model, load_onnx, load_torchscript
+from harvest.export.export import export_model
+from harvest.export.files import load_onnx, load_torchscript
 from harvest.export.wrappers import srrnet_export_module
 from harvest.srrnet.postprocess import Letterbox, postprocess
 

@@ -12,10 +12,12 @@ import pytest
 import torch
 
 from conftest import make_checkpoint
-from harvest.classifiers import adapters
+from harvest.export import adapters
 from harvest.errors import HarvestError
-from harvest.export.export import export_model, relative_error
-from harvest.export.formats import SUFFIX, file_kind, load_exported_file
+from harvest.export.export import export_model
+from harvest.export.files import relative_error
+from harvest.engine.trust import file_kind
+from harvest.export.formats import SUFFIX, load_exported_file
 from harvest.export.wrappers import example_input
 
 TORCH_FORMATS = ("torchscript", "exported")  # aoti (a C++ compile per model) has its own tests below

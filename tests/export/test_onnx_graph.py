@@ -8,7 +8,8 @@ channels_last) and a DFL softmax over a non-last axis (two hidden transposes).
 import pytest
 import torch
 
-from harvest.export.export import export_model, load_onnx, prepare
+from harvest.export.export import export_model, prepare
+from harvest.export.files import load_onnx
 from harvest.export.wrappers import example_input
 
 onnx = pytest.importorskip("onnx")

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from harvest.errors import HarvestError
-from harvest.export.export import export_model, load_onnx, prepare, warning_lines
+from harvest.export.export import export_model, prepare, warning_lines
+from harvest.export.files import load_onnx
 from harvest.export.opencv_parity import int8_tolerance, opencv_4_10_reason, run_opencv
 from harvest.export.wrappers import example_input
 

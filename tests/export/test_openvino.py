@@ -97,7 +97,7 @@ def test_reexport_replaces_both_files(checkpoints, tmp_path):
 
 
 def test_grasp_adapter_runs_the_ir_like_onnx(ir, checkpoints, tmp_path):
-    from harvest.classifiers.adapters import load_grasp
+    from harvest.export.adapters import load_grasp
 
     onnx = export_model("grasp", checkpoints["grasp"], "onnx", out=tmp_path / "g.onnx").path
     image = np.random.default_rng(0).integers(0, 255, (48, 64, 3), dtype=np.uint8)
@@ -109,7 +109,7 @@ def test_grasp_adapter_runs_the_ir_like_onnx(ir, checkpoints, tmp_path):
 
 @pytest.mark.slow
 def test_srrnet_ir_matches_eager_and_feeds_locate(checkpoints, tmp_path):
-    from harvest.classifiers.adapters import load_model
+    from harvest.export.adapters import load_model
     from harvest.locate import srrnet_detector
 
     result = export_model("srrnet", checkpoints["srrnet"], "openvino", out=tmp_path / "s.xml")

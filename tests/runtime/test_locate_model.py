@@ -172,7 +172,7 @@ def test_export_layout_predictor_matches_the_eager_predictor(model_files, tmp_pa
     class scores) through the same post-processing as Predictor.from_checkpoint on the raw model."""
     from e2e_models import e2e_checkpoint
 
-    from harvest.classifiers.adapters import load_srrnet_predictor
+    from harvest.export.adapters import load_srrnet_predictor
     from harvest.datasets.images import read_image
     from harvest.srrnet.predict import Predictor
 

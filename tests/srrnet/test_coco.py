@@ -7,7 +7,7 @@ import pytest
 
 from harvest.errors import HarvestError
 from harvest.srrnet.coco import detections_to_coco, read_coco_results, segmentation_to_mask, write_coco_results
-from harvest.srrnet.rle import (counts_to_string, mask_to_counts, polygons_to_mask, rle_decode, rle_encode,
+from harvest.datasets.rle import (counts_to_string, mask_to_counts, polygons_to_mask, rle_decode, rle_encode,
                                 string_to_counts)
 
 

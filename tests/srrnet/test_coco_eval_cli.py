@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from harvest.cli import app
 from harvest.srrnet.coco import detections_to_coco, write_coco_results
 from harvest.srrnet.metrics import DetectionEvaluator
-from harvest.srrnet.rle import polygons_to_mask
+from harvest.datasets.rle import polygons_to_mask
 
 runner = CliRunner()
 H, W = 64, 96

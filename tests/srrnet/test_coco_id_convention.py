@@ -85,7 +85,7 @@ def test_ground_truth_written_as_predictions_scores_one(scored, tmp_path):
 def test_cocoeval_and_eval_detections_agree_on_imperfect_predictions(scored, tmp_path):
     # the trained-for-one-epoch model scores 0 everywhere; jittered, partly missed ground truth with
     # false positives gives numbers away from 0 and 1, written by predict's writer with its masks
-    from harvest.srrnet.rle import polygons_to_mask
+    from harvest.datasets.rle import polygons_to_mask
 
     data, gt_path, _, _ = scored
     gt = json.loads(gt_path.read_text())
@@ -122,7 +122,7 @@ def test_cocoeval_and_eval_detections_agree_on_imperfect_predictions(scored, tmp
     # match at IoU 0.5 flips (AP50 0.626 vs 0.601 here). With the ground truth handed to COCOeval
     # as harvest's own masks (RLE, same image ids and categories) they must agree within 0.01.
     from harvest.datasets.yolo import load_data_yaml, scan_split
-    from harvest.srrnet.rle import rle_encode
+    from harvest.datasets.rle import rle_encode
 
     rle_gt = json.loads(gt_path.read_text())
     entries_by_id = {e.image.stem: e for e in scan_split(load_data_yaml(data), "val")[0]}

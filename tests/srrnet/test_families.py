@@ -23,7 +23,7 @@ PACKAGE = Path(harvest.__file__).parent
 NAMES_KEPT = {
     "srrnet/postprocess.py": "postprocess(end2end=...) keyword, kept for callers without the family",
     "export/wrappers.py": "SRRNetE2EExport.end2end, an attribute saved in TorchScript files",
-    "classifiers/adapters.py": "SnapFeatures.end2end, the former name of its end_to_end, read by callers",
+    "export/adapters.py": "SnapFeatures.end2end, the former name of its end_to_end, read by callers",
 }
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from harvest.srrnet.metrics import DetectionEvaluator
-from harvest.srrnet.rle import polygons_to_mask, rle_encode
+from harvest.datasets.rle import polygons_to_mask, rle_encode
 
 pytest.importorskip("pycocotools")
 from pycocotools.coco import COCO  # noqa: E402

@@ -13,7 +13,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from harvest.datasets.polygons import MIN_PIECE_AREA, mask_to_polygon  # noqa: F401 (re-exported)
 from harvest.errors import HarvestError
 
 KINDS = ("fault", "grasp", "snap", "slip")

@@ -16,7 +16,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from harvest.datasets.synth.common import mask_to_polygon
+from harvest.datasets.polygons import mask_to_polygon
 
 # An instance is labelled (and drawn) only if at least this share of its body is visible ...
 MIN_VISIBLE_FRACTION = 0.15

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest.datasets.synth.common import SPLITS, image_rng, label_row, mask_to_polygon, write_jpeg
+from harvest.datasets.polygons import mask_to_polygon
+from harvest.datasets.synth.common import SPLITS, image_rng, label_row, write_jpeg
 from harvest.datasets.synth.episodes import (FEATURES, STATE_NAMES, episode_features,
                                              features_from_masks, render_snap_episode, simulate_episode)
 from harvest.datasets.synth.fault import HAND_RIPENESS, render_fault_image

@@ -19,7 +19,7 @@ makes its intermediate tensors (PyTorch's allocator recycles them).
 An eager harvest checkpoint (``weights/best.pt``, loaded with ``weights_only``) and every file
 ``harvest export`` writes (TorchScript, ExportedProgram ``.pt2``, AOTInductor ``.aoti.pt2``, ONNX,
 INT8 ONNX) are accepted; the file's kind is read from its content, not from its name
-(:func:`harvest.export.formats.file_kind`). The formats that run code when loaded (TorchScript,
+(:func:`harvest.engine.trust.file_kind`). The formats that run code when loaded (TorchScript,
 ``.pt2``, ``.aoti.pt2``) load only with ``trust_code=True`` (the CLI's ``--trust-code``): every
 ``load_*`` here passes it to :func:`harvest.engine.trust.check_trust` before torch opens the file. Eager SRR-Net runs through the same decoding wrapper as
 the export (:class:`harvest.export.wrappers.SRRNetExport`), so all kinds share one post-processing
@@ -56,7 +56,7 @@ PAD_VALUE = 114  # letterbox border grey, as SRR-Net was trained
 
 def is_torchscript(path: str | Path) -> bool:
     """True when ``path`` is a TorchScript archive (it holds compiled ``code/``), not a ``torch.save`` file."""
-    from harvest.export.formats import file_kind
+    from harvest.engine.trust import file_kind
 
     return file_kind(path) == "torchscript"
 

@@ -159,11 +159,11 @@ def polygons_to_mask(polygons, height: int, width: int) -> np.ndarray:
     for poly in polygons:
         pts = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
         if pts.shape[0] >= 3:  # fewer than 3 vertices enclose no area
-            _fill_polygon(mask, pts)
+            fill_polygon(mask, pts)
     return mask
 
 
-def _fill_polygon(mask: np.ndarray, pts: np.ndarray) -> None:
+def fill_polygon(mask: np.ndarray, pts: np.ndarray) -> None:
     """OR the even-odd interior of one (K, 2) polygon into ``mask`` (H, W) bool, in place."""
     height, width = mask.shape
     row0 = max(int(np.floor(pts[:, 1].min() - 0.5)), 0)
