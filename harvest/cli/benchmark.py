@@ -17,7 +17,7 @@ Weights = typer.Option(..., "--weights", help="Checkpoint from 'harvest train' (
 Data = typer.Option(None, "--data", help="Score each candidate on this dataset's val split (SRR-Net: dataset YAML "
                     "or folder; grasp: GRASP_DIR) and calibrate INT8 on its train split.")
 Formats = typer.Option(None, "--formats", help="Comma-separated candidates (default all): eager, eager-bf16, "
-                       "torchscript, exported, aoti, onnx, onnx-int8, openvino.")
+                       "torchscript, exported, aoti, onnx, onnx-int8, openvino, openvino-int8.")
 Rounds = typer.Option(20, "--rounds", help="Timed rounds; each runs every candidate once (interleaved).")
 Warmup = typer.Option(3, "--warmup", help="Untimed rounds first.")
 Threads = typer.Option(None, "--threads", help="torch and ONNX Runtime threads (default: one per core).")

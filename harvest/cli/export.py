@@ -17,11 +17,11 @@ ExportFormat = typer.Option("torchscript", "--format", help="torchscript | expor
                             "(AOTInductor CPU package) | onnx (needs harvestflex[export]) | openvino (IR .xml + "
                             ".bin; needs harvestflex[export,openvino]).")
 ExportOut = typer.Option(None, "--out", help="Output file (default: the weights' path with .torchscript/.pt2/"
-                         ".aoti.pt2/.onnx/.xml, .int8.onnx with --int8).")
+                         ".aoti.pt2/.onnx/.xml, .int8.onnx / .int8.xml with --int8).")
 OnnxExporter = typer.Option(None, "--onnx-exporter", help="dynamo (default: torch.onnx.export(dynamo=True)) | "
                             "legacy (the TorchScript-based exporter).")
-Int8 = typer.Option(False, "--int8", help="ONNX only: static INT8 quantization (QDQ) calibrated on --data, "
-                    "accuracy drop on its val split written to meta.json.")
+Int8 = typer.Option(False, "--int8", help="ONNX or OpenVINO: static INT8 quantization (ONNX: ONNX Runtime's QDQ; "
+                    "OpenVINO: NNCF) calibrated on --data, accuracy drop on its val split written to meta.json.")
 CalibData = typer.Option(None, "--data", help="With --int8: the training dataset (SRR-Net: dataset YAML or folder; "
                          "grasp: GRASP_DIR): calibration images from train, evaluation on val.")
 Calib = typer.Option(100, "--calib", help="With --int8: calibration images (from the train split).")

@@ -8,7 +8,7 @@ measures it, as ultralytics' ``yolo benchmark`` does:
    machine runs — :data:`CANDIDATES`: eager fp32, eager bf16 (only on a CPU with bf16 units; skipped
    with the reason elsewhere), TorchScript, ``torch.export`` (.pt2), AOTInductor, ONNX Runtime fp32 and,
    with ``--data``, INT8 (calibrated on its train split), OpenVINO (where the extra is installed; fp32
-   inference precision) — each export parity-checked as usual;
+   inference precision) and, with ``--data``, its NNCF INT8 — each export parity-checked as usual;
 2. every candidate runs on the same fixed batch-1 input, **interleaved** (each round runs each once,
    so a change in machine load hits all alike), ``rounds`` times after ``warmup`` rounds; the table
    gives the median and the 10th percentile and the ratio to eager fp32 in the same run; the load
@@ -39,7 +39,8 @@ import torch
 from harvest.errors import HarvestError
 
 TOLERANCE = 0.01  # the verdict: fastest candidate within this of eager fp32's score
-CANDIDATES = ("eager", "eager-bf16", "torchscript", "exported", "aoti", "onnx", "onnx-int8", "openvino")
+CANDIDATES = ("eager", "eager-bf16", "torchscript", "exported", "aoti", "onnx", "onnx-int8", "openvino",
+              "openvino-int8")
 ISA_FLAGS = ("avx2", "avx512f", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_tile", "amx_bf16", "amx_int8")
 GEMM_SIDE = 2048
 
@@ -172,20 +173,24 @@ def run_benchmark(task: str, weights: str | Path, data: str | Path | None = None
                     rows[name].note = "skipped: this CPU has no bf16 units (avx512_bf16 / amx_bf16)"
                     continue
                 runners[name] = _Autocast(module)
-            elif name == "openvino" and importlib.util.find_spec("openvino") is None:
+            elif name.startswith("openvino") and importlib.util.find_spec("openvino") is None:
                 rows[name].note = "skipped: OpenVINO is not installed (pip install 'harvestflex[openvino]')"
                 continue
-            elif name == "onnx-int8" and (data is None or task == "slip" or end_to_end):
+            elif name == "openvino-int8" and importlib.util.find_spec("nncf") is None:
+                rows[name].note = "skipped: NNCF is not installed (pip install 'harvestflex[openvino]')"
+                continue
+            elif name.endswith("-int8") and (data is None or task == "slip" or end_to_end):
                 rows[name].note = ("skipped: needs --data (calibration)" if data is None
                                    else "skipped: no INT8 export for this model")
                 continue
             else:
-                fmt = "onnx" if name == "onnx-int8" else name
+                int8 = name.endswith("-int8")
+                fmt = name.removesuffix("-int8")
                 log(f"benchmark: exporting {name}")
                 try:
-                    out = Path(tmp) / (f"model.{name}" + (".xml" if name == "openvino" else ""))
+                    out = Path(tmp) / (f"model.{name}" + (".xml" if fmt == "openvino" else ""))
                     result = export_model(task, weights, fmt, out=out, imgsz=imgsz,
-                                          int8=name == "onnx-int8", data=data if name == "onnx-int8" else None,
+                                          int8=int8, data=data if int8 else None,
                                           calib=32)
                     loaded = load_exported_file(result.path, trust_code=True)  # written by this process
                 except HarvestError as exc:

@@ -29,9 +29,6 @@ with the warning ``harvest export`` prints.
 from __future__ import annotations
 
 import contextlib
-import copy
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +42,7 @@ from harvest.errors import HarvestError
 from harvest.export.files import _as_list, _require_onnx, load_onnx, set_onnx_metadata
 from harvest.export.formats import FORMATS, ONNX_EXPORTERS, SUFFIX, _example, check_parity, write_file
 from harvest.export.metadata import META_FILE, build_metadata
+from harvest.export.openvino import weights_beside
 from harvest.export.wrappers import LogitsExport, srrnet_export_module
 
 TASKS = ("srrnet", "grasp", "slip")
@@ -160,7 +158,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
         task: ``srrnet`` | ``grasp`` | ``slip``. weights: a harvest checkpoint (``best.pt``).
         fmt: ``torchscript`` | ``exported`` | ``aoti`` | ``onnx``. out: output file (default:
             ``weights`` with suffix ``.torchscript`` / ``.pt2`` / ``.aoti.pt2`` / ``.onnx``, or
-            ``.int8.onnx`` with ``int8``). imgsz: square input side (default: the run's
+            ``.int8.onnx`` / ``.int8.xml`` with ``int8``). imgsz: square input side (default: the run's
             ``train.imgsz``); not for slip. onnx_exporter: ``dynamo`` (default) | ``legacy``.
         int8: ONNX only: static INT8 quantization calibrated on ``calib`` training images of
             ``data`` and evaluated on its val split (:func:`harvest.export.quantize.quantize_export`).
@@ -174,7 +172,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     start = time.perf_counter()
     _check_options(task, fmt, onnx_exporter, int8, data)
     module, ckpt, imgsz, window = prepare(task, weights, imgsz)
-    suffix = ".int8.onnx" if int8 else SUFFIX[fmt]
+    suffix = ".int8" + SUFFIX[fmt] if int8 else SUFFIX[fmt]
     path = Path(out) if out is not None else Path(weights).with_suffix(suffix)
     if path.is_dir():
         raise HarvestError("--out is a folder; give a file name, e.g. model" + suffix, path)
@@ -205,14 +203,15 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
 
         with _writing(path):  # quantize_export writes and checks in a temporary folder, --out last
             errors, record = quantize_export(task, module, meta, path, data, calib, imgsz, window,
-                                             onnx_exporter or "dynamo", log, config=run_config(ckpt))
-            opencv = check_opencv(module, path, meta, check_input, int8=True)  # removes --out if it disagrees
+                                             onnx_exporter or "dynamo", log, config=run_config(ckpt), fmt=fmt)
+            opencv = (check_opencv(module, path, meta, check_input, int8=True)  # removes --out if it disagrees
+                      if fmt == "onnx" else None)
         return ExportResult(path, fmt, task, meta, errors, TOLERANCE[fmt], time.perf_counter() - start, record,
                             opencv)
     # written under a temporary name beside --out, checked there (parity, then OpenCV DNN for ONNX), renamed
     # last: an export killed or failing while its file is written or checked leaves no file at --out (an
     # earlier one stays) and no temporary file (it is removed on every exception)
-    with _writing(path), durable_path(path, keep_suffix=True) as staging, _weights_beside(fmt, staging, path):
+    with _writing(path), durable_path(path, keep_suffix=True) as staging, weights_beside(fmt, staging, path):
         write_file(fmt, module, task, imgsz, window, meta, staging, onnx_exporter or "dynamo")
         errors = check_parity(module, staging, fmt, check_input)
         opencv = check_opencv(module, staging, meta, check_input) if fmt == "onnx" else None
@@ -248,23 +247,6 @@ def check_opencv(module: torch.nn.Module, path: Path, meta: dict, x: torch.Tenso
                            path)
     set_onnx_metadata(path, meta)
     return record
-
-
-@contextlib.contextmanager
-def _weights_beside(fmt: str, staging: Path, path: Path) -> Iterator[None]:
-    """OpenVINO: the staged ``.xml``'s ``.bin`` gets its final name when the block succeeds (just before
-    the ``.xml`` does) and is removed when it fails; nothing for the one-file formats."""
-    if fmt != "openvino":
-        yield
-        return
-    from harvest.export.openvino import weights_path
-
-    try:
-        yield
-        os.replace(weights_path(staging), weights_path(path))
-    except BaseException:
-        weights_path(staging).unlink(missing_ok=True)
-        raise
 
 
 @contextlib.contextmanager

@@ -21,11 +21,14 @@ unless ``--overwrite``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
+import logging
 import os
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
@@ -65,7 +68,13 @@ def write_openvino(write_onnx: Callable[[Path], None], meta: dict, path: Path, t
     ov = require_openvino()
     onnx_path = Path(tmp_dir) / "model.onnx"
     write_onnx(onnx_path)
-    model = ov.convert_model(str(onnx_path))
+    save_ir(ov.convert_model(str(onnx_path)), meta, path)
+
+
+def save_ir(model, meta: dict, path: Path) -> None:
+    """Save the OpenVINO ``model`` as ``path`` + its ``.bin``, ``meta`` (with an ``openvino`` record: version,
+    weights SHA-256) in its ``rt_info``."""
+    ov = require_openvino()
     meta["openvino"] = {"version": ov.__version__.split("-")[0], "inference_precision": "f32"}
     # the weights' hash goes into the .xml, so save twice (serialisation is deterministic; checked)
     for _ in range(2):
@@ -76,6 +85,53 @@ def write_openvino(write_onnx: Callable[[Path], None], meta: dict, path: Path, t
             return
         meta["openvino"]["weights_sha256"] = digest
     raise HarvestError("OpenVINO wrote different weights on two saves of one model; cannot record them", path)
+
+
+@contextlib.contextmanager
+def weights_beside(fmt: str, staging: Path, path: Path) -> Iterator[None]:
+    """OpenVINO: the staged ``.xml``'s ``.bin`` gets its final name when the block succeeds (just before
+    the ``.xml`` does) and is removed when it fails; nothing for the one-file formats."""
+    if fmt != "openvino":
+        yield
+        return
+    try:
+        yield
+        os.replace(weights_path(staging), weights_path(path))
+    except BaseException:
+        weights_path(staging).unlink(missing_ok=True)
+        raise
+
+
+def quantize_ir(onnx_path: Path, inputs: list[np.ndarray], float_nodes: list[str]):
+    """NNCF post-training quantization (``nncf.quantize``, its default MinMax-style statistics, mixed
+    preset: symmetric int8 weights per channel, asymmetric activations, fast bias correction) of the
+    fp32 ONNX graph at ``onnx_path`` converted to OpenVINO, calibrated on ``inputs``; the ONNX nodes
+    named in ``float_nodes`` (SRR-Net's decoding tail) stay float. Returns the quantized
+    ``openvino.Model``."""
+    ov = require_openvino()
+    nncf = require_nncf()
+    import onnx
+
+    model = ov.convert_model(str(onnx_path))
+    graph = onnx.load(str(onnx_path)).graph
+    wanted = set(float_nodes) | {out for node in graph.node if node.name in set(float_nodes) for out in node.output}
+    # the ONNX frontend names an op after its ONNX node, or its output where the node had no name
+    ignored = [op.get_friendly_name() for op in model.get_ops() if op.get_friendly_name() in wanted]
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return nncf.quantize(model, nncf.Dataset(inputs), subset_size=len(inputs),
+                             preset=nncf.QuantizationPreset.MIXED,
+                             ignored_scope=nncf.IgnoredScope(names=ignored, validate=False))
+
+
+def require_nncf():
+    """NNCF, quietly imported (its torch backend probes for CUDA on import) and logging errors only."""
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            import nncf
+    except ImportError:
+        raise HarvestError(f"--format openvino --int8 needs NNCF: {EXTRA_HINT}") from None
+    nncf.set_log_level(logging.ERROR)
+    return nncf
 
 
 def stored_meta(path: str | Path) -> dict | None:

@@ -37,13 +37,14 @@ import torch
 from harvest.errors import HarvestError
 
 INT8_TASKS = ("srrnet", "grasp")
+INT8_FORMATS = ("onnx", "openvino")  # ONNX Runtime's quantize_static | NNCF's quantize on the OpenVINO model
 CALIB_SEED = 0  # which training images calibrate (a seeded permutation of the split)
 
 
 def check_int8_options(task: str, fmt: str, data) -> None:
-    """``--int8`` needs ``--format onnx``, a task it supports and ``--data``."""
-    if fmt != "onnx":
-        raise HarvestError(f"--int8 applies to --format onnx only (got --format {fmt})")
+    """``--int8`` needs ``--format onnx`` or ``openvino``, a task it supports and ``--data``."""
+    if fmt not in INT8_FORMATS:
+        raise HarvestError(f"--int8 applies to --format onnx or openvino only (got --format {fmt})")
     if task not in INT8_TASKS:
         raise HarvestError(f"--int8 supports {', '.join(INT8_TASKS)}; the slip LSTM runs in ~0.1 ms in "
                            "ONNX Runtime already and ONNX Runtime's static quantization leaves LSTM in float")
@@ -56,6 +57,11 @@ def check_int8_options(task: str, fmt: str, data) -> None:
         from harvest.export.files import EXTRA_HINT
 
         raise HarvestError(f"--int8 needs onnxruntime's quantization tools: {EXTRA_HINT}") from None
+    if fmt == "openvino":
+        from harvest.export.openvino import require_nncf, require_openvino
+
+        require_openvino()
+        require_nncf()
 
 
 # ------------------------------------------------------------------------------------- data
@@ -273,10 +279,11 @@ def _drop(fp32: dict, int8: dict) -> dict:
 def quantize_export(task: str, module: torch.nn.Module, meta: dict, path: Path, data, calib: int,
                     imgsz: int, window: int, onnx_exporter: str = "dynamo",
                     log: Callable[[str], None] | None = None, config: dict | None = None,
-                    per_channel: bool = True) -> tuple[dict, dict]:
+                    per_channel: bool = True, fmt: str = "onnx") -> tuple[dict, dict]:
     """Export ``module`` to fp32 ONNX, quantize it to INT8 with ``calib`` training images of ``data``,
     evaluate both on the val split and write the INT8 file (``meta.json`` with a ``quantization``
-    record) to ``path``.
+    record) to ``path``: ONNX (``fmt="onnx"``, ONNX Runtime's quantizer) or an OpenVINO IR
+    (``fmt="openvino"``, NNCF's; the same calibration images and the same float decoding tail).
 
     Returns:
         (parity of the fp32 graph against eager, the quantization record).
@@ -297,6 +304,9 @@ def quantize_export(task: str, module: torch.nn.Module, meta: dict, path: Path, 
         log(f"int8: calibrating on {len(inputs)} training images of {data}")
         int8 = Path(tmp) / "model.int8.onnx"
         exclude = decode_tail_nodes(onnx.load(str(fp32))) if task == "srrnet" else []
+        if fmt == "openvino":
+            return errors, _quantize_openvino(task, fp32, inputs, exclude, meta, path, data, imgsz, config,
+                                              onnx_exporter, Path(tmp), log)
         quantize_file(fp32, int8, inputs, meta["input"]["name"], exclude, per_channel)
         log("int8: evaluating the fp32 and the int8 model on the val split")
         before = evaluate_file(task, fp32, data, imgsz, meta, config)
@@ -318,6 +328,32 @@ def quantize_export(task: str, module: torch.nn.Module, meta: dict, path: Path, 
         with durable_path(path) as target:
             onnx.save(proto, str(target))
     return errors, record
+
+
+def _quantize_openvino(task: str, fp32: Path, inputs: list[np.ndarray], exclude: list[str], meta: dict, path: Path,
+                       data, imgsz: int, config: dict, onnx_exporter: str, tmp: Path,
+                       log: Callable[[str], None]) -> dict:
+    """The OpenVINO branch of :func:`quantize_export`: NNCF quantizes the fp32 graph, the IR is scored
+    beside the fp32 ONNX file, then written to ``path`` (staged: its ``.bin``, then the ``.xml``)."""
+    from harvest.engine.durable import durable_path
+    from harvest.export.openvino import quantize_ir, save_ir, weights_beside
+
+    model = quantize_ir(fp32, inputs, exclude)
+    probe = tmp / "model.int8.xml"
+    save_ir(model, copy.deepcopy(meta), probe)
+    log("int8: evaluating the fp32 and the int8 model on the val split")
+    before = evaluate_file(task, fp32, data, imgsz, meta, config)
+    after = evaluate_file(task, probe, data, imgsz, meta, config)
+    record = {"method": "nncf quantize", "format": "OpenVINO IR (FakeQuantize)",
+              "activations": "uint8 (asymmetric)", "weights": "int8 per-channel (symmetric)",
+              "calibration": {"method": "MinMax (NNCF default), fast bias correction", "split": "train",
+                              "images": len(inputs), "seed": CALIB_SEED, "data": Path(data).name},
+              "float_nodes": len(exclude), "onnx_exporter": onnx_exporter,
+              "evaluation": {"split": "val", "fp32": before, "int8": after, "drop": _drop(before, after)}}
+    meta["quantization"] = record
+    with durable_path(path, keep_suffix=True) as staging, weights_beside("openvino", staging, path):
+        save_ir(model, meta, staging)
+    return record
 
 
 def evaluation_lines(record: dict) -> list[str]:

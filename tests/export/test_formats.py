@@ -248,7 +248,7 @@ def test_int8_onnx_carries_its_evaluation(checkpoints, tiny_data, tmp_path, task
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"fmt": "torchscript", "int8": True, "data": "x"}, "--int8 applies to --format onnx only"),
+    ({"fmt": "torchscript", "int8": True, "data": "x"}, "--int8 applies to --format onnx or openvino only"),
     ({"fmt": "onnx", "int8": True}, "--int8 needs --data"),
     ({"fmt": "exported", "onnx_exporter": "legacy"}, "--onnx-exporter 'legacy' needs --format onnx"),
     ({"fmt": "onnx", "onnx_exporter": "tf"}, "--onnx-exporter 'tf' needs --format onnx and one of dynamo, legacy"),
