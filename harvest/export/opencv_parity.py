@@ -34,10 +34,12 @@ FP32_TOLERANCE = 1e-4  # the exporter's fp32 tolerance (harvest.export.export.TO
 # op type → why OpenCV 4.10.0 (opencv-python-headless 4.10.0.84) cannot import a graph holding it
 OPENCV_4_10_UNREADABLE = {
     "TopK": "OpenCV 4.10 has no TopK layer (the end-to-end YOLO26 graph's top-k selection)",
-    "LSTM": "OpenCV 4.10 cannot import the slip LSTM graph (dynamo: an assertion in "
-            "lstm_extractConsts, the weights are sliced at run time; legacy: a Permute shape "
-            "assertion after the LSTM)",
 }
+# OpenCV's LSTM importer (lstm_extractConsts) needs the weights as constants: the dynamo exporter's
+# graph slices them at run time (4.10: an assertion), the legacy exporter's stores them as initializers
+LSTM_RUNTIME_WEIGHTS = ("OpenCV 4.10 cannot import an LSTM whose weights are computed at run time "
+                        "(lstm_extractConsts; the dynamo exporter's slip graph): export slip with "
+                        "--onnx-exporter legacy for OpenCV 4.10")
 
 
 class OpenCVMismatch(Exception):
@@ -63,6 +65,11 @@ def opencv_4_10_reason(model) -> str | None:
     """Why OpenCV 4.10 cannot read ``model`` (an ``onnx.ModelProto``), or None when it can."""
     ops = {node.op_type for node in model.graph.node}
     reasons = [why for op, why in OPENCV_4_10_UNREADABLE.items() if op in ops]
+    constants = {init.name for init in model.graph.initializer}
+    constants |= {out for node in model.graph.node if node.op_type == "Constant" for out in node.output}
+    if any(node.op_type == "LSTM" and not all(name in constants for name in node.input[1:3])
+           for node in model.graph.node):
+        reasons.append(LSTM_RUNTIME_WEIGHTS)
     scalars = {init.name for init in model.graph.initializer if len(init.dims) == 0}
     if any(node.op_type == "DequantizeLinear" and node.input[0] in scalars for node in model.graph.node):
         reasons.append("OpenCV 4.10 cannot import the DequantizeLinear of a 0-d tensor ('axis' is 1)")
@@ -73,8 +80,18 @@ def run_opencv(path: str | Path, x: np.ndarray, output_names: Sequence[str]) -> 
     """Outputs of the ONNX file at ``path`` in OpenCV DNN on input ``x`` (raises what OpenCV raises)."""
     cv2 = _cv2()
     net = cv2.dnn.readNetFromONNX(str(path))
-    net.setInput(np.ascontiguousarray(x, dtype=np.float32))
+    net.setInput(blob(cv2, x))
     return [np.asarray(out) for out in net.forward(list(output_names))]
+
+
+def blob(cv2, x: np.ndarray):
+    """``x`` as an N-d OpenCV blob. OpenCV's Python binding turns a 3-d array into a 2-d Mat with
+    channels (slip's (B, window, 7) became a 1 x window Mat of 7 channels, which the graph then
+    "fails" on); ``cv2.Mat(..., wrap_channels=False)`` keeps every axis, as C++'s ``Mat(3, sizes, CV_32F)``."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if x.ndim != 4 and hasattr(cv2, "Mat"):
+        return cv2.Mat(x, wrap_channels=False)
+    return x
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:

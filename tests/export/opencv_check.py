@@ -33,7 +33,9 @@ def main(argv: list[str]) -> int:
         line = {"onnx": model, "version": cv2.__version__}
         try:
             net = cv2.dnn.readNetFromONNX(model)
-            net.setInput(np.load(array))
+            x = np.ascontiguousarray(np.load(array), dtype=np.float32)
+            # a 3-d array would become a 2-d Mat with channels: keep every axis (harvest's opencv_parity.blob)
+            net.setInput(cv2.Mat(x, wrap_channels=False) if x.ndim != 4 else x)
             outputs = net.forward(output_names(model))
         except cv2.error as exc:
             text = [t.strip(" >") for t in str(exc).strip().splitlines() if t.strip(" >")]

@@ -38,8 +38,7 @@ INT8 = [(m, e, "int8") for m in ("srrnet", "grasp") for e in ("dynamo", "legacy"
 # must warn about each; docs/export.md, "OpenCV DNN", lists them with the file to use instead
 KNOWN_UNREADABLE = {("grasp", "legacy", "int8"): "bufidx >= 0"}
 # files OpenCV 4.10.0 cannot read: the export predicts these from the graph's ops (opencv_parity.py)
-KNOWN_UNREADABLE_4_10 = {("srrnet26", e, "fp32") for e in ("dynamo", "legacy")} | {
-    ("slip", e, "fp32") for e in ("dynamo", "legacy")}
+KNOWN_UNREADABLE_4_10 = {("srrnet26", e, "fp32") for e in ("dynamo", "legacy")} | {("slip", "dynamo", "fp32")}
 
 
 def _task(model: str) -> str:
@@ -243,3 +242,20 @@ def test_every_onnx_export_in_opencv_4_10(exports, case, tmp_path):
     errors = _errors(result, ckpt, got, x)
     tolerance = result.opencv.get("tolerance") or _int8_tolerance(result, ckpt, x)
     assert all(errors[n] <= tolerance[n] for n in errors), (errors, tolerance)
+
+
+def test_opencv_4_10_verdict_tells_lstm_weights_apart():
+    """An LSTM with its weights as initializers (the legacy exporter's) is readable; one whose weights
+    come out of other nodes at run time (the dynamo exporter's) is named as unreadable."""
+    from onnx import TensorProto, helper
+
+    w = helper.make_tensor("W", TensorProto.FLOAT, [1, 8, 3], [0.0] * 24)
+    r = helper.make_tensor("R", TensorProto.FLOAT, [1, 8, 2], [0.0] * 16)
+    io = [helper.make_tensor_value_info("x", TensorProto.FLOAT, [5, 1, 3]),
+          helper.make_tensor_value_info("y", TensorProto.FLOAT, [5, 1, 1, 2])]
+    lstm = helper.make_node("LSTM", ["x", "W", "R"], ["y"], hidden_size=2)
+    stored = helper.make_graph([lstm], "g", io[:1], io[1:], initializer=[w, r])
+    assert opencv_4_10_reason(helper.make_model(stored)) is None
+    sliced = helper.make_graph([helper.make_node("Identity", ["W0"], ["W"]), lstm], "g", io[:1], io[1:],
+                               initializer=[helper.make_tensor("W0", TensorProto.FLOAT, [1, 8, 3], [0.0] * 24), r])
+    assert "--onnx-exporter legacy" in opencv_4_10_reason(helper.make_model(sliced))
