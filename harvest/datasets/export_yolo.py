@@ -2,7 +2,8 @@
 
 Layout written (``--out DIR``, a new folder)::
 
-    DIR/data.yaml                 path: .  train: images/train  val: images/val  [test: ...]  names: {...}
+    DIR/data.yaml                 train: images/train  val: images/val  [test: ...]  names: {...}  (no 'path':
+                                  ultralytics reads a relative one against the working folder, not the YAML's)
     DIR/images/<split>/<stem>.jpg hard links to the source images (copies across file systems, or --copy)
     DIR/labels/<split>/<stem>.txt '<cls> x1 y1 x2 y2 ...' : ultralytics' segment rows, no ripeness column
     DIR/ripeness/<split>/<stem>.txt  line k = the ripeness of label line k ('nan' unknown, '2' hand rows)
@@ -146,5 +147,5 @@ def export_yolo(data: str | Path, out: str | Path, splits: list[str] | None = No
     note = ("# ripeness: ripeness/<split>/<stem>.txt, line k = label line k (harvest reads it; ultralytics "
             "ignores it)\n" if not inline else "# rows: <cls> <ripeness> x1 y1 ... (the paper's format)\n")
     atomic_write_text(out / "data.yaml", f"# harvest data export-yolo of {spec.yaml_path}\n{note}"
-                                         f"path: .\n{listing}names:\n{names}")
+                                         f"{listing}names:\n{names}")
     return report

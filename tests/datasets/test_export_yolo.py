@@ -3,7 +3,11 @@ sidecar that harvest reads back; ``--ripeness inline`` goes back to the paper's 
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -92,3 +96,45 @@ def test_an_edited_sidecar_invalidates_the_label_cache(tmp_path):
     scan = load_split(spec, "train", cache=True)
     assert not scan.from_cache
     assert [float(e.rows.ripeness[0]) for e in scan.entries if e.image.stem == "train_0"] == pytest.approx([0.9])
+
+
+# ultralytics (AGPL) is never imported by harvest: its own loader runs in its own venv (`make ulvenv`)
+ULTRALYTICS_PYTHON = Path(os.environ.get("HARVEST_ULTRALYTICS_PYTHON", "/work/ulvenv/bin/python"))
+READ_WITH_ULTRALYTICS = """
+import json, sys
+from ultralytics.data.dataset import YOLODataset
+from ultralytics.data.utils import check_det_dataset
+data = check_det_dataset(sys.argv[1])
+out = {}
+for split in ("train", "val"):
+    ds = YOLODataset(img_path=data[split], data=data, task="segment", imgsz=64, augment=False)
+    for label in ds.labels:
+        stem = label["im_file"].rsplit("/", 1)[-1].rsplit(".", 1)[0]
+        out[stem] = {"cls": [int(c) for c in label["cls"].reshape(-1)],
+                     "segments": [s.tolist() for s in label["segments"]]}
+print(json.dumps({"names": data["names"], "labels": out}))
+"""
+
+
+@pytest.mark.skipif(not ULTRALYTICS_PYTHON.exists(), reason="no ultralytics venv: run `make ulvenv`")
+def test_ultralytics_own_loader_reads_the_export(tmp_path):
+    """ultralytics' YOLODataset (task=segment) reads every image of `data export-yolo`'s folder with the
+    classes and polygons harvest has for it."""
+    src = make_dataset(tmp_path / "src")
+    out = tmp_path / "yolo"
+    _harvest("data", "export-yolo", src, "--out", out)
+    env = {**os.environ, "YOLO_CONFIG_DIR": str(tmp_path / "ulcfg"), "YOLO_OFFLINE": "1"}
+    proc = subprocess.run([str(ULTRALYTICS_PYTHON), "-c", READ_WITH_ULTRALYTICS, str(out / "data.yaml")],
+                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    read = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert list(read["names"].values()) == load_data_yaml(out).names
+    seen = 0
+    for split in ("train", "val"):
+        for stem, entry in _by_stem(src, split).items():
+            got = read["labels"][stem]
+            assert got["cls"] == [int(c) for c in entry.rows.classes], stem
+            for want, theirs in zip(entry.rows.polygons, got["segments"]):
+                assert np.allclose(np.asarray(theirs), want, atol=1e-5), stem
+            seen += len(got["cls"])
+    assert seen > 0
