@@ -40,6 +40,9 @@ PAIRS = {"yolo11": ("srrnet-n seg", "yolo11n-seg nbs=batch"), "yolo26": ("srrnet
 ABLATION = "srrnet-n seg old warm-up"
 cmp.CONFIGS[ABLATION] = cmp.Config("harvest", "yolo11", "seg",
                                    sets=("train.warmup_shape=before_decay", "train.warmup_min_steps=100"))
+# the lead docs/training.md left open: ultralytics 8.4's assigner widens GT sides below 16 px for YOLO11 too
+FLOOR = "srrnet-n seg min_box_side 16"
+cmp.CONFIGS[FLOOR] = cmp.Config("harvest", "yolo11", "seg", sets=("loss.min_box_side=16",))
 IMPORT = ["--classes", "R_strawberry=strawberry,people=hand", "--names", "strawberry,hand",
           "--ripeness-map", "R_strawberry=1.0"]
 
@@ -296,6 +299,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--family", default="yolo11,yolo26", help="comma separated subset of yolo11, yolo26")
     parser.add_argument("--ablation", action="store_true", help=f"also train '{ABLATION}' (harvest's schedule "
                                                                  "before the fix) for every seed")
+    parser.add_argument("--configs", default=None, help="comma separated configuration names to run instead of "
+                                                         f"--family/--ablation's (e.g. '{FLOOR}')")
+    parser.add_argument("--name", default="real_data", help="artifact name under --results")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--ulvenv", default="/work/ulvenv")
@@ -308,6 +314,11 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     names = [n for f in args.family.split(",") if f for n in PAIRS[f]] + ([ABLATION] if args.ablation else [])
+    if args.configs:
+        names = [n.strip() for n in args.configs.split(",") if n.strip()]
+        unknown = [n for n in names if n not in cmp.CONFIGS]
+        if unknown:
+            raise SystemExit(f"error: unknown --configs {unknown}; known: {sorted(cmp.CONFIGS)}")
     if args.results and not args.allow_dirty:
         dirty = subprocess.run(["git", "status", "--porcelain", "--", "harvest", "benchmarks"], cwd=REPO,
                                capture_output=True, text=True).stdout.strip()
@@ -346,10 +357,10 @@ def main(argv: list[str] | None = None) -> None:
 
         out = Path(args.results)
         out.mkdir(parents=True, exist_ok=True)
-        plot_curves(curves, out / "real_data.png", setup)
-        write_result(out, "real_data", summary, markdown + "\n\n![val curves](real_data.png)", threads=args.threads,
+        plot_curves(curves, out / f"{args.name}.png", setup)
+        write_result(out, args.name, summary, markdown + f"\n\n![val curves]({args.name}.png)", threads=args.threads,
                      allow_dirty=args.allow_dirty)
-        print(f"wrote {out / 'real_data'}.md, .json and .png")
+        print(f"wrote {out / args.name}.md, .json and .png")
 
 
 if __name__ == "__main__":
