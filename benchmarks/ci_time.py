@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("error: give --clone DIR (run it) or --log LOG --times TIMES (report a run)")
     run = read_times(times)
     parts = stages(log)
-    names = ["make test (install + fast suite)", "make test-slow"][:len(parts)]
+    names = ["make test: the fast suite", "make test-slow: the slow suite"][:len(parts)]
     tested = sum(p["seconds"] for p in parts)
     data = {**run, "minutes": run["seconds"] / 60, "goal_minutes": GOAL_MIN, "met": run["seconds"] / 60 < GOAL_MIN,
             "stages": dict(zip(names, parts)), "install_and_overhead_seconds": run["seconds"] - tested,
