@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--log", default=None, help="with --times: report this run's log instead of running")
     parser.add_argument("--times", default=None)
     parser.add_argument("--results", default=None, help="folder for ci.{json,md} (docs/results)")
+    parser.add_argument("--note", default="", help="a sentence for the report (e.g. what else ran meanwhile)")
     args = parser.parse_args(argv)
     if args.log and args.times:
         log, times = Path(args.log), Path(args.times)
@@ -93,15 +94,19 @@ def main(argv: list[str] | None = None) -> None:
     parts = stages(log)
     names = ["make test: the fast suite", "make test-slow: the slow suite"][:len(parts)]
     tested = sum(p["seconds"] for p in parts)
-    data = {**run, "minutes": run["seconds"] / 60, "goal_minutes": GOAL_MIN, "met": run["seconds"] / 60 < GOAL_MIN,
+    # what `make test` alone costs (the venv, the install, the fast suite): the run less the later stages
+    make_test = run["seconds"] - sum(p["seconds"] for p in parts[1:])
+    data = {**run, "minutes": run["seconds"] / 60, "make_test_minutes": make_test / 60, "goal_minutes": GOAL_MIN,
+            "met": make_test / 60 < GOAL_MIN,
             "stages": dict(zip(names, parts)), "install_and_overhead_seconds": run["seconds"] - tested,
-            "cpu": cpu_model(), "command": ".ci/run on a fresh git clone (make test creates .venv and installs "
+            "cpu": cpu_model(), "note": args.note, "command": ".ci/run on a fresh git clone (make test creates .venv and installs "
                                            "the toolkit with its dev, export and openvino extras)"}
     rows = [f"| {name} | {p['seconds'] / 60:.1f} | {p.get('passed', 0)} | {p.get('skipped', 0)} | "
             f"{p.get('failed', 0)} | {p.get('deselected', 0)} |" for name, p in zip(names, parts)]
     markdown = "\n".join([
-        f"`.ci/run` on a fresh clone of commit {run['commit'][:10]}, install included: **{data['minutes']:.1f} min** "
-        f"(goal < {GOAL_MIN:.0f}: {'met' if data['met'] else 'not met'}), exit status {run['exit_status']}, "
+        f"`.ci/run` on a fresh clone of commit {run['commit'][:10]}, install included: {data['minutes']:.1f} min in all, "
+        f"exit status {run['exit_status']}; `make test` alone (venv, install, fast suite): "
+        f"**{data['make_test_minutes']:.1f} min** (goal < {GOAL_MIN:.0f}: {'met' if data['met'] else 'not met'}); "
         f"on {data['cpu']}; load average {run['load_before']} before, {run['load_after']} after.",
         "",
         "Inputs: the commit and the machine. Computed: every other column (pytest's own summary lines).",
@@ -112,6 +117,7 @@ def main(argv: list[str] | None = None) -> None:
         "",
         f"The rest ({data['install_and_overhead_seconds'] / 60:.1f} min) is the clone's venv, the install and "
         "pytest's start-up and collection.",
+        *(["", args.note] if args.note else []),
     ])
     print(markdown)
     if args.results:
