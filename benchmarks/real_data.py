@@ -173,14 +173,19 @@ def plot_curves(curves: dict[str, dict[int, list[float]]], path: Path, setup: di
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    families = [f for f in PAIRS if all(n in curves for n in PAIRS[f])]
+    columns = []  # (title, [(configuration, colour)]): a family's pair, or (--configs) the runs given
+    for family in PAIRS:
+        if all(n in curves for n in PAIRS[family]):
+            shown = list(zip(PAIRS[family], ("tab:red", "tab:blue")))
+            if family == "yolo11" and ABLATION in curves:
+                shown.append((ABLATION, "0.55"))
+            columns.append((family, shown))
+    if not columns:
+        columns.append(("runs", list(zip(curves, ("tab:red", "tab:blue", "0.55", "tab:green")))))
     metrics = (("fitness", "val fitness (box + mask)"), ("box mAP50-95", "val box mAP50-95 (all classes)"))
-    fig, axes = plt.subplots(len(metrics), len(families), figsize=(6.5 * len(families), 4 * len(metrics)),
+    fig, axes = plt.subplots(len(metrics), len(columns), figsize=(6.5 * len(columns), 4 * len(metrics)),
                              squeeze=False)
-    for col, family in enumerate(families):
-        shown = list(zip(PAIRS[family], ("tab:red", "tab:blue")))
-        if family == "yolo11" and ABLATION in curves:
-            shown.append((ABLATION, "0.55"))
+    for col, (family, shown) in enumerate(columns):
         for row, (metric, label) in enumerate(metrics):
             ax = axes[row][col]
             for name, colour in shown:
