@@ -35,6 +35,9 @@ TINY = [
 LEARNED = {"FaultData box mAP50-95 (all)": 0.01, "SnapData mask mAP50-95 (all)": 0.05,
            "grasp accuracy (val)": 0.45, "slip macro-F1 (val)": 0.45}
 LEARNED26 = {k: v for k, v in LEARNED.items() if k != "FaultData box mAP50-95 (all)"}
+# ... and its SnapData fine-tune learns nothing in the tiny run's one epoch (mask mAP50-95 0.0 on an AMD
+# EPYC): 20 epochs at 64 px (200 steps, about 2 minutes) reach ~0.2, well above the 0.05 floor
+TINY26 = [("quick.srrnet.snap_epochs=20" if item == "quick.srrnet.snap_epochs=1" else item) for item in TINY]
 
 
 def _assert_learned(figures: dict, floors: dict = LEARNED) -> None:
@@ -128,7 +131,7 @@ def test_demo_end_to_end_with_the_yolo26_family(tmp_path):
 
     out = tmp_path / "demo26"
     args = ["demo", "--out", str(out), "--set", "quick.srrnet.arch=yolo26"]
-    for item in TINY:
+    for item in TINY26:
         args += ["--set", item]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
