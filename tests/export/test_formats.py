@@ -276,4 +276,4 @@ def test_cli_exports_a_pt2_and_refuses_bad_options_in_one_line(checkpoints, tmp_
                            "--format", "torchscript", "--int8", "--data", str(tmp_path)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "error: --int8 applies to --format onnx only (got --format torchscript)"
+    assert proc.stderr.strip() == "error: --int8 applies to --format onnx or openvino only (got --format torchscript)"
