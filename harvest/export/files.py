@@ -168,14 +168,19 @@ def check_onnx_file(path: str | Path) -> None:
 def set_onnx_metadata(path: Path, meta: dict) -> None:
     """Replace the ``meta.json`` entry of the ONNX file at ``path`` (durable)."""
     onnx, _ = _require_onnx()
-    proto = onnx.load(str(path))
+    proto = with_onnx_metadata(onnx.load(str(path)), meta)
+    with durable_path(path) as tmp:
+        onnx.save(proto, str(tmp))
+
+
+def with_onnx_metadata(proto, meta: dict):
+    """``proto`` (an ``onnx.ModelProto``) with its ``meta.json`` entry replaced by ``meta``, in place."""
     kept = [(p.key, p.value) for p in proto.metadata_props if p.key != META_FILE]
     del proto.metadata_props[:]
     for key, value in kept + [(META_FILE, dumps(meta))]:
         entry = proto.metadata_props.add()
         entry.key, entry.value = key, value
-    with durable_path(path) as tmp:
-        onnx.save(proto, str(tmp))
+    return proto
 
 
 def _as_list(out) -> list[np.ndarray]:

@@ -292,7 +292,7 @@ def quantize_export(task: str, module: torch.nn.Module, meta: dict, path: Path, 
 
     from harvest.engine.durable import durable_path
     from harvest.export.formats import _example, check_parity, write_file
-    from harvest.export.metadata import META_FILE, dumps
+    from harvest.export.files import with_onnx_metadata
 
     log = log or (lambda message: None)
     config = config or {}
@@ -318,12 +318,7 @@ def quantize_export(task: str, module: torch.nn.Module, meta: dict, path: Path, 
                   "float_nodes": len(exclude), "onnx_exporter": onnx_exporter,
                   "evaluation": {"split": "val", "fp32": before, "int8": after, "drop": _drop(before, after)}}
         meta["quantization"] = record
-        proto = onnx.load(str(int8))
-        kept = [(p.key, p.value) for p in proto.metadata_props if p.key != META_FILE]
-        del proto.metadata_props[:]
-        for key, value in kept + [(META_FILE, dumps(meta))]:
-            entry = proto.metadata_props.add()
-            entry.key, entry.value = key, value
+        proto = with_onnx_metadata(onnx.load(str(int8)), meta)
         proto.producer_name = "harvest"
         with durable_path(path) as target:
             onnx.save(proto, str(target))
