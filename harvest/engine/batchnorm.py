@@ -23,7 +23,9 @@ def recalibrate_batchnorm(model: nn.Module, loader, device: torch.device, max_im
     """Replace every BatchNorm layer's running statistics by their average over up to ``max_images``
     images of ``loader`` (batches of ``(images, ...)``; no augmentation expected), forwarded in
     training mode with the current weights. Dropout is inactive; parameters are untouched; the
-    mode of ``model`` is restored. Deterministic: draws no random numbers.
+    mode of ``model`` is restored. Deterministic: draws no random numbers. A layer the evaluation-mode
+    forward pass does not reach (a training-only branch, e.g. YOLO26's one-to-many head) keeps its
+    statistics.
 
     Returns:
         The number of images used (0 when the model has no BatchNorm layer or ``max_images`` <= 0).
@@ -33,6 +35,9 @@ def recalibrate_batchnorm(model: nn.Module, loader, device: torch.device, max_im
         return 0
     was_training = model.training
     momenta = {m: m.momentum for m in layers}
+    saved = {m: {k: v.clone() for k, v in m._buffers.items() if v is not None} for m in layers}
+    reached: set[nn.Module] = set()
+    hooks = [m.register_forward_pre_hook(lambda module, _: reached.add(module)) for m in layers]
     for m in layers:
         m.reset_running_stats()
         m.momentum = None  # cumulative average over the batches below
@@ -49,7 +54,12 @@ def recalibrate_batchnorm(model: nn.Module, loader, device: torch.device, max_im
             if seen >= max_images:
                 break
     finally:
+        for hook in hooks:
+            hook.remove()
         for m in layers:
             m.momentum = momenta[m]
+            if m not in reached or seen == 0:
+                for name, value in saved[m].items():
+                    getattr(m, name).copy_(value)
         model.train(was_training)
     return seen

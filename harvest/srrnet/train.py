@@ -23,6 +23,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterable
 
+import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader
@@ -72,6 +73,9 @@ def validate_config(cfg: dict) -> None:
                            "--set")
     if t["close_mosaic"] < 0:
         raise HarvestError(f"train.close_mosaic must be >= 0, got {t['close_mosaic']}", "--set")
+    if t["precise_bn"] < 0:  # its type is checked with every key's (engine/config.py)
+        raise HarvestError(f"train.precise_bn must be a number of images >= 0 (0: off), got {t['precise_bn']}",
+                           "--set")
     if t["patience"] < 0:
         raise HarvestError(f"train.patience must be >= 0 epochs (0: no early stopping), got {t['patience']}", "--set")
     side = cfg["loss"].get("min_box_side")
@@ -163,6 +167,34 @@ def init_from_weights(model: nn.Module, path: str | Path) -> tuple[list[str], li
     return loaded, skipped
 
 
+def _images(items) -> torch.Tensor:
+    from harvest.datasets.seg_dataset import collate
+
+    return collate(items, mask_stride=4)["images"]
+
+
+def precise_bn_loader(root: str | Path, t: dict) -> DataLoader | None:
+    """The images :func:`~harvest.engine.batchnorm.recalibrate_batchnorm` recomputes the BatchNorm statistics
+    on after every epoch: up to ``train.precise_bn`` training images, letterboxed as validation and
+    inference see them (no augmentation), spread evenly over the split in a fixed order, in batches of
+    ``train.batch`` (the batch size the statistics were trained with). None when ``precise_bn`` is 0.
+
+    Why: the running averages (momentum 0.03) follow the weights over ~30 steps; right after the warm-up
+    of a short real-photo run the weights move faster than that, and the evaluated network normalised
+    with statistics of older weights (docs/training.md, issue 26). Wu & Johnson 2021, "Rethinking
+    'Batch' in BatchNorm", section 3 ("precise BN").
+    """
+    from harvest.datasets.seg_dataset import YoloSegDataset
+
+    count = int(t["precise_bn"])
+    if count <= 0:
+        return None
+    images = YoloSegDataset(root, "train", t["imgsz"], augment=False, cache=bool(t["cache"]), verbose=False)
+    picked = sorted({int(i) for i in np.linspace(0, len(images) - 1, min(count, len(images))).round()})
+    return DataLoader(torch.utils.data.Subset(images, picked), batch_size=int(t["batch"]), shuffle=False,
+                      num_workers=int(t["workers"]), collate_fn=_images)
+
+
 def data_fingerprint(train_set, val_set) -> str:
     """Digest of both splits' image and label files (path, size): a resumed run must see the same data."""
     from harvest.engine.run import fingerprint
@@ -207,6 +239,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         (None on ranks other than 0).
     """
     from harvest.datasets.seg_dataset import YoloSegDataset, collate
+    from harvest.engine.batchnorm import recalibrate_batchnorm
     from harvest.engine.device import select_device
     from harvest.engine.ema import ModelEMA
     from harvest.engine.loop import RunSpec, check_resume, fit, warn
@@ -313,8 +346,13 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
 
     max_val = int(vcfg["max_images_cpu"]) if dev.type == "cpu" else 0
     post = cfg["postprocess"]
+    calibration = precise_bn_loader(root, t)
 
     def evaluate(model_, device_, *, epoch: int):
+        # every epoch and on every process (the same images, no random numbers): the saved weights carry
+        # BatchNorm statistics of themselves, not the running averages of older weights
+        if calibration is not None:
+            recalibrate_batchnorm(ddp.unwrap(model_), calibration, device_, int(t["precise_bn"]))
         last_epoch = epoch + 1 == int(t["epochs"])
         if not dist.is_main or not (last_epoch or (epoch + 1) % int(vcfg["every"]) == 0):
             return {"fitness": None}

@@ -1,0 +1,65 @@
+"""SRR-Net training saves weights whose BatchNorm statistics are their own (train.precise_bn, issue 26)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch.nn.modules.batchnorm import _BatchNorm
+
+from harvest.datasets.synth import generate
+from harvest.engine.batchnorm import recalibrate_batchnorm
+from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
+from harvest.errors import HarvestError
+from harvest.srrnet.train import precise_bn_loader, train_srrnet
+
+
+@pytest.fixture(scope="module")
+def tiny_fault(tmp_path_factory):
+    root = tmp_path_factory.mktemp("fault") / "data"
+    generate("fault", root, train=8, val=3, size="96x64", seed=3)
+    return root
+
+
+def _stats(model) -> list[torch.Tensor]:
+    return [t.clone() for m in model.modules() if isinstance(m, _BatchNorm) for t in (m.running_mean, m.running_var)]
+
+
+def _train(root, out, precise_bn: int):
+    torch.set_num_threads(1)
+    return train_srrnet(root, model="n", variant="seg", epochs=1, imgsz=64, batch=4, seed=0, device="cpu",
+                        out=out, overrides=[f"train.precise_bn={precise_bn}", "val.max_images_cpu=0"])
+
+
+def test_the_saved_statistics_are_those_of_the_saved_weights_on_plain_training_images(tiny_fault, tmp_path):
+    t = {"precise_bn": 256, "imgsz": 64, "cache": True, "batch": 4, "workers": 0}
+    on = _train(tiny_fault, tmp_path / "on", 256)
+    off = _train(tiny_fault, tmp_path / "off", 0)
+    saved_on = build_from_checkpoint(load_checkpoint(on["best"]), on["best"])
+    saved_off = build_from_checkpoint(load_checkpoint(off["best"]), off["best"])
+    # the same weights: the recomputation touches statistics only, never the training
+    for a, b in zip(saved_on.parameters(), saved_off.parameters()):
+        assert torch.equal(a, b)
+    recomputed = build_from_checkpoint(load_checkpoint(off["best"]), off["best"])
+    recalibrate_batchnorm(recomputed, precise_bn_loader(tiny_fault, t), torch.device("cpu"), 256)
+    for a, b in zip(_stats(saved_on), _stats(recomputed)):
+        torch.testing.assert_close(a, b)
+    # without it the file holds the running averages of older weights, which differ
+    assert any(not torch.allclose(a, b, atol=1e-3) for a, b in zip(_stats(saved_off), _stats(recomputed)))
+
+
+def test_the_calibration_images_are_spread_over_the_split_without_augmentation(tiny_fault):
+    t = {"precise_bn": 3, "imgsz": 64, "cache": True, "batch": 2, "workers": 0}
+    loader = precise_bn_loader(tiny_fault, t)
+    assert loader.dataset.indices == [0, 4, 7] and not loader.dataset.dataset.augment
+    batches = list(loader)
+    assert [b.shape[0] for b in batches] == [2, 1] and batches[0].shape[1:] == (3, 64, 64)
+    assert precise_bn_loader(tiny_fault, {**t, "precise_bn": 0}) is None
+
+
+@pytest.mark.parametrize("value, message", [(-1, "must be a number of images >= 0"), (True, "expects an integer"),
+                                            (1.5, "expects an integer"), ("all", "expects an integer")])
+def test_a_bad_precise_bn_is_refused_before_training(tiny_fault, tmp_path, value, message):
+    with pytest.raises(HarvestError, match=f"train.precise_bn {message}"):
+        train_srrnet(tiny_fault, epochs=1, imgsz=64, batch=4, device="cpu", out=tmp_path / "run",
+                     overrides=[f"train.precise_bn={value}"])
+    assert not (tmp_path / "run").exists()
