@@ -77,6 +77,7 @@ train:                # harvest train srrnet (srrnet/train.py); command-line opt
   max_bad_steps: 5    # non-finite losses in a row before rolling back to the epoch's start
   close_mosaic: 10    # final epochs without mosaic: the model ends on whole, undistorted images like at inference
   patience: 0         # epochs: stop after this many validated epochs without a fitness improvement (0: off; ultralytics' patience, default 100 there)
+  save_period: 0      # epochs: also keep weights/epoch<N>.pt every N epochs (weights and EMA, no optimizer state; 0: off; ultralytics' save_period) — e.g. to score each epoch's weights afterwards (benchmarks/bn_probe.py)
   cache: true         # reuse the label cache (.harvest-cache.npz beside labels/); images are always read lazily
 
 val:                  # per-epoch validation during training and harvest eval srrnet (srrnet/val.py)

@@ -283,7 +283,8 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         evaluate: Callable, *, spec: RunSpec, run_dir: str | Path, device: torch.device,
         generator: torch.Generator, epochs: int, ema: ModelEMA | None = None, amp: bool = False,
         grad_clip: float = 10.0, max_bad_steps: int = 5, resume: dict | None = None,
-        after_epoch: Callable[[Path], None] | None = None, accumulate: int = 1, patience: int = 0) -> dict:
+        after_epoch: Callable[[Path], None] | None = None, accumulate: int = 1, patience: int = 0,
+        save_period: int = 0) -> dict:
     """Train for ``epochs`` epochs, evaluating, logging and checkpointing after each.
 
     Args:
@@ -301,6 +302,8 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         after_epoch: called with ``run_dir`` after each epoch's files are written (plots).
         accumulate: batches per optimizer step (gradient accumulation, see :func:`train_one_epoch`).
         patience: stop after this many validated epochs without a fitness improvement (0: off).
+        save_period: also keep ``weights/epoch<N>.pt`` (the ``best.pt`` form: weights, EMA, config; no
+            optimizer state) after every ``save_period``-th epoch (0: off; ultralytics' ``save_period``).
 
     Returns:
         ``{"best_fitness", "epochs", "last", "best", "metrics", "stopped_early"}`` (metrics of the
@@ -370,6 +373,8 @@ def fit(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, train_loa
         if improved or not best_path.exists():
             save_checkpoint(best_checkpoint(ckpt), best_path)
         save_checkpoint(ckpt, last_path)
+        if save_period > 0 and (epoch + 1) % save_period == 0:
+            save_checkpoint(best_checkpoint(ckpt), weights / f"epoch{epoch + 1}.pt")
         print(progress.epoch_line(epoch, epochs, {**losses, **{f"val_{k}": v for k, v in scalars.items()}},
                                   seconds), flush=True)
         if kill_after and epoch + 1 == kill_after:

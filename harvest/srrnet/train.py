@@ -76,6 +76,8 @@ def validate_config(cfg: dict) -> None:
     if t["precise_bn"] < 0:  # its type is checked with every key's (engine/config.py)
         raise HarvestError(f"train.precise_bn must be a number of images >= 0 (0: off), got {t['precise_bn']}",
                            "--set")
+    if t["save_period"] < 0:
+        raise HarvestError(f"train.save_period must be >= 0 epochs (0: off), got {t['save_period']}", "--set")
     if t["patience"] < 0:
         raise HarvestError(f"train.patience must be >= 0 epochs (0: no early stopping), got {t['patience']}", "--set")
     side = cfg["loss"].get("min_box_side")
@@ -379,7 +381,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
                      grad_clip=float(t["grad_clip"]), max_bad_steps=int(t["max_bad_steps"]),
                      resume=resumed[0] if resumed else None,
                      after_epoch=plot_results if dist.is_main else None, accumulate=accumulate,
-                     patience=int(t["patience"]))
+                     patience=int(t["patience"]), save_period=int(t["save_period"]))
         ddp.barrier(dist)
     finally:
         if scratch is not None:

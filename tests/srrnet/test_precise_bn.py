@@ -63,3 +63,22 @@ def test_a_bad_precise_bn_is_refused_before_training(tiny_fault, tmp_path, value
         train_srrnet(tiny_fault, epochs=1, imgsz=64, batch=4, device="cpu", out=tmp_path / "run",
                      overrides=[f"train.precise_bn={value}"])
     assert not (tmp_path / "run").exists()
+
+
+def test_save_period_keeps_each_epochs_weights(tiny_fault, tmp_path):
+    torch.set_num_threads(1)
+    result = train_srrnet(tiny_fault, model="n", variant="seg", epochs=2, imgsz=64, batch=4, seed=0, device="cpu",
+                          out=tmp_path / "run", overrides=["train.save_period=1", "train.precise_bn=4"])
+    weights = result["last"].parent
+    assert sorted(p.name for p in weights.glob("epoch*.pt")) == ["epoch1.pt", "epoch2.pt"]
+    last = load_checkpoint(result["last"])
+    first, second = load_checkpoint(weights / "epoch1.pt"), load_checkpoint(weights / "epoch2.pt")
+    assert (first["epoch"], second["epoch"]) == (1, 2) and second["optimizer"] is None
+    for key, value in last["ema"]["state_dict"].items():
+        assert torch.equal(second["ema"]["state_dict"][key], value), key
+    assert any(not torch.equal(first["ema"]["state_dict"][k], v) for k, v in last["ema"]["state_dict"].items())
+
+
+def test_no_epoch_files_by_default(tiny_fault, tmp_path):
+    result = _train(tiny_fault, tmp_path / "run", 0)
+    assert not list(result["last"].parent.glob("epoch*.pt"))
