@@ -9,9 +9,11 @@ split twice, by the toolkit's validator (conf 0.001, IoU 0.7, multi-label NMS, 3
 
 - **running averages**: the BatchNorm statistics as saved (momentum 0.03 running averages of the training
   batches, EMA'd with the weights) — what every SRR-Net checkpoint held before the fix;
-- **recomputed**: the same weights, their statistics recomputed on up to 256 un-augmented training images
-  (``harvest.srrnet.train.precise_bn_loader`` + ``harvest.engine.batchnorm.recalibrate_batchnorm``: what
-  the trainer now does after every epoch). No val image is used.
+- **recomputed**: the same weights, their statistics recomputed on up to 256 training images augmented as
+  that epoch trained on them (``harvest.srrnet.train.precise_bn_loader`` +
+  ``harvest.engine.batchnorm.recalibrate_batchnorm``: what the trainer now does after every epoch);
+- **recomputed, un-augmented**: the same images letterboxed without augmentation (the alternative the
+  trainer did not take). No val image is used in any column.
 
 The weights are identical in both columns; only the normalisation statistics differ.
 
@@ -50,27 +52,43 @@ def score(model, val_set) -> dict:
 
 def probe(run: Path, data: Path, imgsz: int, batch: int, images: int) -> list[dict]:
     import torch
+    import yaml
 
-    from harvest.datasets.seg_dataset import YoloSegDataset
+    from harvest.datasets.seg_dataset import YoloSegDataset, collate
     from harvest.engine.batchnorm import recalibrate_batchnorm
     from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
+    from harvest.srrnet.ddp import EpochItems
     from harvest.srrnet.train import precise_bn_loader
 
+    cfg = yaml.safe_load((run / "args.yaml").read_text())["config"]
+    t = {**cfg["train"], "precise_bn": images, "batch": batch, "workers": 0}
     val_set = YoloSegDataset(data, "val", imgsz, augment=False, verbose=False)
-    loader = precise_bn_loader(data, {"precise_bn": images, "imgsz": imgsz, "cache": True, "batch": batch,
-                                      "workers": 0})
+    # the run's training pipeline (its augmentation, seed, mosaic schedule): what the trainer recomputes on
+    train_set = YoloSegDataset(data, "train", imgsz, augment=True, augment_cfg=cfg["augment"], seed=int(t["seed"]),
+                               verbose=False)
+    items = EpochItems(train_set, int(t["epochs"]), int(t["close_mosaic"]))
+    plain_set = YoloSegDataset(data, "train", imgsz, augment=False, verbose=False)
+    picked = precise_bn_loader(items, 0, t).dataset.indices
+    plain = [(collate([plain_set[i] for i in picked[k:k + batch]], mask_stride=4)["images"],)
+             for k in range(0, len(picked), batch)]
     rows = []
     files = sorted((run / "weights").glob("epoch*.pt"), key=lambda p: int(re.findall(r"\d+", p.stem)[0]))
     for path in files:
         ckpt = load_checkpoint(path)
+        epoch = int(ckpt["epoch"])
+        row = {"epoch": epoch, "running averages": score(build_from_checkpoint(ckpt, path), val_set)}
         model = build_from_checkpoint(ckpt, path)
-        saved = score(model, val_set)
-        used = recalibrate_batchnorm(model, loader, torch.device("cpu"), images)
-        recomputed = score(model, val_set)
-        rows.append({"epoch": int(ckpt["epoch"]), "running averages": saved, "recomputed": recomputed,
-                     "calibration images": used})
-        print(f"epoch {ckpt['epoch']}: strawberry box mAP50-95 {saved['strawberry box mAP50-95']:.3f} (running) "
-              f"→ {recomputed['strawberry box mAP50-95']:.3f} (recomputed)", flush=True)
+        row["calibration images"] = recalibrate_batchnorm(model, precise_bn_loader(items, epoch - 1, t),
+                                                          torch.device("cpu"), images)
+        row["recomputed"] = score(model, val_set)
+        model = build_from_checkpoint(ckpt, path)
+        recalibrate_batchnorm(model, plain, torch.device("cpu"), images)
+        row["recomputed, un-augmented images"] = score(model, val_set)
+        rows.append(row)
+        print(f"epoch {epoch}: strawberry box mAP50-95 {row['running averages']['strawberry box mAP50-95']:.3f} "
+              f"(running) → {row['recomputed']['strawberry box mAP50-95']:.3f} (recomputed; "
+              f"{row['recomputed, un-augmented images']['strawberry box mAP50-95']:.3f} on un-augmented images)",
+              flush=True)
     return rows
 
 
@@ -80,18 +98,19 @@ def report(rows: list[dict], setup: dict) -> str:
              f"{setup['epochs']} epochs at {setup['imgsz']} px, batch {setup['batch']}, seed {setup['seed']}, "
              f"{setup['threads']} thread, trained with `--set train.precise_bn=0 --set train.save_period=1` "
              f"(commit {setup['training_commit']}). Computed: every score, each epoch's EMA weights on the whole val "
-             "split (toolkit validator, conf 0.001, IoU 0.7, multi-label NMS); the two column groups hold the same "
-             f"weights, with the BatchNorm statistics training kept (running averages) or recomputed on "
-             f"{rows[0]['calibration images'] if rows else 0} un-augmented training images (what the trainer does "
-             "now after every epoch).", "",
-             "| epoch | strawberry box mAP50-95, running averages | recomputed | strawberry mask mAP50-95, running "
-             "averages | recomputed | fitness, running averages | recomputed |",
+             "split (toolkit validator, conf 0.001, IoU 0.7, multi-label NMS). The columns hold the same weights "
+             "with three sets of BatchNorm statistics: the running averages training kept (the checkpoints of "
+             f"harvest before issue 26's fix); recomputed on {rows[0]['calibration images'] if rows else 0} "
+             "training images augmented as that epoch trained on them (what the trainer does now after every "
+             "epoch); recomputed on the same images un-augmented (letterboxed).", "",
+             "| epoch | strawberry box mAP50-95: running averages | recomputed | recomputed, un-augmented | "
+             "strawberry mask mAP50-95: running averages | recomputed | recomputed, un-augmented |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:
-        a, b = r["running averages"], r["recomputed"]
+        a, b, c = r["running averages"], r["recomputed"], r["recomputed, un-augmented images"]
         lines.append(f"| {r['epoch']} | {a['strawberry box mAP50-95']:.3f} | {b['strawberry box mAP50-95']:.3f} | "
-                     f"{a['strawberry mask mAP50-95']:.3f} | {b['strawberry mask mAP50-95']:.3f} | "
-                     f"{a['fitness']:.3f} | {b['fitness']:.3f} |")
+                     f"{c['strawberry box mAP50-95']:.3f} | {a['strawberry mask mAP50-95']:.3f} | "
+                     f"{b['strawberry mask mAP50-95']:.3f} | {c['strawberry mask mAP50-95']:.3f} |")
     return "\n".join(lines)
 
 

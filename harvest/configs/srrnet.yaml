@@ -69,7 +69,7 @@ train:                # harvest train srrnet (srrnet/train.py); command-line opt
   schedule: linear    # linear | cosine | constant decay after warm-up (YOLO11 default: linear)
   final_lr_fraction: 0.01  # LR at the last step as a fraction of the base LR (YOLO11 lrf 0.01)
   ema: true           # keep an exponential moving average of the weights; validated and saved as best
-  precise_bn: 256     # images; after every epoch the saved (EMA) weights' BatchNorm statistics are recomputed on up to this many un-augmented training images, spread over the split (0 = off, the running averages as ultralytics keeps them): on real photos the running averages lagged the weights and one epoch's validation fell from 0.26 to 0.004 strawberry box mAP50-95 while the same weights scored 0.53 with recomputed statistics (docs/training.md)
+  precise_bn: 256     # images; after every epoch the saved (EMA) weights' BatchNorm statistics are recomputed on up to this many training images, augmented as that epoch trained on them (0 = off: the running averages, as ultralytics keeps them). On real photos the running averages lagged the weights: one epoch's weights scored 0.004 strawberry box mAP50-95 with them and 0.59 with recomputed ones (docs/training.md, benchmarks/bn_probe.py)
   ema_decay: 0.9999   # asymptotic EMA decay per step (YOLO default)
   ema_tau: 2000.0     # steps of the EMA decay ramp: early weights change fast, the average must follow
   amp: true           # mixed precision on CUDA (ignored on CPU, where it is slower and not exact)

@@ -169,31 +169,48 @@ def init_from_weights(model: nn.Module, path: str | Path) -> tuple[list[str], li
     return loaded, skipped
 
 
+class EpochCalibration(torch.utils.data.Dataset):
+    """The training items of one epoch at fixed indices: ``items[(epoch, i)]`` of an
+    :class:`~harvest.srrnet.ddp.EpochItems`, i.e. those images exactly as that epoch's augmentation made
+    them (mosaic open or closed, the same random stream, which is keyed by seed, epoch and index and
+    draws nothing from the training's generators)."""
+
+    def __init__(self, items, epoch: int, indices: list[int]):
+        self.items, self.epoch, self.indices = items, int(epoch), list(indices)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, k: int):
+        return self.items[(self.epoch, self.indices[k])]
+
+
 def _images(items) -> torch.Tensor:
     from harvest.datasets.seg_dataset import collate
 
     return collate(items, mask_stride=4)["images"]
 
 
-def precise_bn_loader(root: str | Path, t: dict) -> DataLoader | None:
+def precise_bn_loader(items, epoch: int, t: dict) -> DataLoader | None:
     """The images :func:`~harvest.engine.batchnorm.recalibrate_batchnorm` recomputes the BatchNorm statistics
-    on after every epoch: up to ``train.precise_bn`` training images, letterboxed as validation and
-    inference see them (no augmentation), spread evenly over the split in a fixed order, in batches of
-    ``train.batch`` (the batch size the statistics were trained with). None when ``precise_bn`` is 0.
+    on after ``epoch`` (0-based): up to ``train.precise_bn`` training images spread evenly over the split,
+    augmented as that epoch trained on them (``items``: the run's :class:`~harvest.srrnet.ddp.EpochItems`),
+    in batches of ``train.batch`` (the batch size the statistics were trained with). None when
+    ``precise_bn`` is 0.
 
     Why: the running averages (momentum 0.03) follow the weights over ~30 steps; right after the warm-up
     of a short real-photo run the weights move faster than that, and the evaluated network normalised
-    with statistics of older weights (docs/training.md, issue 26). Wu & Johnson 2021, "Rethinking
-    'Batch' in BatchNorm", section 3 ("precise BN").
+    with statistics of older weights (docs/training.md, issue 26). Recomputed, the statistics are the
+    population statistics of the training distribution for the current weights — Wu & Johnson 2021,
+    "Rethinking 'Batch' in BatchNorm" ("precise BN"). The training distribution, not plain
+    letterboxed images: measured on the real photos (``benchmarks/bn_probe.py``) statistics of
+    un-augmented images scored below those of the augmented ones at every epoch compared.
     """
-    from harvest.datasets.seg_dataset import YoloSegDataset
-
     count = int(t["precise_bn"])
     if count <= 0:
         return None
-    images = YoloSegDataset(root, "train", t["imgsz"], augment=False, cache=bool(t["cache"]), verbose=False)
-    picked = sorted({int(i) for i in np.linspace(0, len(images) - 1, min(count, len(images))).round()})
-    return DataLoader(torch.utils.data.Subset(images, picked), batch_size=int(t["batch"]), shuffle=False,
+    picked = sorted({int(i) for i in np.linspace(0, len(items) - 1, min(count, len(items))).round()})
+    return DataLoader(EpochCalibration(items, epoch, picked), batch_size=int(t["batch"]), shuffle=False,
                       num_workers=int(t["workers"]), collate_fn=_images)
 
 
@@ -348,11 +365,11 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
 
     max_val = int(vcfg["max_images_cpu"]) if dev.type == "cpu" else 0
     post = cfg["postprocess"]
-    calibration = precise_bn_loader(root, t)
 
     def evaluate(model_, device_, *, epoch: int):
         # every epoch and on every process (the same images, no random numbers): the saved weights carry
         # BatchNorm statistics of themselves, not the running averages of older weights
+        calibration = precise_bn_loader(items, epoch, t)
         if calibration is not None:
             recalibrate_batchnorm(ddp.unwrap(model_), calibration, device_, int(t["precise_bn"]))
         last_epoch = epoch + 1 == int(t["epochs"])

@@ -30,8 +30,21 @@ def _train(root, out, precise_bn: int):
                         out=out, overrides=[f"train.precise_bn={precise_bn}", "val.max_images_cpu=0"])
 
 
-def test_the_saved_statistics_are_those_of_the_saved_weights_on_plain_training_images(tiny_fault, tmp_path):
-    t = {"precise_bn": 256, "imgsz": 64, "cache": True, "batch": 4, "workers": 0}
+def _epoch_items(root, run_dir, seed: int = 0):
+    """The run's training items (its augmentation settings from args.yaml), as the trainer builds them."""
+    import yaml
+
+    from harvest.datasets.seg_dataset import YoloSegDataset
+    from harvest.srrnet.ddp import EpochItems
+
+    cfg = yaml.safe_load((run_dir / "args.yaml").read_text())["config"]
+    t = cfg["train"]
+    dataset = YoloSegDataset(root, "train", t["imgsz"], augment=True, augment_cfg=cfg["augment"], seed=seed,
+                             verbose=False)
+    return EpochItems(dataset, t["epochs"], t["close_mosaic"]), t
+
+
+def test_the_saved_statistics_are_those_of_the_saved_weights_on_that_epochs_training_images(tiny_fault, tmp_path):
     on = _train(tiny_fault, tmp_path / "on", 256)
     off = _train(tiny_fault, tmp_path / "off", 0)
     saved_on = build_from_checkpoint(load_checkpoint(on["best"]), on["best"])
@@ -39,21 +52,44 @@ def test_the_saved_statistics_are_those_of_the_saved_weights_on_plain_training_i
     # the same weights: the recomputation touches statistics only, never the training
     for a, b in zip(saved_on.parameters(), saved_off.parameters()):
         assert torch.equal(a, b)
+    items, t = _epoch_items(tiny_fault, on["run_dir"])
     recomputed = build_from_checkpoint(load_checkpoint(off["best"]), off["best"])
-    recalibrate_batchnorm(recomputed, precise_bn_loader(tiny_fault, t), torch.device("cpu"), 256)
+    recalibrate_batchnorm(recomputed, precise_bn_loader(items, 0, t), torch.device("cpu"), 256)
     for a, b in zip(_stats(saved_on), _stats(recomputed)):
         torch.testing.assert_close(a, b)
     # without it the file holds the running averages of older weights, which differ
     assert any(not torch.allclose(a, b, atol=1e-3) for a, b in zip(_stats(saved_off), _stats(recomputed)))
+    # and un-augmented images would give other statistics: the trainer uses the epoch's augmented ones
+    plain = build_from_checkpoint(load_checkpoint(off["best"]), off["best"])
+    letterboxed = [(batch["images"],) for batch in _plain_batches(tiny_fault, t)]
+    recalibrate_batchnorm(plain, letterboxed, torch.device("cpu"), 256)
+    assert any(not torch.allclose(a, b, atol=1e-3) for a, b in zip(_stats(saved_on), _stats(plain)))
 
 
-def test_the_calibration_images_are_spread_over_the_split_without_augmentation(tiny_fault):
-    t = {"precise_bn": 3, "imgsz": 64, "cache": True, "batch": 2, "workers": 0}
-    loader = precise_bn_loader(tiny_fault, t)
-    assert loader.dataset.indices == [0, 4, 7] and not loader.dataset.dataset.augment
+def _plain_batches(root, t):
+    from harvest.datasets.seg_dataset import YoloSegDataset, collate
+
+    dataset = YoloSegDataset(root, "train", t["imgsz"], augment=False, verbose=False)
+    items = [dataset[i] for i in range(len(dataset))]
+    return [collate(items[i:i + t["batch"]], mask_stride=4) for i in range(0, len(items), t["batch"])]
+
+
+def test_the_calibration_images_are_that_epochs_training_images_spread_over_the_split(tiny_fault, tmp_path):
+    run = _train(tiny_fault, tmp_path / "run", 3)
+    items, t = _epoch_items(tiny_fault, run["run_dir"])
+    t = {**t, "precise_bn": 3, "batch": 2}
+    loader = precise_bn_loader(items, 0, t)
+    assert loader.dataset.indices == [0, 4, 7]
     batches = list(loader)
     assert [b.shape[0] for b in batches] == [2, 1] and batches[0].shape[1:] == (3, 64, 64)
-    assert precise_bn_loader(tiny_fault, {**t, "precise_bn": 0}) is None
+    # exactly the images the epoch trained on (item (epoch, index) of the training pipeline) ...
+    from harvest.datasets.seg_dataset import collate
+
+    expected = collate([items[(0, i)] for i in (0, 4)], mask_stride=4)["images"]
+    assert torch.equal(batches[0], expected)
+    # ... which another epoch augments differently
+    assert not torch.equal(next(iter(precise_bn_loader(items, 1, t))), batches[0])
+    assert precise_bn_loader(items, 0, {**t, "precise_bn": 0}) is None
 
 
 @pytest.mark.parametrize("value, message", [(-1, "must be a number of images >= 0"), (True, "expects an integer"),
