@@ -71,8 +71,9 @@ def test_srrnet_learns_real_photos_without_a_collapse(tmp_path):
     all-class fitness is the noise of near-chance APs, e.g. 0.06 -> 0.02) and after the 3 warm-up epochs,
     no epoch's fitness is more than 30 % below the previous epoch's; and best.pt ends with strawberry box
     mAP50-95 >= 0.35 (measured 0.53 on a loaded machine, mAP50 1.00; the untrained network scores ~0).
-    Before the warm-up fix (issue 26) the schedule stepped at up to 2x ultralytics' rate after the warm-up
-    on real photos (docs/training.md)."""
+    Before issue 26's fix the checkpoints carried BatchNorm running averages of older weights and the
+    validation of the epoch after the warm-up fell to ~0 (docs/training.md); train.precise_bn=0 brings that
+    trainer back."""
     data = _import(tmp_path, sources=150, versions=1, fraction=0.2)
     run = tmp_path / "run"
     run_harvest("train", "srrnet", "--data", data, "--variant", "seg", "--epochs", 15, "--imgsz", 192,

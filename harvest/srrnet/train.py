@@ -203,8 +203,9 @@ def precise_bn_loader(items, epoch: int, t: dict) -> DataLoader | None:
     with statistics of older weights (docs/training.md, issue 26). Recomputed, the statistics are the
     population statistics of the training distribution for the current weights — Wu & Johnson 2021,
     "Rethinking 'Batch' in BatchNorm" ("precise BN"). The training distribution, not plain
-    letterboxed images: measured on the real photos (``benchmarks/bn_probe.py``) statistics of
-    un-augmented images scored below those of the augmented ones at every epoch compared.
+    letterboxed images: measured on the real photos (``benchmarks/bn_probe.py``, ``docs/results/bn_probe.md``)
+    statistics of un-augmented images scored below those of the augmented ones in 8 of 10 epochs on box
+    mAP50-95 (equal in one, above in one) and in all 10 on mask.
     """
     count = int(t["precise_bn"])
     if count <= 0:
