@@ -5,7 +5,7 @@ On the shipped real photos (``data/real/strawberry_coco_1``, imported and split 
 ``real_data.py`` does) this trains SRR-Net-n seg **without** precise BN (``--set train.precise_bn=0``: the
 trainer as it was before the fix) and keeps every epoch's weights (``--set train.save_period=1``). Each
 ``epoch<N>.pt`` (its EMA weights, as validation and ``best.pt`` use them) is then scored on the whole val
-split twice, by the toolkit's validator (conf 0.001, IoU 0.7, multi-label NMS, 300 detections):
+split three times, by the toolkit's validator (conf 0.001, IoU 0.7, multi-label NMS, 300 detections):
 
 - **running averages**: the BatchNorm statistics as saved (momentum 0.03 running averages of the training
   batches, EMA'd with the weights) — what every SRR-Net checkpoint held before the fix;
@@ -15,7 +15,7 @@ split twice, by the toolkit's validator (conf 0.001, IoU 0.7, multi-label NMS, 3
 - **recomputed, un-augmented**: the same images letterboxed without augmentation (the alternative the
   trainer did not take). No val image is used in any column.
 
-The weights are identical in both columns; only the normalisation statistics differ.
+The weights are identical in every column; only the normalisation statistics differ.
 
     .venv/bin/python benchmarks/bn_probe.py --work /tmp/bn_probe --seed 1 --results docs/results
 """
@@ -23,7 +23,6 @@ The weights are identical in both columns; only the normalisation statistics dif
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import sys
@@ -33,8 +32,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import compare_ultralytics as cmp  # noqa: E402
 import real_data  # noqa: E402
-
-REPO = Path(__file__).resolve().parent.parent
 
 
 def score(model, val_set) -> dict:

@@ -21,7 +21,7 @@ from torch.nn.modules.batchnorm import _BatchNorm
 @torch.no_grad()
 def recalibrate_batchnorm(model: nn.Module, loader, device: torch.device, max_images: int) -> int:
     """Replace every BatchNorm layer's running statistics by their average over up to ``max_images``
-    images of ``loader`` (batches of ``(images, ...)``; no augmentation expected), forwarded in
+    images of ``loader`` (batches of ``(images, ...)``, or image tensors), forwarded in
     training mode with the current weights. Dropout is inactive; parameters are untouched; the
     mode of ``model`` is restored. Deterministic: draws no random numbers. A layer the evaluation-mode
     forward pass does not reach (a training-only branch, e.g. YOLO26's one-to-many head) keeps its
