@@ -75,6 +75,9 @@ def eval_srrnet_cmd(
     out: Optional[Path] = OutOption,
     plots: Optional[Path] = typer.Option(None, "--plots", help="New or empty folder for the PR / F1 / P / R curves, "
                                          "the confusion matrix and the val mosaics."),
+    nms: bool = typer.Option(False, "--nms", help="YOLO26 family: score the one-to-many head with NMS (ultralytics "
+                             "8.4's default for YOLO26) instead of the one-to-one head's top-k (the paper's, "
+                             "and what export keeps). YOLO11 family: always NMS."),
 ) -> None:
     """Box and mask P, R, mAP50, mAP50-95 and ripeness MAE per class and overall."""
     from harvest.srrnet.val import evaluate_srrnet
@@ -84,7 +87,7 @@ def eval_srrnet_cmd(
         raise HarvestError("--plots must name a new or empty folder (eval never replaces files)", plots)
     _echo_root(data)
     emit(evaluate_srrnet(weights, data, split, imgsz=imgsz, conf=conf, device=device, multi_label=multi_label,
-                         dtype=dtype, half=half, plots=plots), out)
+                         dtype=dtype, half=half, plots=plots, nms=nms), out)
 
 
 @predict_app.command("srrnet")

@@ -88,3 +88,4 @@ val:                  # per-epoch validation during training and harvest eval sr
   batch: 16           # images per forward pass in validation
   max_images_cpu: 200 # per-epoch validation on CPU uses at most this many val images (0: all); eval srrnet uses all
   every: 1            # validate every N epochs (and always the last); other epochs repeat the last metrics
+  one_to_many: false  # YOLO26 family: also score the one-to-many head with NMS each epoch (val_o2m_* columns; a second pass), as ultralytics 8.4 validates YOLO26 by default

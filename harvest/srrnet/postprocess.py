@@ -199,7 +199,7 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
                 conf: float = 0.25, iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
                 multi_label: bool = False, with_masks: bool = True, no_ripeness_classes: Sequence[int] = (),
                 reg_max: int | None = None, strides: tuple[int, ...] = (8, 16, 32),
-                end2end: bool | None = None, family=None) -> list[Detections]:
+                end2end: bool | None = None, family=None, one_to_many: bool = False) -> list[Detections]:
     """Raw model outputs of a batch → one :class:`Detections` per image.
 
     Args:
@@ -217,6 +217,15 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
             :func:`topk_select` (then ``conf``) instead of NMS; ``iou`` and ``multi_label`` do not apply.
         end2end: the same choice as a flag, for callers without the family. Neither given: the
             family module reads it from the outputs (:func:`~harvest.srrnet.families.outputs_are_end_to_end`).
+        one_to_many: an end-to-end model's **one-to-many** head with NMS (``iou``, ``multi_label``)
+            instead of its one-to-one head's top-k — what ultralytics 8.4 predicts and validates
+            YOLO26 with by default (``nms=None``; its ``nms=False`` is harvest's default). Needs the
+            unfused outputs (a training checkpoint's model); no effect on a YOLO11-family model,
+            which has only that head.
+
+    Raises:
+        ValueError: ``one_to_many`` with end-to-end outputs that hold no one-to-many head (a fused
+            model or an exported file keeps only the one-to-one head).
     """
     from harvest.srrnet.families import outputs_are_end_to_end
 
@@ -224,6 +233,12 @@ def postprocess(outputs: dict, input_size: tuple[int, int], letterboxes: Sequenc
         end2end = family.end_to_end
     elif end2end is None:
         end2end = outputs_are_end_to_end(outputs)
+    if one_to_many and end2end:
+        if "o2o_box_logits" not in outputs:
+            raise ValueError("these end-to-end outputs hold only the one-to-one head (a fused model or an exported "
+                             "file); the one-to-many head needs the training checkpoint")
+        outputs = {name: value for name, value in outputs.items() if not name.startswith("o2o_")}
+        end2end = False
     outputs = one_to_one(outputs)
     if "boxes" in outputs:  # an exported model's decoded layout (harvest.export.wrappers.SRRNetExport)
         boxes, scores = outputs["boxes"].float(), outputs["scores"].float()

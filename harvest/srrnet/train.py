@@ -365,6 +365,7 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         return parts
 
     max_val = int(vcfg["max_images_cpu"]) if dev.type == "cpu" else 0
+    both_heads = bool(vcfg["one_to_many"]) and fam.end_to_end
     post = cfg["postprocess"]
 
     def evaluate(model_, device_, *, epoch: int):
@@ -376,12 +377,16 @@ def train_srrnet(data: str | Path | None, *, arch: str | None = None, model: str
         last_epoch = epoch + 1 == int(t["epochs"])
         if not dist.is_main or not (last_epoch or (epoch + 1) % int(vcfg["every"]) == 0):
             return {"fitness": None}
-        results = validate(ddp.unwrap(model_), val_set, device_, conf=float(vcfg["conf"]), iou=float(vcfg["iou"]),
-                           max_det=int(vcfg["max_det"]), multi_label=bool(vcfg["multi_label"]),
-                           batch=int(vcfg["batch"]), max_images=max_val,
-                           ripe_threshold=float(post["ripe_threshold"]))
+        scoring = dict(conf=float(vcfg["conf"]), iou=float(vcfg["iou"]), max_det=int(vcfg["max_det"]),
+                       multi_label=bool(vcfg["multi_label"]), batch=int(vcfg["batch"]), max_images=max_val,
+                       ripe_threshold=float(post["ripe_threshold"]))
+        results = validate(ddp.unwrap(model_), val_set, device_, **scoring)
         row = metrics_row(results)
         row["seconds"] = results["all"]["seconds"]
+        if both_heads:  # also the one-to-many head with NMS, logged beside (best.pt still follows the one-to-one)
+            other = validate(ddp.unwrap(model_), val_set, device_, one_to_many=True, **scoring)
+            row.update((f"o2m_{key}", value) for key, value in metrics_row(other).items())
+            row["seconds"] += other["all"]["seconds"]
         return row
 
     if dist.is_main:

@@ -91,7 +91,7 @@ def metrics_row(results: dict) -> dict[str, float]:
 def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: float = 0.001, iou: float = 0.7,
              max_det: int = 300, multi_label: bool = True, batch: int = 16, max_images: int = 0,
              workers: int = 0, ripe_threshold: float = 0.8, precision=None, plots: str | Path | None = None,
-             progress: bool = False) -> dict:
+             progress: bool = False, one_to_many: bool = False) -> dict:
     """Score ``model`` on a letterboxing :class:`~harvest.datasets.seg_dataset.YoloSegDataset`.
 
     Args:
@@ -104,6 +104,8 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
         plots: a folder for the evaluation plots (:mod:`harvest.srrnet.plots`: PR / F1 / P / R curves,
             the detection confusion matrix, label and prediction mosaics); None: no plots.
         progress: a tqdm bar over the batches on a terminal (:func:`harvest.engine.progress.epoch_bar`).
+        one_to_many: score a YOLO26-family model's one-to-many head with NMS instead of its one-to-one
+            head's top-k (:func:`~harvest.srrnet.postprocess.postprocess`); no effect on YOLO11.
 
     Returns:
         :meth:`DetectionEvaluator.compute` results (per class name and "all"), plus
@@ -136,7 +138,7 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
         detections = postprocess(outputs, tuple(images.shape[-2:]), letterboxes_from_batch(batch_items), conf=conf,
                                  iou=iou, max_det=max_det, ripe_threshold=ripe_threshold,
                                  multi_label=multi_label, no_ripeness_classes=skip,
-                                 family=family_of(model))
+                                 family=family_of(model), one_to_many=one_to_many)
         for det in detections:
             entry = dataset.entries[index]
             gt, pred = gt_from_entry(entry), det.as_prediction()
@@ -154,7 +156,8 @@ def validate(model: torch.nn.Module, dataset, device: torch.device, *, conf: flo
 def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", imgsz: int | None = None,
                     conf: float | None = None, device: str = "cpu", batch: int | None = None,
                     workers: int = 0, multi_label: bool | None = None, dtype: str | None = None,
-                    half: bool = False, plots: str | Path | None = None, progress: bool = True):
+                    half: bool = False, plots: str | Path | None = None, progress: bool = True,
+                    nms: bool = False):
     """``harvest eval srrnet``: a checkpoint on a whole split → the per-class metrics :class:`Table`.
 
     ``imgsz`` defaults to the training size stored in the checkpoint, ``conf`` to ``val.conf``
@@ -162,6 +165,9 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     anchor, as ultralytics' predict does) to ``val.multi_label``. The checkpoint's classes must match the dataset's names (order included).
     ``dtype`` / ``half``: the forward pass's precision (:func:`harvest.engine.precision.resolve_precision`).
     ``plots``: a folder for the evaluation plots (see :func:`validate`). ``progress``: a bar on a terminal.
+    ``nms``: a YOLO26-family checkpoint is scored with its one-to-many head and NMS (ultralytics 8.4's
+    default for YOLO26) instead of the one-to-one head's top-k (the paper's, harvest's default and
+    what export keeps); YOLO11-family checkpoints always use NMS.
 
     Raises:
         HarvestError: bad checkpoint, dataset, split or size; class names that differ.
@@ -185,16 +191,17 @@ def evaluate_srrnet(weights: str | Path, data: str | Path, split: str = "val", i
     dataset = YoloSegDataset(data, split, size, augment=False)
     check_names(ckpt, dataset.names, weights, dataset.spec.yaml_path)
     model = build_from_checkpoint(ckpt, weights).to(dev)
+    end_to_end = family_of(model).end_to_end
     post = cfg["postprocess"]
     multi = bool(vcfg["multi_label"]) if multi_label is None else bool(multi_label)
     results = validate(model, dataset, dev, conf=threshold, iou=float(vcfg["iou"]),
                        max_det=int(vcfg["max_det"]), multi_label=multi,
                        batch=int(batch or vcfg["batch"]), workers=workers,
                        ripe_threshold=float(post["ripe_threshold"]), precision=precision, plots=plots,
-                       progress=progress)
+                       progress=progress, one_to_many=nms)
     seconds = results["all"].pop("seconds")
-    selection = (f"top-{int(vcfg['max_det'])} of the one-to-one scores, no NMS"
-                 if family_of(model).end_to_end else
+    selection = (f"top-{int(vcfg['max_det'])} of the one-to-one scores, no NMS" if end_to_end and not nms else
+                 f"{'the one-to-many head, ' if end_to_end else ''}"
                  f"NMS IoU {float(vcfg['iou']):g} {'multi-label' if multi else 'single-label'}")
     notes = [f"{Path(weights).name} ({ckpt['model']}, variant {ckpt['model_kwargs'].get('variant')}), "
              f"imgsz {size}, conf {threshold:g}, {selection}, {precision.name}, {seconds:.1f}s",

@@ -119,3 +119,56 @@ def test_eval_cli_with_an_end_to_end_checkpoint(e2e_ckpt, tmp_path):
     data = json.loads((tmp_path / "eval.json").read_text())
     assert "strawberry" in json.dumps(data) and "srrnet26_n" in result.stdout
     assert "top-300 of the one-to-one scores, no NMS" in result.stdout
+
+
+def test_one_to_many_uses_the_other_head_with_nms():
+    # the one-to-one head finds anchors 0 and 1 (overlapping, IoU 0.33); the one-to-many head, here
+    # made to differ, scores anchors 2 and 3 (also overlapping) and the noise of the other anchors low
+    outputs = _e2e_outputs(hits=[(0, 0, 0.9), (1, 0, 0.8)], o2o=True)
+    many = _e2e_outputs(hits=[(2, 1, 0.7), (3, 1, 0.6)], o2o=False)
+    outputs.update({k: v for k, v in many.items() if k != "protos"})
+    (default,) = postprocess(outputs, (64, 64), conf=0.25, iou=0.3)
+    assert default.classes.tolist() == [0, 0]
+    (o2m,) = postprocess(outputs, (64, 64), conf=0.25, iou=0.3, one_to_many=True)
+    # anchor 2 only: NMS at IoU 0.3 drops the overlapping anchor 3, and its ripeness is anchor 2's
+    assert o2m.classes.tolist() == [1] and len(o2m) == 1
+    np.testing.assert_allclose(o2m.scores, [0.7], rtol=1e-5)
+    np.testing.assert_allclose(o2m.ripeness, [0.002], atol=1e-6)
+    (loose,) = postprocess(outputs, (64, 64), conf=0.25, iou=0.5, one_to_many=True)
+    assert len(loose) == 2
+
+
+def test_one_to_many_needs_the_unfused_outputs_and_leaves_yolo11_alone():
+    fused = _e2e_outputs(hits=[(0, 0, 0.9)], o2o=False)
+    with pytest.raises(ValueError, match="one-to-one head"):
+        postprocess(fused, (64, 64), end2end=True, one_to_many=True)
+    (plain,) = postprocess(fused, (64, 64), end2end=False, reg_max=1, one_to_many=True)
+    (same,) = postprocess(fused, (64, 64), end2end=False, reg_max=1)
+    np.testing.assert_array_equal(plain.boxes, same.boxes)
+
+
+def test_eval_nms_scores_the_one_to_many_head(e2e_ckpt, tmp_path, monkeypatch):
+    """``harvest eval srrnet --nms`` reaches the post-processing as the one-to-many choice (the
+    post-processing itself is tested above), and the table says which head was scored."""
+    import harvest.srrnet.postprocess as post
+    from harvest.datasets.synth import generate
+    from harvest.srrnet.val import evaluate_srrnet
+
+    generate("fault", tmp_path / "fault", train=2, val=2, size=(64, 48), seed=0)
+    seen, real = [], post.postprocess
+
+    def recording(outputs, *args, **kwargs):
+        seen.append(kwargs.get("one_to_many"))
+        return real(outputs, *args, **kwargs)
+
+    monkeypatch.setattr(post, "postprocess", recording)
+    notes = {}
+    for nms in (False, True):
+        seen.clear()
+        table = evaluate_srrnet(e2e_ckpt, tmp_path / "fault", nms=nms, progress=False)
+        assert seen and set(seen) == {nms}
+        notes[nms] = " ".join(table.notes)
+    assert "the one-to-many head, NMS IoU 0.7" in notes[True]
+    assert "top-300 of the one-to-one scores" in notes[False]
+    result = run_harvest("eval", "srrnet", "--weights", e2e_ckpt, "--data", tmp_path / "fault", "--nms")
+    assert result.returncode == 0 and "the one-to-many head" in result.stdout, result.stderr[-2000:]

@@ -118,3 +118,37 @@ def test_save_period_keeps_each_epochs_weights(tiny_fault, tmp_path):
 def test_no_epoch_files_by_default(tiny_fault, tmp_path):
     result = _train(tiny_fault, tmp_path / "run", 0)
     assert not list(result["last"].parent.glob("epoch*.pt"))
+
+
+@pytest.mark.parametrize("arch, both", [("yolo26", True), ("yolo11", False)])
+def test_val_one_to_many_logs_the_second_head_of_yolo26_only(tiny_fault, tmp_path, monkeypatch, arch, both):
+    """val.one_to_many: a YOLO26 run also scores its one-to-many head (NMS) each epoch and logs it as
+    val_o2m_* beside the one-to-one columns; a YOLO11 run (one head) is validated once, as before."""
+    import csv
+
+    import harvest.srrnet.val as val
+    from harvest.srrnet.val import metrics_row
+
+    calls, real = [], val.validate
+
+    def spy(*args, **kwargs):
+        result = real(*args, **kwargs)
+        calls.append((bool(kwargs.get("one_to_many")), metrics_row(result)))
+        return result
+
+    monkeypatch.setattr(val, "validate", spy)
+    torch.set_num_threads(1)
+    run = train_srrnet(tiny_fault, model="n", variant="seg", epochs=1, imgsz=64, batch=4, seed=0, device="cpu",
+                       out=tmp_path / arch, overrides=[f"model.arch={arch}", "val.one_to_many=true",
+                                                       "val.max_images_cpu=0"])
+    flags = [flag for flag, _ in calls]  # the epoch's validation, then the final table's of best.pt
+    assert flags[:2] == [False, True] if both else True not in flags
+    assert flags.count(True) == int(both)
+    with open(run["run_dir"] / "results.csv", newline="") as fh:
+        (row,) = list(csv.DictReader(fh))
+    o2m_columns = [k for k in row if k.startswith("val_o2m_")]
+    assert bool(o2m_columns) == both
+    for flag, metrics in calls[:2]:
+        prefix = "val_o2m_" if flag else "val_"
+        for key in ("box_mAP50_95", "mask_mAP50_95", "fitness"):
+            assert float(row[prefix + key]) == pytest.approx(metrics[key], abs=1e-6)
