@@ -77,8 +77,13 @@ def ul_train(args) -> None:
     (project / "ultralytics_report.json").write_text(json.dumps(report, indent=2))
 
 
-def ul_predict_and_val(best: Path, args) -> dict:
-    """COCO results of ``best`` on the val images (full-resolution masks as RLE) + ultralytics' own val."""
+def ul_predict(best: Path, args, nms=None) -> tuple[Path, int, float]:
+    """COCO results of ``best`` on the val images (full-resolution masks as RLE): (file, count, seconds).
+
+    ``nms``: ultralytics' own argument. ``None`` (its default) predicts a YOLO26 model with its
+    one-to-many head and NMS — ultralytics 8.4 selects the head by ``end2end = nms is False`` — and
+    ``False`` with its one-to-one head's top-k (the file then ends in ``_one2one``). YOLO11: NMS either way.
+    """
     from ultralytics import YOLO
 
     model = YOLO(str(best), task="segment")
@@ -86,11 +91,12 @@ def ul_predict_and_val(best: Path, args) -> dict:
                     if p.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp"))
     entries = []
     start = time.perf_counter()
+    extra = {} if nms is None else {"nms": nms}
     for path in images:
-        # conf 0.001, iou 0.7, max_det 300, single-label NMS (end-to-end models: top-k, no NMS): the
-        # same post-processing SRR-Net is scored with (`harvest eval srrnet --single-label`)
+        # conf 0.001, iou 0.7, max_det 300, single-label: the post-processing SRR-Net is scored with
+        # (`harvest eval srrnet --single-label`, `--nms` for YOLO26's one-to-many head)
         result = model.predict(str(path), imgsz=args.imgsz, conf=0.001, iou=0.7, max_det=300, device="cpu",
-                               retina_masks=True, verbose=False)[0]
+                               retina_masks=True, verbose=False, **extra)[0]
         boxes = result.boxes
         masks = result.masks.data.cpu().numpy() > 0.5 if result.masks is not None else None
         for i in range(len(boxes)):
@@ -101,10 +107,19 @@ def ul_predict_and_val(best: Path, args) -> dict:
             if masks is not None:
                 entry["segmentation"] = mask_to_rle(masks[i])
             entries.append(entry)
-    predict_seconds = time.perf_counter() - start
-    pred_path = Path(args.project).resolve() / "ultralytics_val_predictions.json"
+    seconds = time.perf_counter() - start
+    suffix = "_one2one" if nms is False else ""
+    pred_path = Path(args.project).resolve() / f"ultralytics_val_predictions{suffix}.json"
     pred_path.write_text(json.dumps(entries))
+    return pred_path, len(entries), seconds
 
+
+def ul_predict_and_val(best: Path, args) -> dict:
+    """COCO results of ``best`` on the val images with ultralytics' defaults + ultralytics' own val."""
+    from ultralytics import YOLO
+
+    pred_path, count, predict_seconds = ul_predict(best, args)
+    model = YOLO(str(best), task="segment")
     metrics = model.val(data=str(Path(args.data).resolve()), split="val", imgsz=args.imgsz, batch=args.batch,
                         device="cpu", plots=False, workers=0, verbose=False, project=str(args.project),
                         name="val", exist_ok=True)
@@ -112,18 +127,30 @@ def ul_predict_and_val(best: Path, args) -> dict:
                    "mAP50_95": float(metrics.box.map)},
            "mask": {"P": float(metrics.seg.mp), "R": float(metrics.seg.mr), "mAP50": float(metrics.seg.map50),
                     "mAP50_95": float(metrics.seg.map)}}
-    return {"predictions": str(pred_path), "predictions_count": len(entries),
+    return {"predictions": str(pred_path), "predictions_count": count,
             "predict_seconds": round(predict_seconds, 1), "ultralytics_own_val": own}
 
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--predict-one2one", default=None, metavar="BEST_PT",
+                        help="train nothing: predict the val images with this YOLO26 checkpoint's one-to-one head "
+                             "(ultralytics nms=False) and print the predictions file")
     for name, kind in (("--data", str), ("--project", str), ("--epochs", int), ("--imgsz", int),
                        ("--batch", int), ("--seed", int), ("--threads", int), ("--model-yaml", str),
                        ("--nbs", int)):
-        parser.add_argument(name, type=kind, required=True)
-    ul_train(parser.parse_args(argv))
+        parser.add_argument(name, type=kind, required=name in ("--data", "--project", "--imgsz"))
+    args = parser.parse_args(argv)
+    if args.predict_one2one:
+        ul_offline_settings(Path(args.project).resolve(), args.threads or 1)
+        path, count, seconds = ul_predict(Path(args.predict_one2one), args, nms=False)
+        print(json.dumps({"predictions": str(path), "predictions_count": count, "predict_seconds": round(seconds, 1)}))
+        return
+    missing = [n for n in ("epochs", "batch", "seed", "threads", "model_yaml", "nbs") if getattr(args, n) is None]
+    if missing:
+        parser.error("training needs " + ", ".join("--" + n.replace("_", "-") for n in missing))
+    ul_train(args)
 
 
 if __name__ == "__main__":

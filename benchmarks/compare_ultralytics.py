@@ -3,9 +3,12 @@
 A matrix of configurations × training seeds on ONE synthetic FaultData set, every run trained from
 scratch on the CPU with the same images, split, epochs, batch, image size and seed, and every run
 scored by the SAME evaluator with the SAME post-processing (conf 0.001, IoU 0.7, single-label NMS,
-300 detections; end-to-end YOLO26 models take their top-k): ``harvest eval srrnet --single-label``
-for harvest's ``best.pt``, ``harvest eval detections`` for a COCO results file of ultralytics'
-``best.pt`` predictions on the val split. Ultralytics' own validator's figures are kept beside.
+300 detections): ``harvest eval srrnet --single-label`` for harvest's ``best.pt``, ``harvest eval
+detections`` for a COCO results file of ultralytics' ``best.pt`` predictions on the val split.
+Ultralytics' own validator's figures are kept beside. YOLO26 models have two heads and the tools'
+defaults differ — harvest predicts with the one-to-one head's top-k (the paper), ultralytics 8.4 with
+the one-to-many head and NMS (``nms=None``) — so :func:`score_heads` scores every YOLO26 run with
+both (``score.json``'s ``heads``); ``measured`` is each tool's default.
 
 Configurations (``CONFIGS``): harvest with its default step per batch and with ``train.nbs=64``
 (gradient accumulation to ultralytics' nominal batch), ultralytics with its default ``nbs 64``
@@ -200,7 +203,7 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
     """Train configuration ``name`` with ``seed``, score it with the toolkit's evaluator, write score.json."""
     cfg, folder = CONFIGS[name], run_dir(work, name, seed)
     if (folder / "score.json").exists() and not args.force:
-        return json.loads((folder / "score.json").read_text())
+        return score_heads(work, name, seed, args, json.loads((folder / "score.json").read_text()))
     train = folder / "train"
     # a finished harvest training (e.g. one whose scoring was interrupted) is scored, not retrained
     trained = (cfg.tool == "harvest" and not args.force and epochs_done(train / "results.csv") == args.epochs
@@ -244,6 +247,47 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
                   "measured": load_payload(scored), "ultralytics_own_val": report["ultralytics_own_val"],
                   "curve": str(folder / "train" / "results.csv")}
     result.update({"config": name, "seed": seed})
+    (folder / "score.json").write_text(json.dumps(result, indent=2))
+    return score_heads(work, name, seed, args, result)
+
+
+def end_to_end(cfg: Config) -> bool:
+    """Whether the configuration trains a YOLO26 (two-head, end-to-end) model."""
+    return cfg.model == "yolo26" if cfg.tool == "harvest" else Path(cfg.model).name.startswith("yolo26")
+
+
+def score_heads(work: Path, name: str, seed: int, args, result: dict) -> dict:
+    """A YOLO26 run scored with **both** of its heads by the toolkit's evaluator: ``result["heads"] =
+    {"one2one": …, "one2many": …}`` (written back to score.json; scores nothing twice).
+
+    The tools differ in which head they use by default: harvest (the paper) predicts with the one-to-one
+    head's top-k; ultralytics 8.4 with the one-to-many head and NMS (``nms=None``; ``nms=False`` selects
+    the one-to-one head). ``result["measured"]`` stays each tool's default; the heads make the
+    like-for-like comparison. Other configurations are returned unchanged.
+    """
+    cfg, folder = CONFIGS[name], run_dir(work, name, seed)
+    if not end_to_end(cfg) or "heads" in result:
+        return result
+    env = thread_env(args.threads)
+    if cfg.tool == "harvest":
+        scored = folder / "eval_one2many.json"
+        run_logged([harvest_cli(), "eval", "srrnet", "--weights", str(folder / "train" / "weights" / "best.pt"),
+                    "--data", str(work / "fault"), "--single-label", "--nms", "--device", "cpu", "--out", str(scored)],
+                   folder / "eval_one2many.log", env=env)
+        result["heads"] = {"one2one": result["measured"], "one2many": load_payload(scored)}
+    else:
+        python = Path(args.ulvenv) / "bin" / "python"
+        env.update(OFFLINE_ENV)
+        env["YOLO_CONFIG_DIR"] = str(folder / "settings")
+        log = folder / "predict_one2one.log"
+        run_logged([str(python), str(SIDE), "--predict-one2one", str(folder / "train" / "weights" / "best.pt"),
+                    "--data", str(work / "fault_ul" / "data.yaml"), "--project", str(folder), "--imgsz",
+                    str(args.imgsz), "--threads", str(args.threads)], log, env=env)
+        predictions = folder / "ultralytics_val_predictions_one2one.json"
+        scored = folder / "eval_one2one.json"
+        run_logged([harvest_cli(), "eval", "detections", str(predictions), "--data", str(work / "fault"),
+                    "--out", str(scored)], folder / "eval_one2one.log", env=thread_env(args.threads))
+        result["heads"] = {"one2one": load_payload(scored), "one2many": result["measured"]}
     (folder / "score.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -365,7 +409,8 @@ def report_markdown(summary: dict, setup: dict) -> str:
              f"{setup['batch']}, CPU, {setup['threads']} thread per training, {setup['jobs']} trainings at a time; "
              f"training seeds {seeds} (one dataset). Every row is scored by the toolkit's evaluator on the whole val "
              "split with the same post-processing: conf 0.001, IoU 0.7, single-label NMS, 300 detections "
-             "(end-to-end YOLO26 models: top-k, no NMS). Figures: mean ± sample SD over the seeds; all computed. "
+             "(YOLO26: each tool's default head — harvest's one-to-one top-k, ultralytics' one-to-many + NMS; "
+             "score.json's `heads` holds both). Figures: mean ± sample SD over the seeds; all computed. "
              "Train seconds vary with the machine's load during each run (other jobs ran too); they are not a "
              "speed comparison (that is benchmarks/train_throughput.py).",
              "",

@@ -9,7 +9,10 @@ imgsz, batch, seed and optimizer steps (``nbs`` = batch), CPU. Every run is scor
 evaluator (``harvest eval srrnet --single-label`` / ``harvest eval detections``, conf 0.001, IoU 0.7) on
 the whole val split; the report gives strawberry and all-class box / mask mAP50-95 as mean ± SD over the
 seeds, and each tool's per-epoch validation curve (its own validator, all-class box mAP50-95) with the
-largest epoch-to-epoch relative drop after the warm-up, in one plot.
+largest epoch-to-epoch relative drop after the warm-up, in one plot. YOLO26 runs are also scored with
+both heads (``compare_ultralytics.score_heads``: harvest's default is the one-to-one head's top-k,
+ultralytics 8.4's the one-to-many head + NMS), so the family is compared like for like; train the
+harvest side with ``--set val.one_to_many=true`` to log its one-to-many head's curve too.
 
     .venv/bin/python benchmarks/real_data.py --work /tmp/real_data --seeds 0,1,2 --results docs/results
 
@@ -106,6 +109,12 @@ CURVE_COLUMNS = {"box mAP50": ("val_box_mAP50", "metrics/mAP50(B)"),
                  "mask mAP50-95": ("val_mask_mAP50_95", "metrics/mAP50-95(M)")}
 
 
+ONE2MANY = "one-to-many "  # prefix of the curves of a YOLO26 harvest run's one-to-many head (val_o2m_* columns)
+# which head each tool validates, predicts and exports a YOLO26 model with by default
+DEFAULT_HEAD = {"harvest": "one2one", "ultralytics": "one2many"}
+HEAD_NAMES = {"one2one": "one-to-one head, top-k", "one2many": "one-to-many head + NMS"}
+
+
 def read_curves(path: Path, tool: str) -> dict[str, list[float]]:
     """Per-epoch all-class validation of one run: the four metrics and ``fitness`` = Σ over box and mask of
     0.1·mAP50 + 0.9·mAP50-95 (the definition both tools select best.pt by), computed the same way for both."""
@@ -117,6 +126,13 @@ def read_curves(path: Path, tool: str) -> dict[str, list[float]]:
                          zip(curves["box mAP50"], curves["box mAP50-95"], curves["mask mAP50"], curves["mask mAP50-95"])]
     if tool == "harvest" and rows and "val_strawberry_box_mAP50_95" in rows[0]:
         curves["strawberry box mAP50-95"] = [float(row["val_strawberry_box_mAP50_95"]) for row in rows]
+    if tool == "harvest" and rows and "val_o2m_fitness" in rows[0]:  # YOLO26 with val.one_to_many
+        o2m = {name: [float(row[cols[0].replace("val_", "val_o2m_", 1)]) for row in rows]
+               for name, cols in CURVE_COLUMNS.items()}
+        curves[ONE2MANY + "fitness"] = [0.1 * bm + 0.9 * b + 0.1 * mm + 0.9 * m for bm, b, mm, m in
+                                        zip(o2m["box mAP50"], o2m["box mAP50-95"], o2m["mask mAP50"],
+                                            o2m["mask mAP50-95"])]
+        curves[ONE2MANY + "box mAP50-95"] = o2m["box mAP50-95"]
     return curves
 
 
@@ -177,6 +193,8 @@ def plot_curves(curves: dict[str, dict[int, list[float]]], path: Path, setup: di
     for family in PAIRS:
         if all(n in curves for n in PAIRS[family]):
             shown = list(zip(PAIRS[family], ("tab:red", "tab:blue")))
+            if ONE2MANY + PAIRS[family][0] in curves:
+                shown.append((ONE2MANY + PAIRS[family][0], "tab:orange"))
             if family == "yolo11" and ABLATION in curves:
                 shown.append((ABLATION, "0.55"))
             columns.append((family, shown))
@@ -232,6 +250,9 @@ def summarise(results: list[dict], curves: dict, setup: dict) -> dict:
         entry["train s"] = dict(zip(("mean", "sd"), cmp.mean_sd([r["train_seconds"] for r in runs])))
         entry["optimizer steps"] = [r["optimizer_steps"] for r in runs]
         configs[name] = entry
+    for name, runs in by_name.items():
+        if all("heads" in r for r in runs):
+            configs[name]["heads"] = heads_entry(runs, curves[name], after, cmp.CONFIGS[name].tool)
     gaps = {}
     for family, (ours, theirs) in PAIRS.items():
         if ours in configs and theirs in configs:
@@ -241,7 +262,34 @@ def summarise(results: list[dict], curves: dict, setup: dict) -> dict:
                 configs[theirs]["strawberry box mAP50-95"]["sd"]
             gaps[family]["sd excess mask"] = configs[ours]["strawberry mask mAP50-95"]["sd"] - \
                 configs[theirs]["strawberry mask mAP50-95"]["sd"]
+        if ours in configs and theirs in configs and "heads" in configs[ours] and "heads" in configs[theirs]:
+            gaps[family]["by head"] = {
+                head: {key: configs[ours]["heads"][head][key][stat] - configs[theirs]["heads"][head][key][stat]
+                       for key in ("strawberry box mAP50-95", "strawberry mask mAP50-95") for stat in ("mean",)}
+                | {f"sd excess {kind}": configs[ours]["heads"][head][f"strawberry {kind} mAP50-95"]["sd"]
+                   - configs[theirs]["heads"][head][f"strawberry {kind} mAP50-95"]["sd"] for kind in ("box", "mask")}
+                for head in HEAD_NAMES}
     return {"setup": setup, "configs": configs, "gaps": gaps}
+
+
+def heads_entry(runs: list[dict], curves: dict, after: int, tool: str) -> dict:
+    """Per head of a YOLO26 configuration: strawberry box / mask mAP50-95 (mean ± SD) and, where the head's
+    per-epoch validation was logged, its largest post-warm-up drop (ultralytics logs its default head only)."""
+    heads = {}
+    for head in HEAD_NAMES:
+        entry = {}
+        for kind in ("box", "mask"):
+            values = [((r["heads"][head].get("strawberry", {}).get(kind)) or {}).get("mAP50_95") for r in runs]
+            entry[f"strawberry {kind} mAP50-95"] = dict(zip(("mean", "sd"), cmp.mean_sd(values)), values=values)
+        prefix = "" if head == DEFAULT_HEAD[tool] else ONE2MANY if tool == "harvest" else None
+        for metric in ("fitness", "box mAP50-95"):
+            logged = {seed: c.get(prefix + metric) for seed, c in curves.items()} if prefix is not None else {}
+            if logged and all(logged.values()):
+                drops = {seed: largest_drop(c, after) for seed, c in logged.items()}
+                entry[f"largest post-warm-up drop, {metric}"] = {
+                    "max": max(d["drop"] for d in drops.values()), "per_seed": {str(k): d for k, d in drops.items()}}
+        heads[head] = entry
+    return heads
 
 
 def report_markdown(summary: dict) -> str:
@@ -256,8 +304,9 @@ def report_markdown(summary: dict) -> str:
              f"nbs = batch), CPU, {setup['threads']} thread(s) per training, {setup['jobs']} trainings at a time, "
              f"training seeds {', '.join(str(s) for s in setup['seeds'])}; every optimizer, schedule and "
              "augmentation setting each tool's default. Computed: every figure below. Scoring: the toolkit's "
-             "evaluator on the whole val split, conf 0.001, IoU 0.7, single-label NMS (YOLO26: top-k), 300 "
-             "detections; mean ± sample SD over the seeds. "
+             "evaluator on the whole val split, conf 0.001, IoU 0.7, single-label NMS, 300 detections (YOLO26: each "
+             "tool's default head, harvest's one-to-one top-k and ultralytics' one-to-many + NMS — both heads "
+             "below); mean ± sample SD over the seeds. "
              f"Trained from commit(s) {', '.join(c[:10] for c in setup['training_commits'])} (the harvest runs' "
              f"args.yaml{'; harvest/ is identical in all of them' if setup.get('same_toolkit_code') else ''}) "
              f"against ultralytics {setup['ultralytics_version']}.",
@@ -278,9 +327,35 @@ def report_markdown(summary: dict) -> str:
         lines.append(f"- {family}: strawberry box {gap['strawberry box mAP50-95']:+.3f}, mask "
                      f"{gap['strawberry mask mAP50-95']:+.3f}; SD excess box {gap['sd excess box']:+.3f}, mask "
                      f"{gap['sd excess mask']:+.3f}")
+    by_head = [(name, e) for name, e in summary["configs"].items() if "heads" in e]
+    if by_head:
+        lines += ["", "**YOLO26 family, each head scored** (the same checkpoints; the toolkit's evaluator, "
+                  "single-label NMS IoU 0.7 for the one-to-many head). The tools differ in the head they use by "
+                  "default: harvest (the paper) the one-to-one head's top-k; ultralytics 8.4 the one-to-many head "
+                  "with NMS (`nms=None`; `nms=False` selects the one-to-one head). The first table's YOLO26 rows are "
+                  "each tool's default; like for like is the same head on both sides:", "",
+                  "| configuration | head | default? | strawberry box mAP50-95 | strawberry mask mAP50-95 | "
+                  "largest post-warm-up drop: val fitness | same: val box mAP50-95 |", "|---|---|---|---|---|---|---|"]
+        for name, e in by_head:
+            tool = cmp.CONFIGS[name].tool
+            for head, label in HEAD_NAMES.items():
+                h = e["heads"][head]
+                drop = {m: (f"{100 * h[f'largest post-warm-up drop, {m}']['max']:.0f} %"
+                            if f"largest post-warm-up drop, {m}" in h else "not logged")
+                        for m in ("fitness", "box mAP50-95")}
+                lines.append(f"| {name} | {label} | {'yes' if DEFAULT_HEAD[tool] == head else 'no'} | "
+                             f"{pm(h['strawberry box mAP50-95'])} | {pm(h['strawberry mask mAP50-95'])} | "
+                             f"{drop['fitness']} | {drop['box mAP50-95']} |")
+        lines += ["", "Gaps by head (harvest − ultralytics, same head):", ""]
+        for family, gap in summary["gaps"].items():
+            for head, g in gap.get("by head", {}).items():
+                lines.append(f"- {family}, {HEAD_NAMES[head]}: strawberry box {g['strawberry box mAP50-95']:+.3f}, "
+                             f"mask {g['strawberry mask mAP50-95']:+.3f}; SD excess box {g['sd excess box']:+.3f}, "
+                             f"mask {g['sd excess mask']:+.3f}")
     lines += ["", f"The val curves (`real_data.png`) are each tool's own per-epoch validation of its EMA weights "
-              f"(harvest: its validator on the {setup['images']['val']} val images, multi-label NMS; ultralytics: its "
-              "validator), all classes; fitness = Σ over box and mask of 0.1·mAP50 + 0.9·mAP50-95, computed the same "
+              f"(harvest: its validator on the {setup['images']['val']} val images, multi-label NMS, YOLO26's one-to-one "
+              "head and, orange, its one-to-many head where logged (`val.one_to_many`); ultralytics: its validator, "
+              "which scores YOLO26's one-to-many head), all classes; fitness = Σ over box and mask of 0.1·mAP50 + 0.9·mAP50-95, computed the same "
               "way from both tools' logs. A drop is (previous − current) / previous over the epoch-to-epoch transitions "
               f"after the warm-up's {warmup_epochs(setup['epochs'])} epochs; the column gives the largest over all "
               "seeds. The val split holds few hand instances (a real export's 'people' class), so the all-class "
@@ -339,8 +414,8 @@ def main(argv: list[str] | None = None) -> None:
         for seed in seeds:
             for name in names:
                 score = cmp.run_dir(work, name, seed) / "score.json"
-                if score.is_file():
-                    results.append(json.loads(score.read_text()))
+                if score.is_file():  # a YOLO26 run's other head is scored here if it never was
+                    results.append(cmp.score_heads(work, name, seed, args, json.loads(score.read_text())))
                 else:
                     missing.append(f"{name} seed {seed}")
     else:
@@ -348,6 +423,12 @@ def main(argv: list[str] | None = None) -> None:
         results = cmp.run_matrix(work, names, seeds, args)
     scored = {(r["config"], r["seed"]) for r in results}
     curves = {name: curves_of(work, name, [s for s in seeds if (name, s) in scored]) for name in names}
+    plotted = dict(curves)  # a YOLO26 harvest run's one-to-many head, where logged, as a curve of its own
+    for name in names:
+        logged = curves[name]
+        if logged and all(ONE2MANY + "fitness" in c for c in logged.values()):
+            plotted[ONE2MANY + name] = {seed: {m: c[ONE2MANY + m] for m in ("fitness", "box mAP50-95")}
+                                        for seed, c in logged.items()}
     setup = {k: getattr(args, k) for k in ("versions", "val_fraction", "split_seed", "imgsz", "epochs", "batch",
                                             "threads", "jobs")}
     setup.update(split, seeds=seeds, configs=names, harvest_overrides=list(args.set),
@@ -362,7 +443,7 @@ def main(argv: list[str] | None = None) -> None:
 
         out = Path(args.results)
         out.mkdir(parents=True, exist_ok=True)
-        plot_curves(curves, out / f"{args.name}.png", setup)
+        plot_curves(plotted, out / f"{args.name}.png", setup)
         write_result(out, args.name, summary, markdown + f"\n\n![val curves]({args.name}.png)", threads=args.threads,
                      allow_dirty=args.allow_dirty)
         print(f"wrote {out / args.name}.md, .json and .png")
