@@ -391,6 +391,24 @@ def paired(results: list[dict], a: str, b: str) -> dict:
     return out
 
 
+def paired_by_head(results: list[dict], a: str, b: str) -> dict | None:
+    """For two YOLO26 configurations scored with both heads (:func:`score_heads`): a − b of box / mask
+    mAP50-95, paired by seed, for each head — the like-for-like comparison. None otherwise."""
+    runs_a = {r["seed"]: r for r in results if r["config"] == a}
+    runs_b = {r["seed"]: r for r in results if r["config"] == b}
+    seeds = sorted(set(runs_a) & set(runs_b))
+    if not seeds or not all("heads" in runs_a[s] and "heads" in runs_b[s] for s in seeds):
+        return None
+    out = {}
+    for head in ("one2one", "one2many"):
+        out[head] = {}
+        for label, path in FIGURES:
+            diffs = [figure({"measured": runs_a[s]["heads"][head]}, path)
+                     - figure({"measured": runs_b[s]["heads"][head]}, path) for s in seeds]
+            out[head][label] = dict(zip(("mean", "sd"), mean_sd(diffs)), values=diffs)
+    return out
+
+
 def ripeness_mae(result: dict):
     """The strawberry class's ripeness MAE of one run (None: a model without the ripeness branch)."""
     return result["measured"].get("strawberry", {}).get("ripeness_MAE")
@@ -429,6 +447,16 @@ def report_markdown(summary: dict, setup: dict) -> str:
                      f"{len(item['difference']['seeds'])} | "
                      + " | ".join(pm(item["difference"][label]) for label, _ in FIGURES)
                      + f" | {pm(item['difference'].get('ripeness MAE'))} |")
+    heads = [item for item in summary["comparisons"] if "by head" in item]
+    if heads:
+        lines += ["", "YOLO26, the same head on both sides (a − b paired by seed; the rows above compare each tool's "
+                  "default head: harvest's one-to-one top-k, ultralytics' one-to-many + NMS):", "",
+                  "| comparison | head | " + " | ".join(label for label, _ in FIGURES) + " |",
+                  "|---|---|" + "---|" * len(FIGURES)]
+        for item in heads:
+            for head, label in (("one2one", "one-to-one, top-k"), ("one2many", "one-to-many + NMS")):
+                lines.append(f"| {item['a']} − {item['b']} | {label} | "
+                             + " | ".join(pm(item["by head"][head][f]) for f, _ in FIGURES) + " |")
     own = {n: e["ultralytics own val"] for n, e in summary["configs"].items() if "ultralytics own val" in e}
     if own:
         lines += ["", "Ultralytics' own validator on its best.pt (multi-label NMS, its letterboxing; for reference):", ""]
@@ -445,6 +473,10 @@ def build_summary(results: list[dict], setup: dict) -> dict:
     configs = aggregate(results)
     comparisons = [{"title": title, "a": a, "b": b, "difference": paired(results, a, b)}
                    for title, a, b in COMPARISONS if a in configs and b in configs]
+    for item in comparisons:
+        by_head = paired_by_head(results, item["a"], item["b"])
+        if by_head is not None:
+            item["by head"] = by_head
     return {"setup": setup, "configs": configs, "comparisons": comparisons, "runs": results}
 
 

@@ -14,7 +14,8 @@ import real_data  # noqa: E402
 
 def _result(config, seed, o2o, o2m, default):
     payload = {h: {"strawberry": {"box": {"mAP50_95": v[0]}, "mask": {"mAP50_95": v[1]}},
-                   "all": {"box": {"mAP50_95": v[0]}, "mask": {"mAP50_95": v[1]}}}
+                   "all": {"box": {"mAP50_95": v[0], "mAP50": v[0] + 0.3},
+                           "mask": {"mAP50_95": v[1], "mAP50": v[1] + 0.2}}}
                for h, v in (("one2one", o2o), ("one2many", o2m))}
     return {"config": config, "seed": seed, "measured": payload[default], "heads": payload,
             "train_seconds": 1.0, "optimizer_steps": 10}
@@ -55,3 +56,27 @@ def _setup():
     return {"versions": 1, "val_fraction": 0.2, "split_seed": 0, "images": {"train": 8, "val": 2},
             "source_photos": {"train": 8, "val": 2}, "imgsz": 64, "batch": 2, "epochs": 5, "threads": 1,
             "jobs": 1, "seeds": [0, 1, 2], "training_commits": ["0" * 40], "ultralytics_version": "x"}
+
+
+def test_compare_ultralytics_pairs_yolo26_runs_head_against_head():
+    import compare_ultralytics as cmp
+
+    results = []
+    for seed in (0, 1):
+        results.append(_result("srrnet26-n seg", seed, (0.50, 0.60), (0.55, 0.65 + seed / 100), "one2one"))
+        results.append(_result("yolo26n-seg nbs=batch", seed, (0.45, 0.50), (0.60, 0.70), "one2many"))
+    summary = cmp.build_summary(results, {})
+    (item,) = [c for c in summary["comparisons"] if c["a"] == "srrnet26-n seg"]
+    assert item["difference"]["box mAP50-95"]["mean"] == pytest.approx(-0.10)  # defaults: o2o − o2m
+    assert item["by head"]["one2one"]["box mAP50-95"]["mean"] == pytest.approx(0.05)
+    assert item["by head"]["one2many"]["box mAP50-95"]["mean"] == pytest.approx(-0.05)
+    assert item["by head"]["one2many"]["mask mAP50-95"]["values"] == pytest.approx([-0.05, -0.04])
+    without = [{k: v for k, v in r.items() if k != "heads"} for r in results]
+    assert cmp.paired_by_head(without, "srrnet26-n seg", "yolo26n-seg nbs=batch") is None
+    assert "| srrnet26-n seg − yolo26n-seg nbs=batch | one-to-one, top-k | 0.050 ± 0.000 |" in \
+        cmp.report_markdown(summary, _cmp_setup())
+
+
+def _cmp_setup():
+    return {"train": 8, "val": 2, "size": "64", "data_seed": 0, "imgsz": 64, "epochs": 1, "batch": 2,
+            "threads": 1, "jobs": 1, "seeds": [0, 1]}
