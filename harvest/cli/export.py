@@ -33,7 +33,7 @@ Threads = typer.Option(None, "--threads", help="torch threads while exporting; a
 
 def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Optional[int],
             onnx_exporter: Optional[str] = None, int8: bool = False, data: Optional[Path] = None,
-            calib: int = 100, threads: Optional[int] = None, overwrite: bool = False) -> None:
+            calib: int = 100, threads: Optional[int] = None, overwrite: bool = False, nms: bool = False) -> None:
     import torch
 
     from harvest.export.export import export_model, summary_lines, warning_lines
@@ -43,7 +43,8 @@ def _export(task: str, weights: Path, fmt: str, out: Optional[Path], imgsz: Opti
             raise HarvestError(f"--threads {threads} must be >= 1")
         torch.set_num_threads(threads)
     result = export_model(task, weights, fmt, out=out, imgsz=imgsz, onnx_exporter=onnx_exporter, int8=int8,
-                          data=data, calib=calib, log=lambda m: typer.echo(m, err=True), overwrite=overwrite)
+                          data=data, calib=calib, log=lambda m: typer.echo(m, err=True), overwrite=overwrite,
+                          nms=nms)
     for line in summary_lines(result):
         typer.echo(line)
     for line in warning_lines(result):
@@ -55,9 +56,14 @@ def export_srrnet_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, ou
                       imgsz: Optional[int] = typer.Option(None, "--imgsz", help="Square input side, multiple "
                                                           "of 32 (default: the run's train.imgsz)."),
                       onnx_exporter: Optional[str] = OnnxExporter, int8: bool = Int8, data: Optional[Path] = CalibData,
-                      calib: int = Calib, threads: Optional[int] = Threads, overwrite: bool = Overwrite) -> None:
+                      calib: int = Calib, threads: Optional[int] = Threads, overwrite: bool = Overwrite,
+                      nms: bool = typer.Option(False, "--nms", help="YOLO26 family: export the one-to-many head "
+                                               "as per-anchor outputs for the consumer's NMS (YOLO11's layout; "
+                                               "ultralytics 8.4's default YOLO26 export; no TopK, so OpenCV "
+                                               "4.10 runs it) instead of the one-to-one head with the top-k "
+                                               "inside. YOLO11 family: no effect.")) -> None:
     """SRR-Net -> per-anchor decoded boxes, scores, mask coefficients, ripeness + prototypes."""
-    _export("srrnet", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads, overwrite)
+    _export("srrnet", weights, fmt, out, imgsz, onnx_exporter, int8, data, calib, threads, overwrite, nms)
 
 
 @export_app.command("grasp")

@@ -78,9 +78,13 @@ class ExportResult:
 
 
 def _end_to_end(module) -> bool:
-    """Whether an export module gives final detections: its SRR-Net family says (classifiers: no)."""
+    """Whether an export module gives final detections: its SRR-Net family says (classifiers: no),
+    except a YOLO26 model exported with its one-to-many head (per-anchor outputs, NMS outside)."""
+    from harvest.export.wrappers import SRRNetExport
     from harvest.srrnet.families import family_of
 
+    if isinstance(module, SRRNetExport):
+        return False
     fam = family_of(module)
     return bool(fam is not None and fam.end_to_end)
 
@@ -102,12 +106,14 @@ def _check_imgsz(task: str, imgsz: int | None) -> None:
         raise HarvestError(f"--imgsz {imgsz} is too small for MobileNetV3 (5 stride-2 stages); use >= 32")
 
 
-def prepare(task: str, weights: str | Path, imgsz: int | None = None):
+def prepare(task: str, weights: str | Path, imgsz: int | None = None, nms: bool = False):
     """Load a checkpoint and build the module to export.
 
     Returns:
         (module, ckpt, imgsz, window): the eval-mode export module (SRR-Net fused and wrapped with
         its decoding), the checkpoint dict, the input size used (None for slip) and the slip window (0 for the others).
+        ``nms``: a YOLO26-family SRR-Net is exported with its one-to-many head (see
+        :func:`~harvest.export.wrappers.srrnet_export_module`).
     """
     from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
 
@@ -122,7 +128,7 @@ def prepare(task: str, weights: str | Path, imgsz: int | None = None):
     # the slip window the run trained with (older runs kept it only in the config); unused by the others
     window = int((ckpt.get("extra") or {}).get("window", cfg["data"]["window"])) if task == "slip" else 0
     if task == "srrnet":
-        module = srrnet_export_module(model, imgsz, int(cfg["postprocess"]["max_det"]))
+        module = srrnet_export_module(model, imgsz, int(cfg["postprocess"]["max_det"]), one_to_many=nms)
     else:
         module = LogitsExport(model)
         # a traced nn.LSTM creates its zero initial state on the tracing device (a CPU constant in
@@ -151,7 +157,8 @@ def _check_options(task: str, fmt: str, onnx_exporter: str | None, int8: bool, d
 
 def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | None = None,
                  imgsz: int | None = None, onnx_exporter: str | None = None, int8: bool = False,
-                 data: str | Path | None = None, calib: int = 100, log=None, overwrite: bool = False) -> ExportResult:
+                 data: str | Path | None = None, calib: int = 100, log=None, overwrite: bool = False,
+                 nms: bool = False) -> ExportResult:
     """Export the checkpoint ``weights`` of ``task`` to ``fmt`` and check it against the eager model.
 
     Args:
@@ -164,6 +171,8 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
             ``data`` and evaluated on its val split (:func:`harvest.export.quantize.quantize_export`).
         log: progress messages (callable taking a str), e.g. ``typer.echo``; None: quiet.
         overwrite: replace an existing ``out`` even when it is not an earlier export of this model.
+        nms: srrnet, YOLO26 family: export the one-to-many head in the per-anchor layout (NMS by the
+            consumer) instead of the one-to-one head with the top-k inside; no effect on YOLO11.
 
     Raises:
         HarvestError: bad checkpoint, wrong task, bad imgsz, unknown format or option, ONNX extra
@@ -171,7 +180,9 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     """
     start = time.perf_counter()
     _check_options(task, fmt, onnx_exporter, int8, data)
-    module, ckpt, imgsz, window = prepare(task, weights, imgsz)
+    if nms and task != "srrnet":
+        raise HarvestError(f"--nms applies to srrnet only (a {task} model has no detection head); drop --nms")
+    module, ckpt, imgsz, window = prepare(task, weights, imgsz, nms)
     suffix = ".int8" + SUFFIX[fmt] if int8 else SUFFIX[fmt]
     path = Path(out) if out is not None else Path(weights).with_suffix(suffix)
     if path.is_dir():
@@ -187,7 +198,7 @@ def export_model(task: str, weights: str | Path, fmt: str, out: str | Path | Non
     outputs = outputs if isinstance(outputs, tuple) else (outputs,)
     meta = build_metadata(task, ckpt, weights, list(example.shape),
                           {n: list(t.shape) for n, t in zip(module.output_names, outputs)},
-                          end_to_end=_end_to_end(module))
+                          end_to_end=_end_to_end(module), reg_max=getattr(module, "reg_max", None))
     from harvest.export.formats import check_replace
 
     check_replace(path, meta, overwrite)

@@ -136,7 +136,8 @@ def _plain(value):
 
 
 def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[int],
-                   output_shapes: dict[str, list[int]], end_to_end: bool = False) -> dict:
+                   output_shapes: dict[str, list[int]], end_to_end: bool = False,
+                   reg_max: int | None = None) -> dict:
     """The ``meta.json`` payload for an export of ``ckpt``.
 
     Args:
@@ -146,6 +147,8 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
         input_shape: the example input's shape, e.g. [1, 3, 640, 640] (dim 0 is the batch).
         output_shapes: output name → shape on that input, in output order.
         end_to_end: the SRR-Net outputs are final detections (``OUTPUT_MEANINGS_E2E``).
+        reg_max: the exported head's box bins (None: 1 for end-to-end, else the run's ``model.reg_max``;
+            a YOLO26 one-to-many export passes 1).
     """
     import torch
 
@@ -173,7 +176,8 @@ def build_metadata(task: str, ckpt: dict, source: str | Path, input_shape: list[
             "max_det": int(post["max_det"]), "ripe_threshold": float(post["ripe_threshold"]),
             "no_ripeness_classes": list(no_ripeness_classes(names)),
             "mask_threshold": 0.5, "strides": [8, 16, 32],
-            "reg_max": 1 if end_to_end else int(kwargs["reg_max"]), META_KEY: bool(end_to_end),
+            "reg_max": int(reg_max) if reg_max is not None else 1 if end_to_end else int(kwargs["reg_max"]),
+            META_KEY: bool(end_to_end),
             "ripeness_max": float(kwargs["ripeness_max"]),
         }
     elif task == "grasp":

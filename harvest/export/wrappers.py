@@ -17,6 +17,9 @@ mask assembly at the original resolution needs the original image size, which th
 sees. What is left for the consumer is a threshold, one NMS call and one matrix product
 (``docs/export_consumer.py``).
 
+A YOLO26 model exported with its one-to-many head (``harvest export srrnet --nms``) has this layout
+too (reg_max 1: the distances are the head's outputs, no DFL).
+
 The end-to-end YOLO26 family (``srrnet26_*``) is exported as **final detections**, because its
 one-to-one head needs no NMS: the top-k selection (:func:`harvest.srrnet.postprocess.topk_select`,
 k = min(max_det, A)) runs inside the graph and the outputs have a fixed size:
@@ -77,9 +80,12 @@ class SRRNetExport(nn.Module):
         # softmax over the last axis, then a (16, 1) matmul: around a softmax over any other axis
         # ONNX Runtime transposes the tensor twice (the costliest op after the convs before this)
         logits = raw["box_logits"]
-        bins = self.model.head.dfl.conv.weight.reshape(self.reg_max, 1)
-        probs = logits.reshape(logits.shape[0], logits.shape[1], 4, self.reg_max).softmax(-1)
-        distances = (probs @ bins).squeeze(-1)  # (B, A, 4) in stride units
+        if self.reg_max == 1:  # a YOLO26 one-to-many head (``--nms``): the distances themselves
+            distances = logits
+        else:
+            bins = self.model.head.dfl.conv.weight.reshape(self.reg_max, 1)
+            probs = logits.reshape(logits.shape[0], logits.shape[1], 4, self.reg_max).softmax(-1)
+            distances = (probs @ bins).squeeze(-1)  # (B, A, 4) in stride units
         boxes = dist2bbox(distances, self.anchor_points) * self.anchor_strides
         out = [boxes, raw["cls_logits"].sigmoid()]
         if "mask_coeffs" in raw:
@@ -222,12 +228,20 @@ def export_forms(model: nn.Module, imgsz: int) -> nn.Module:
     return model
 
 
-def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300) -> nn.Module:
+def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300, one_to_many: bool = False) -> nn.Module:
     """The export wrapper of an eval-mode SRR-Net, fused here and in its export forms
     (:func:`export_forms`), as its family says (``Family.export_module``): per-anchor outputs
-    (:class:`SRRNetExport`) for YOLO11, final detections (:class:`SRRNetE2EExport`) for YOLO26."""
+    (:class:`SRRNetExport`) for YOLO11, final detections (:class:`SRRNetE2EExport`) for YOLO26.
+
+    ``one_to_many`` (YOLO26 family, ``harvest export srrnet --nms``): the one-to-many head instead,
+    in YOLO11's per-anchor layout (NMS by the consumer) — ultralytics 8.4's default YOLO26 export,
+    and a graph without TopK, which OpenCV 4.10 cannot run. The model must be unfused."""
     from harvest.srrnet.families import family_of
 
+    fam = family_of(model)
+    if one_to_many and fam.end_to_end:
+        model.head.drop_one_to_one()
+        return SRRNetExport(export_forms(model.fuse(), imgsz), imgsz)
     model = export_forms(model.fuse(), imgsz)
     fam = family_of(model)
     if fam.export_wrapper is not None:

@@ -93,6 +93,16 @@ class Head26(Head):
         if self.has_one_to_many:
             self._init_branch_biases(self.o2o_box, self.o2o_cls, self.o2o_ripe, strides, image_size)
 
+    def drop_one_to_one(self) -> None:
+        """The other inference form: the one-to-many branches only (ultralytics 8.4's default YOLO26
+        head, decoded like YOLO11's and followed by NMS); the one-to-one branches and the semantic
+        branch are deleted. Afterwards the head is a plain YOLO11-style head with reg_max 1."""
+        if not self.has_one_to_many:
+            raise ValueError("the one-to-many branches were already dropped (a fused model keeps only the one-to-one head)")
+        self.o2o_box = self.o2o_cls = self.o2o_mask = self.o2o_ripe = None
+        if self.variant in ("seg", "srr"):
+            self.proto.drop_semantic()
+
     def drop_one_to_many(self) -> None:
         """Inference form: the one-to-one branches take the plain names, the one-to-many branches
         and the semantic branch are deleted (idempotent)."""

@@ -31,8 +31,9 @@ pytest.importorskip("onnxscript")
 CV410_PYTHON = Path(os.environ.get("HARVEST_CV410_PYTHON", "/work/cv410/bin/python"))
 CHECK_SCRIPT = Path(__file__).with_name("opencv_check.py")
 
-# (model, exporter, precision) ; model: srrnet (yolo11), srrnet26 (yolo26), grasp, slip
-FP32 = [(m, e, "fp32") for m in ("srrnet", "srrnet26", "grasp", "slip") for e in ("dynamo", "legacy")]
+# (model, exporter, precision) ; model: srrnet (yolo11), srrnet26 (yolo26), srrnet26nms (yolo26 exported
+# with its one-to-many head, `--nms`), grasp, slip
+FP32 = [(m, e, "fp32") for m in ("srrnet", "srrnet26", "srrnet26nms", "grasp", "slip") for e in ("dynamo", "legacy")]
 INT8 = [(m, e, "int8") for m in ("srrnet", "grasp") for e in ("dynamo", "legacy")]  # yolo26, slip: no INT8
 # files the installed OpenCV cannot read (measured with opencv-python-headless 5.1.0.95): the export
 # must warn about each; docs/export.md, "OpenCV DNN", lists them with the file to use instead
@@ -50,6 +51,7 @@ def exports(checkpoints, tiny_data, tmp_path_factory):  # noqa: F811
     """case → (ExportResult, checkpoint path), each exported once on first use."""
     root = tmp_path_factory.mktemp("opencv_parity")
     ckpts = dict(checkpoints, srrnet26=e2e_checkpoint(root / "srrnet26.pt"))
+    ckpts["srrnet26nms"] = ckpts["srrnet26"]
     cache = {}
 
     def get(case):
@@ -60,7 +62,7 @@ def exports(checkpoints, tiny_data, tmp_path_factory):  # noqa: F811
             data = (tiny_data / ("fault" if task == "srrnet" else "grasp")) if int8 else None
             out = root / f"{model}.{exporter}.{precision}.onnx"
             cache[case] = (export_model(task, ckpts[model], "onnx", out=out, onnx_exporter=exporter, int8=int8,
-                                        data=data, calib=4), ckpts[model])
+                                        data=data, calib=4, nms=model == "srrnet26nms"), ckpts[model])
         return cache[case]
 
     return get
@@ -259,3 +261,19 @@ def test_opencv_4_10_verdict_tells_lstm_weights_apart():
     sliced = helper.make_graph([helper.make_node("Identity", ["W0"], ["W"]), lstm], "g", io[:1], io[1:],
                                initializer=[helper.make_tensor("W0", TensorProto.FLOAT, [1, 8, 3], [0.0] * 24), r])
     assert "--onnx-exporter legacy" in opencv_4_10_reason(helper.make_model(sliced))
+
+
+@pytest.mark.parametrize("exporter", ["dynamo", "legacy"])
+def test_yolo26_one_to_many_export_has_no_topk_and_is_predicted_to_load_in_4_10(exports, exporter):
+    """`harvest export srrnet --nms` on a YOLO26 checkpoint: the one-to-many head in the per-anchor
+    layout (NMS outside), flagged as not end-to-end, with no TopK — so OpenCV 4.10 can read it (the
+    one-to-one file's TopK is why 4.10 cannot)."""
+    result, _ = exports(("srrnet26nms", exporter, "fp32"))
+    post = result.metadata["postprocess"]
+    assert post["end2end"] is False and post["reg_max"] == 1
+    shapes = {o["name"]: o["shape"] for o in result.metadata["outputs"]}
+    assert shapes["boxes"] == [1, 84, 4] and shapes["scores"] == [1, 84, 2] and "anchors" not in shapes
+    ops = {n.op_type for n in onnx.load(str(result.path)).graph.node}
+    assert "TopK" not in ops and result.opencv["opencv_4_10"] == {"loads": True}
+    e2e, _ = exports(("srrnet26", exporter, "fp32"))
+    assert "TopK" in {n.op_type for n in onnx.load(str(e2e.path)).graph.node}
