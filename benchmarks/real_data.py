@@ -133,6 +133,8 @@ def read_curves(path: Path, tool: str) -> dict[str, list[float]]:
                                         zip(o2m["box mAP50"], o2m["box mAP50-95"], o2m["mask mAP50"],
                                             o2m["mask mAP50-95"])]
         curves[ONE2MANY + "box mAP50-95"] = o2m["box mAP50-95"]
+        if "val_o2m_strawberry_box_mAP50_95" in rows[0]:
+            curves[ONE2MANY + "strawberry box mAP50-95"] = [float(row["val_o2m_strawberry_box_mAP50_95"]) for row in rows]
     return curves
 
 
@@ -282,7 +284,7 @@ def heads_entry(runs: list[dict], curves: dict, after: int, tool: str) -> dict:
             values = [((r["heads"][head].get("strawberry", {}).get(kind)) or {}).get("mAP50_95") for r in runs]
             entry[f"strawberry {kind} mAP50-95"] = dict(zip(("mean", "sd"), cmp.mean_sd(values)), values=values)
         prefix = "" if head == DEFAULT_HEAD[tool] else ONE2MANY if tool == "harvest" else None
-        for metric in ("fitness", "box mAP50-95"):
+        for metric in ("fitness", "box mAP50-95", "strawberry box mAP50-95"):
             logged = {seed: c.get(prefix + metric) for seed, c in curves.items()} if prefix is not None else {}
             if logged and all(logged.values()):
                 drops = {seed: largest_drop(c, after) for seed, c in logged.items()}
@@ -335,17 +337,18 @@ def report_markdown(summary: dict) -> str:
                   "with NMS (`nms=None`; `nms=False` selects the one-to-one head). The first table's YOLO26 rows are "
                   "each tool's default; like for like is the same head on both sides:", "",
                   "| configuration | head | default? | strawberry box mAP50-95 | strawberry mask mAP50-95 | "
-                  "largest post-warm-up drop: val fitness | same: val box mAP50-95 |", "|---|---|---|---|---|---|---|"]
+                  "largest post-warm-up drop: val fitness | same: val box mAP50-95 | same: val strawberry box "
+                  "mAP50-95 |", "|---|---|---|---|---|---|---|---|"]
         for name, e in by_head:
             tool = cmp.CONFIGS[name].tool
             for head, label in HEAD_NAMES.items():
                 h = e["heads"][head]
                 drop = {m: (f"{100 * h[f'largest post-warm-up drop, {m}']['max']:.0f} %"
                             if f"largest post-warm-up drop, {m}" in h else "not logged")
-                        for m in ("fitness", "box mAP50-95")}
+                        for m in ("fitness", "box mAP50-95", "strawberry box mAP50-95")}
                 lines.append(f"| {name} | {label} | {'yes' if DEFAULT_HEAD[tool] == head else 'no'} | "
                              f"{pm(h['strawberry box mAP50-95'])} | {pm(h['strawberry mask mAP50-95'])} | "
-                             f"{drop['fitness']} | {drop['box mAP50-95']} |")
+                             f"{drop['fitness']} | {drop['box mAP50-95']} | {drop['strawberry box mAP50-95']} |")
         lines += ["", "Gaps by head (harvest − ultralytics, same head):", ""]
         for family, gap in summary["gaps"].items():
             for head, g in gap.get("by head", {}).items():
@@ -359,7 +362,8 @@ def report_markdown(summary: dict) -> str:
               "way from both tools' logs. A drop is (previous − current) / previous over the epoch-to-epoch transitions "
               f"after the warm-up's {warmup_epochs(setup['epochs'])} epochs; the column gives the largest over all "
               "seeds. The val split holds few hand instances (a real export's 'people' class), so the all-class "
-              "curves of both tools swing with that class; harvest's results.csv also logs each class's curve.",
+              "curves of both tools swing with that class; harvest's results.csv also logs each class's curve (the "
+              "by-head table's last column; ultralytics logs no per-class curve).",
               "Not matched: each tool's augmentation pipeline, its loss code and its validator (the table's "
               "scores all come from one evaluator)."]
     return "\n".join(lines)
@@ -387,6 +391,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--ulvenv", default="/work/ulvenv")
     parser.add_argument("--set", action="append", default=[], help="extra key=value for every harvest training")
     parser.add_argument("--force", action="store_true")
+    parser.add_argument("--note", action="append", default=[], help="a line added to the report (how runs were made)")
     parser.add_argument("--results", default=None, help="folder for real_data.{json,md,png} (docs/results)")
     parser.add_argument("--allow-dirty", action="store_true", help="write --results from uncommitted code (marked)")
     parser.add_argument("--report-only", action="store_true", help="train nothing: report the runs already scored "
@@ -436,7 +441,8 @@ def main(argv: list[str] | None = None) -> None:
                  not_run=missing)
     setup["same_toolkit_code"] = same_toolkit_code(setup["training_commits"])
     summary = summarise(results, curves, setup)
-    markdown = report_markdown(summary)
+    summary["notes"] = list(args.note)
+    markdown = report_markdown(summary) + "".join(f"\n\nNote: {line}" for line in args.note)
     print(markdown)
     if args.results:
         from common import write_result
