@@ -70,7 +70,8 @@ def test_srrnet_learns_real_photos_without_a_collapse(tmp_path):
     8 steps, seed 1. Once the network detects (previous epoch's validation fitness >= 0.1: below it the
     all-class fitness is the noise of near-chance APs, e.g. 0.06 -> 0.02) and after the 3 warm-up epochs,
     no epoch's fitness is more than 30 % below the previous epoch's; and best.pt ends with strawberry box
-    mAP50-95 >= 0.35 (measured 0.53 on a loaded machine, mAP50 1.00; the untrained network scores ~0).
+    mAP50-95 >= 0.45 (measured 0.606, mAP50 0.984, largest fall 6 %, with precise BN on an AMD EPYC at 1
+    thread, 2026-12-21; 0.53 with the first, letterboxed variant; the untrained network scores ~0).
     Before issue 26's fix the checkpoints carried BatchNorm running averages of older weights and the
     validation of the epoch after the warm-up fell to ~0 (docs/training.md); train.precise_bn=0 brings that
     trainer back."""
@@ -85,4 +86,4 @@ def test_srrnet_learns_real_photos_without_a_collapse(tmp_path):
     run_harvest("eval", "srrnet", "--weights", run / "weights" / "best.pt", "--data", data, "--device", "cpu",
                 "--out", scored)
     strawberry = json.loads(scored.read_text())["strawberry"]
-    assert strawberry["box"]["mAP50_95"] >= 0.35, strawberry
+    assert strawberry["box"]["mAP50_95"] >= 0.45, strawberry
