@@ -103,12 +103,14 @@ def predict_srrnet_cmd(
     device: str = typer.Option("auto", "--device", help="auto (first GPU, else CPU) | cpu | mps | cuda | cuda:N | N."),
     half: bool = HalfOption,
     dtype: Optional[str] = DtypeOption,
+    nms: bool = typer.Option(False, "--nms", help="YOLO26 family: the one-to-many head with NMS (ultralytics 8.4's "
+                             "default for YOLO26) instead of the one-to-one head's top-k. YOLO11: always NMS."),
 ) -> None:
     """Annotated images/video plus one JSON per image (boxes, polygons, scores, classes, ripeness, ripe)."""
     from harvest.srrnet.predict import predict_srrnet
 
     summary = predict_srrnet(weights, source, out=out, conf=conf, imgsz=imgsz, save_coco=save_coco, device=device,
-                             dtype=dtype, half=half, exist_ok=exist_ok)
+                             dtype=dtype, half=half, exist_ok=exist_ok, nms=nms)
     typer.echo(summary.to_text())
 
 

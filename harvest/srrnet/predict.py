@@ -58,11 +58,12 @@ class Predictor:
 
     def __init__(self, model: torch.nn.Module, names: Sequence[str], imgsz: int, conf: float = 0.25,
                  iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
-                 device: torch.device = torch.device("cpu"), precision=None):
+                 device: torch.device = torch.device("cpu"), precision=None, nms: bool = False):
         from harvest.engine.precision import FP32
         from harvest.srrnet.val import no_ripeness_classes
 
         self.model, self.names, self.imgsz = model.eval(), list(names), int(imgsz)
+        self.nms = bool(nms)  # the model is a YOLO26 one reduced to its one-to-many head: NMS, not top-k
         self.conf, self.iou, self.max_det, self.ripe_threshold = conf, iou, max_det, ripe_threshold
         self.device = device
         self.precision = precision or FP32
@@ -70,9 +71,12 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, weights: str | Path, imgsz: int | None = None, conf: float | None = None,
-                        device: str = "cpu", dtype: str | None = None, half: bool = False) -> "Predictor":
+                        device: str = "cpu", dtype: str | None = None, half: bool = False,
+                        nms: bool = False) -> "Predictor":
         """Load ``weights`` (EMA weights, BatchNorm fused); defaults from the run's config.
-        ``dtype`` / ``half``: see :func:`harvest.engine.precision.resolve_precision`."""
+        ``dtype`` / ``half``: see :func:`harvest.engine.precision.resolve_precision`. ``nms``: a
+        YOLO26-family checkpoint predicts with its one-to-many head and NMS (ultralytics 8.4's
+        default) instead of its one-to-one head's top-k; no effect on YOLO11."""
         from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
         from harvest.engine.config import run_config
         from harvest.engine.device import select_device
@@ -88,9 +92,15 @@ class Predictor:
             raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
         dev = select_device(device)
         precision = resolve_precision(dtype, half, dev)
-        model = build_from_checkpoint(ckpt, weights).fuse().to(dev)
+        model = build_from_checkpoint(ckpt, weights)
+        from harvest.srrnet.families import family_of
+
+        many = bool(nms) and family_of(model).end_to_end
+        if many:
+            model.head.drop_one_to_one()
+        model = model.fuse().to(dev)
         return cls(model, ckpt["names"], size, threshold, float(post["iou"]),
-                   int(post["max_det"]), float(post["ripe_threshold"]), dev, precision)
+                   int(post["max_det"]), float(post["ripe_threshold"]), dev, precision, nms=many)
 
     def prepare(self, image: np.ndarray):
         """(H, W, 3) uint8 RGB → ((1, 3, S, S) float input, Letterbox) — the validation letterbox."""
@@ -114,7 +124,8 @@ class Predictor:
             outputs = to_float(self.model(tensor.to(self.device)))
         return postprocess(outputs, tuple(tensor.shape[-2:]), [box], conf=self.conf, iou=self.iou,
                            max_det=self.max_det, ripe_threshold=self.ripe_threshold,
-                           no_ripeness_classes=self.no_ripeness, family=family_of(self.model))[0]
+                           no_ripeness_classes=self.no_ripeness,
+                           **({"end2end": False} if self.nms else {"family": family_of(self.model)}))[0]
 
 
 def mask_polygons(mask: np.ndarray, min_points: int = 3) -> list[list[list[float]]]:
@@ -238,9 +249,10 @@ def _unique_stems(paths: Sequence[Path]) -> None:
 def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | None = None,
                    conf: float | None = None, imgsz: int | None = None, save_coco: bool = False,
                    device: str = "cpu", dtype: str | None = None, half: bool = False,
-                   exist_ok: bool = False) -> PredictSummary:
+                   exist_ok: bool = False, nms: bool = False) -> PredictSummary:
     """Predict every image / video frame of ``source``; see the module docstring for the outputs.
-    ``dtype`` / ``half``: the forward pass's precision (bf16 on the CPU, fp16 on CUDA).
+    ``dtype`` / ``half``: the forward pass's precision (bf16 on the CPU, fp16 on CUDA). ``nms``: a
+    YOLO26 checkpoint's one-to-many head with NMS (see :meth:`Predictor.from_checkpoint`).
 
     ``out`` must be new or empty unless ``exist_ok`` (ultralytics' ``exist_ok``): earlier results
     are never mixed with these by accident. Without ``out`` a fresh ``runs/predict/exp*`` is used.
@@ -255,7 +267,8 @@ def predict_srrnet(weights: str | Path, source: str | Path, out: str | Path | No
     if out is not None and not exist_ok and Path(out).exists() and (not Path(out).is_dir() or any(Path(out).iterdir())):
         raise HarvestError("--out exists and is not empty; pass --exist-ok to write into it (files of the same "
                            "name are replaced) or choose another folder", out)
-    predictor = Predictor.from_checkpoint(weights, imgsz=imgsz, conf=conf, device=device, dtype=dtype, half=half)
+    predictor = Predictor.from_checkpoint(weights, imgsz=imgsz, conf=conf, device=device, dtype=dtype, half=half,
+                                          nms=nms)
     images, videos = _sources(source)
     _unique_stems(images + videos)
     out_dir = new_run_dir("predict", out=out)

@@ -172,3 +172,31 @@ def test_eval_nms_scores_the_one_to_many_head(e2e_ckpt, tmp_path, monkeypatch):
     assert "top-300 of the one-to-one scores" in notes[False]
     result = run_harvest("eval", "srrnet", "--weights", e2e_ckpt, "--data", tmp_path / "fault", "--nms")
     assert result.returncode == 0 and "the one-to-many head" in result.stdout, result.stderr[-2000:]
+
+
+def test_predict_nms_uses_the_one_to_many_head(e2e_ckpt, tmp_path):
+    """`harvest predict srrnet --nms` on a YOLO26 checkpoint: the one-to-many head's detections after NMS
+    (the same as the unfused model's one-to-many post-processing), not the one-to-one head's top-k."""
+    from harvest.engine.checkpoint import build_from_checkpoint, load_checkpoint
+    from harvest.srrnet.predict import Predictor
+
+    image = np.random.default_rng(1).integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    many = Predictor.from_checkpoint(e2e_ckpt, conf=0.005, nms=True)
+    one = Predictor.from_checkpoint(e2e_ckpt, conf=0.005)
+    assert many.nms and not one.nms
+    got, default = many(image), one(image)
+    model = build_from_checkpoint(load_checkpoint(e2e_ckpt), e2e_ckpt).eval()
+    tensor, box = many.prepare(image)
+    with torch.no_grad():
+        (want,) = postprocess(model(tensor), (64, 64), [box], conf=0.005, iou=many.iou, one_to_many=True,
+                              no_ripeness_classes=many.no_ripeness)
+    assert len(got) == len(want) > 0
+    np.testing.assert_allclose(np.sort(got.scores), np.sort(want.scores), atol=1e-4)
+    assert len(default) != len(got) or not np.allclose(np.sort(default.scores), np.sort(got.scores), atol=1e-4)
+    src = tmp_path / "src"
+    src.mkdir()
+    cv2.imwrite(str(src / "a.png"), image)
+    result = run_harvest("predict", "srrnet", "--weights", e2e_ckpt, "--source", src, "--out", tmp_path / "out",
+                         "--conf", "0.005", "--nms")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert len(json.loads((tmp_path / "out" / "a.json").read_text())["detections"]) == len(got)
