@@ -235,7 +235,8 @@ def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300, one_t
 
     ``one_to_many`` (YOLO26 family, ``harvest export srrnet --nms``): the one-to-many head instead,
     in YOLO11's per-anchor layout (NMS by the consumer) — ultralytics 8.4's default YOLO26 export,
-    and a graph without TopK, which OpenCV 4.10 cannot run. The model must be unfused."""
+    and a graph without TopK, so OpenCV 4.10 (which has no TopK layer) runs it. The model must be
+    unfused; it is changed in place."""
     from harvest.srrnet.families import family_of
 
     fam = family_of(model)

@@ -63,7 +63,11 @@ class Predictor:
         from harvest.srrnet.val import no_ripeness_classes
 
         self.model, self.names, self.imgsz = model.eval(), list(names), int(imgsz)
+        from harvest.srrnet.families import FileFamily
+
         self.nms = bool(nms)  # the model is a YOLO26 one reduced to its one-to-many head: NMS, not top-k
+        # what the post-processing needs of a one-to-many head: YOLO11's (per-anchor outputs, NMS)
+        self.one_to_many = FileFamily(type(model).__name__, end_to_end=False) if self.nms else None
         self.conf, self.iou, self.max_det, self.ripe_threshold = conf, iou, max_det, ripe_threshold
         self.device = device
         self.precision = precision or FP32
@@ -125,7 +129,7 @@ class Predictor:
         return postprocess(outputs, tuple(tensor.shape[-2:]), [box], conf=self.conf, iou=self.iou,
                            max_det=self.max_det, ripe_threshold=self.ripe_threshold,
                            no_ripeness_classes=self.no_ripeness,
-                           **({"end2end": False} if self.nms else {"family": family_of(self.model)}))[0]
+                           family=self.one_to_many or family_of(self.model))[0]
 
 
 def mask_polygons(mask: np.ndarray, min_points: int = 3) -> list[list[list[float]]]:
