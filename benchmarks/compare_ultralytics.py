@@ -229,11 +229,7 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
         result = {"train_seconds": round(seconds, 1), "optimizer_steps": harvest_steps(train / "weights" / "last.pt"),
                   "measured": load_payload(scored), "curve": str(train / "results.csv")}
     else:
-        python = Path(args.ulvenv) / "bin" / "python"
-        if not python.exists():
-            raise SystemExit(f"error: {python} not found; create the ultralytics venv or pass --ulvenv")
-        env.update(OFFLINE_ENV)
-        env["YOLO_CONFIG_DIR"] = str(folder / "settings")  # private settings file: nothing shared is changed
+        python, env = ultralytics_side(folder, args)
         nbs = args.batch if cfg.nbs == "batch" else int(cfg.nbs)
         run_logged([str(python), str(SIDE), "--data", str(work / "fault_ul" / "data.yaml"),
                     "--project", str(folder), "--epochs", str(args.epochs), "--imgsz", str(args.imgsz),
@@ -249,6 +245,18 @@ def train_and_score(work: Path, name: str, seed: int, args) -> dict:
     result.update({"config": name, "seed": seed})
     (folder / "score.json").write_text(json.dumps(result, indent=2))
     return score_heads(work, name, seed, args, result)
+
+
+def ultralytics_side(folder: Path, args) -> tuple[Path, dict]:
+    """The ultralytics venv's interpreter and the environment ``_ultralytics_side.py`` runs in for the
+    run ``folder``: the thread count, offline, and a private settings file (nothing shared is changed)."""
+    python = Path(args.ulvenv) / "bin" / "python"
+    if not python.exists():
+        raise SystemExit(f"error: {python} not found; create the ultralytics venv or pass --ulvenv")
+    env = thread_env(args.threads)
+    env.update(OFFLINE_ENV)
+    env["YOLO_CONFIG_DIR"] = str(folder / "settings")
+    return python, env
 
 
 def end_to_end(cfg: Config) -> bool:
@@ -276,9 +284,7 @@ def score_heads(work: Path, name: str, seed: int, args, result: dict) -> dict:
                    folder / "eval_one2many.log", env=env)
         result["heads"] = {"one2one": result["measured"], "one2many": load_payload(scored)}
     else:
-        python = Path(args.ulvenv) / "bin" / "python"
-        env.update(OFFLINE_ENV)
-        env["YOLO_CONFIG_DIR"] = str(folder / "settings")
+        python, env = ultralytics_side(folder, args)
         log = folder / "predict_one2one.log"
         run_logged([str(python), str(SIDE), "--predict-one2one", str(folder / "train" / "weights" / "best.pt"),
                     "--data", str(work / "fault_ul" / "data.yaml"), "--project", str(folder), "--imgsz",

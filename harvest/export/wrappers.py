@@ -237,13 +237,12 @@ def srrnet_export_module(model: nn.Module, imgsz: int, max_det: int = 300, one_t
     in YOLO11's per-anchor layout (NMS by the consumer) — ultralytics 8.4's default YOLO26 export,
     and a graph without TopK, so OpenCV 4.10 (which has no TopK layer) runs it. The model must be
     unfused; it is changed in place."""
-    from harvest.srrnet.families import family_of
+    from harvest.srrnet.families import family_of, inference_form
 
-    fam = family_of(model)
-    if one_to_many and fam.end_to_end:
-        model.head.drop_one_to_one()
-        return SRRNetExport(export_forms(model.fuse(), imgsz), imgsz)
-    model = export_forms(model.fuse(), imgsz)
+    fused, many = inference_form(model, one_to_many)
+    model = export_forms(fused, imgsz)
+    if many:
+        return SRRNetExport(model, imgsz)
     fam = family_of(model)
     if fam.export_wrapper is not None:
         return fam.export_wrapper(model, int(imgsz), int(max_det))

@@ -164,6 +164,17 @@ def family_of(model, default: Family | None = None) -> Family | None:
     return default
 
 
+def inference_form(model, one_to_many: bool = False):
+    """``(fused model, one_to_many)``: the inference form of an SRR-Net (``model.fuse()``, in place).
+    ``one_to_many`` (``--nms`` of eval/predict/export): a YOLO26-family model keeps its one-to-many
+    head instead of its one-to-one head (``Head26.drop_one_to_one``), so its outputs are per-anchor
+    and need NMS, as YOLO11's do; the returned flag says whether that happened (False for YOLO11)."""
+    many = bool(one_to_many) and family_of(model).end_to_end
+    if many:
+        model.head.drop_one_to_one()
+    return model.fuse(), many
+
+
 def outputs_are_end_to_end(outputs: dict) -> bool:
     """Whether raw outputs of an unknown model are end-to-end (``o2o_*`` outputs of an unfused
     YOLO26-family model, or direct box distances, 4 per anchor); for callers holding outputs only."""

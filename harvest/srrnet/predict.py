@@ -60,11 +60,10 @@ class Predictor:
                  iou: float = 0.7, max_det: int = 300, ripe_threshold: float = 0.8,
                  device: torch.device = torch.device("cpu"), precision=None, nms: bool = False):
         from harvest.engine.precision import FP32
+        from harvest.srrnet.families import FileFamily
         from harvest.srrnet.val import no_ripeness_classes
 
         self.model, self.names, self.imgsz = model.eval(), list(names), int(imgsz)
-        from harvest.srrnet.families import FileFamily
-
         self.nms = bool(nms)  # the model is a YOLO26 one reduced to its one-to-many head: NMS, not top-k
         # what the post-processing needs of a one-to-many head: YOLO11's (per-anchor outputs, NMS)
         self.one_to_many = FileFamily(type(model).__name__, end_to_end=False) if self.nms else None
@@ -96,13 +95,10 @@ class Predictor:
             raise HarvestError(f"--conf must be in [0, 1), got {threshold}")
         dev = select_device(device)
         precision = resolve_precision(dtype, half, dev)
-        model = build_from_checkpoint(ckpt, weights)
-        from harvest.srrnet.families import family_of
+        from harvest.srrnet.families import inference_form
 
-        many = bool(nms) and family_of(model).end_to_end
-        if many:
-            model.head.drop_one_to_one()
-        model = model.fuse().to(dev)
+        model, many = inference_form(build_from_checkpoint(ckpt, weights), nms)
+        model = model.to(dev)
         return cls(model, ckpt["names"], size, threshold, float(post["iou"]),
                    int(post["max_det"]), float(post["ripe_threshold"]), dev, precision, nms=many)
 
