@@ -38,11 +38,11 @@ cv410-venv:
 
 # ultralytics (AGPL, never imported by the toolkit) in its own venv, for the comparison benchmarks
 # (benchmarks/compare_ultralytics.py, real_data.py, export_latency.py, latency.py) and the slow tests that
-# time or train against it (they skip, with the reason, when this venv is absent); onnx/onnxslim let it export
+# time or train against it (they skip, with the reason, when this venv is absent); onnx/onnxslim/openvino let it export
 ULVENV ?= /work/ulvenv
 ulvenv:
 	test -x $(ULVENV)/bin/python || $(PYTHON) -m venv $(ULVENV)
-	$(ULVENV)/bin/pip install -q torch==2.14.1 torchvision==0.29.1 "ultralytics==8.4.190" onnx onnxruntime onnxslim
+	$(ULVENV)/bin/pip install -q torch==2.14.1 torchvision==0.29.1 "ultralytics==8.4.190" onnx onnxruntime onnxslim openvino==2026.5.1
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .hypothesis

@@ -10,7 +10,10 @@ with ``torch.export.load(...).module()``), ``aoti`` (the AOTInductor package com
 ``--threads`` threads, ``aoti_load_package``), ``onnxruntime int8`` (the fp32 ONNX file quantized
 with :mod:`harvest.export.quantize`: QDQ, per-channel, calibrated on ``--calib`` training images of
 ``--fault-data`` / ``--grasp-data`` at the timed input size, in the same session options as the
-fp32 file). Ratios: ``aoti / eager``, ``exported / eager``, ``onnx-int8 / onnx-fp32``.
+fp32 file), ``openvino`` (the IR of ``harvest export --format openvino``) and ``openvino int8`` (the
+same graph quantized with NNCF, calibrated on the same images, decoding tail float: the path of
+``--format openvino --int8``), both compiled as harvest compiles its IRs. Ratios: ``aoti / eager``,
+``exported / eager``, ``onnx-int8 / onnx-fp32``, ``openvino-int8 / openvino-fp32``, ``openvino / onnx-fp32``.
 
 Accuracy: with ``--srrnet-weights`` (a checkpoint trained on ``--fault-data``) the same weights are
 timed, and ``harvest export --int8`` is run at the checkpoint's training size: box and mask
@@ -22,7 +25,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-NEW_FORMATS = ("exported", "aoti", "onnx-int8")
+NEW_FORMATS = ("exported", "aoti", "onnx-int8", "openvino", "openvino-int8")
 
 
 def format_candidates(task: str, ckpt: Path, imgsz: int | None, folder: Path, threads: int, formats: list[str],
@@ -63,7 +66,44 @@ def format_candidates(task: str, ckpt: Path, imgsz: int | None, folder: Path, th
             session = _session(int8, threads, spinning)
             feed = {"images": x.numpy()}
             out["onnxruntime int8"] = lambda: session.run(None, feed)
+    if "openvino" in formats:  # the IR of `harvest export --format openvino`, compiled as harvest loads it
+        start = time.perf_counter()
+        path = export_model(task, ckpt, "openvino", out=folder / f"{task}.xml", imgsz=imgsz).path
+        seconds["openvino"] = time.perf_counter() - start
+        out["openvino"] = ov_call(path, threads, x.numpy())
+    if "openvino-int8" in formats:
+        if task == "slip" or calib_data is None:
+            notes.append(f"{task}: no OpenVINO INT8 column" + (" (the LSTM stays float, as in ONNX)" if task == "slip"
+                         else f" (pass --{'fault' if task == 'srrnet' else 'grasp'}-data for calibration images)"))
+        else:
+            import onnx
+
+            from harvest.export.openvino import quantize_ir, require_openvino
+            from harvest.export.quantize import calibration_inputs, decode_tail_nodes
+
+            start = time.perf_counter()
+            module, _, size, window = prepare(task, ckpt, imgsz)
+            fp32 = folder / f"{task}.ovcalib.fp32.onnx"
+            write_file("onnx", module, task, size, window, {"input": {"name": "images"}}, fp32)
+            exclude = decode_tail_nodes(onnx.load(str(fp32))) if task == "srrnet" else []
+            model = quantize_ir(fp32, calibration_inputs(task, calib_data, size, calib), exclude)
+            int8 = folder / f"{task}.int8.xml"
+            require_openvino().save_model(model, str(int8), compress_to_fp16=False)
+            seconds["openvino-int8"] = time.perf_counter() - start
+            out["openvino int8"] = ov_call(int8, threads, x.numpy())
     return out, seconds, notes
+
+
+def ov_call(xml: Path, threads: int, x):
+    """A zero-argument callable: one inference of the IR ``xml`` on the numpy batch ``x``, compiled with
+    the CPU settings harvest's IRs get (:func:`harvest.export.openvino.compile_config`) — the same for
+    ours and for ultralytics' IRs, so the two are timed alike."""
+    from harvest.export.openvino import compile_config, require_openvino
+
+    ov = require_openvino()
+    compiled = ov.Core().compile_model(ov.Core().read_model(str(xml)), "CPU", compile_config(threads))
+    request = compiled.create_infer_request()
+    return lambda: request.infer([x])
 
 
 def _session(path: Path, threads: int, spinning: bool):
@@ -85,6 +125,10 @@ def format_ratios(timings: dict) -> dict[str, float]:
             ratios[f"{name} / eager"] = timings[name].median_ms / timings["eager"].median_ms
     if "onnxruntime int8" in timings and "onnxruntime" in timings:
         ratios["onnx-int8 / onnx-fp32"] = timings["onnxruntime int8"].median_ms / timings["onnxruntime"].median_ms
+    if "openvino int8" in timings and "openvino" in timings:
+        ratios["openvino-int8 / openvino-fp32"] = timings["openvino int8"].median_ms / timings["openvino"].median_ms
+    if "openvino" in timings and "onnxruntime" in timings:
+        ratios["openvino / onnx-fp32"] = timings["openvino"].median_ms / timings["onnxruntime"].median_ms
     return ratios
 
 

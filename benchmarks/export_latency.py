@@ -33,6 +33,14 @@ random weights: ``ratio ort srrnet26-n / yolo26n-seg e2e`` and ``ratio ort srrne
 ``--models srrnet26-seg`` does the same for the seg variant (no ripeness branch: the architecture
 yolo26n-seg has), against SRR-Net-n seg: ``ratio ort srrnet26-n seg / ...``.
 
+``--formats ...,openvino`` adds OpenVINO (issue 24): SRR-Net's IR from ``harvest export --format
+openvino`` and, beside it, ultralytics' own OpenVINO exports of the same baselines (``format="openvino"``
+at its defaults, fp32; needs openvino in the ultralytics venv: ``make ulvenv``), all compiled with the
+CPU settings harvest's IRs get (f32 precision hint, latency hint, ``--threads``), interleaved with the
+rest: ``ratio ov srrnet-n / yolo11n-seg``, ``... / yolo26n-seg``, ``ratio ov srrnet-n / ort srrnet-n``
+(the YOLO26 family: ``ov srrnet26-n / yolo26n-seg e2e``). ``openvino-int8`` adds the NNCF-quantized IR
+(calibrated like ``onnx-int8``): ``ratio <task> openvino-int8 / openvino-fp32``.
+
 ``--formats`` adds the formats of issue 13 (``exported``, ``aoti``, ``onnx-int8``; see
 ``benchmarks/export_formats.py``), with the lines ``ratio <task> aoti / eager``, ``exported / eager``,
 ``onnx-int8 / onnx-fp32``, and with ``--srrnet-weights`` the INT8 accuracy drop of a trained SRR-Net.
@@ -54,6 +62,8 @@ ORT_BASELINES = ("yolo11n-seg", "yolo26n-seg")  # ultralytics YAMLs, exported wi
 # the YOLO26 baseline of SRR-Net26's end-to-end file: yolo26n-seg exported NMS-free (nms=False), top-k inside
 ORT_E2E_BASELINE = "yolo26n-seg e2e"
 ORT_OURS = "onnxruntime"  # SRR-Net's candidate name in ONNX Runtime (the default exporter)
+OV_OURS = "openvino"  # SRR-Net's candidate name in OpenVINO (`harvest export --format openvino`)
+OV_SUFFIX = " openvino"  # a baseline's name + this: ultralytics' OpenVINO export of it
 
 
 # --models key → (task, model name, variant, table label stem, name in the ratio lines); srrnet26 is
@@ -122,10 +132,13 @@ def baseline_names(key: str) -> tuple[str, ...]:
     return ORT_BASELINES if key == "srrnet" else (ORT_E2E_BASELINE,)
 
 
-def ultralytics_onnx_exports(folder: Path, imgsz: int, names=ORT_BASELINES) -> tuple[dict[str, Path], str | None]:
+def ultralytics_onnx_exports(folder: Path, imgsz: int, names=ORT_BASELINES, openvino: bool = False
+                             ) -> tuple[dict[str, Path], str | None]:
     """{name: ONNX path} of the baselines ``names`` (:data:`BASELINE_EXPORTS` keys), exported by
     ultralytics itself, and a note (why there are none) — ({}, note) when ultralytics is not
-    importable or its export fails."""
+    importable or its export fails. With ``openvino``, also ``{name + OV_SUFFIX: .xml path}``: the
+    same model exported by ultralytics with ``format="openvino"`` (its fp32 IR, ``half=False``,
+    ``int8=False``: its defaults), where OpenVINO is importable beside ultralytics."""
     import contextlib
     import os
 
@@ -152,6 +165,17 @@ def ultralytics_onnx_exports(folder: Path, imgsz: int, names=ORT_BASELINES) -> t
             paths[name] = Path(sub, out)
         except Exception as exc:  # a baseline that cannot be built is reported, not fatal
             return paths, f"ultralytics could not export {name}: {type(exc).__name__}: {exc}"
+        if openvino:
+            try:
+                import openvino as _  # noqa: F401  (ultralytics would try to pip-install it otherwise)
+            except ImportError:
+                return paths, "no OpenVINO baselines: openvino is not installed beside ultralytics"
+            try:
+                with contextlib.chdir(sub):
+                    out = yolo.export(format="openvino", imgsz=imgsz, device="cpu", verbose=False, **extra)
+                paths[name + OV_SUFFIX] = next(Path(sub, out).glob("*.xml"))
+            except Exception as exc:
+                return paths, f"ultralytics could not export {name} to OpenVINO: {type(exc).__name__}: {exc}"
     return paths, None
 
 
@@ -180,7 +204,7 @@ class CpuClock:
         return 1000.0 * self.seconds[name] / self.calls[name] if self.calls.get(name) else None
 
 
-def baseline_exports_in(python: str, folder: Path, imgsz: int, names=ORT_BASELINES
+def baseline_exports_in(python: str, folder: Path, imgsz: int, names=ORT_BASELINES, openvino: bool = False
                         ) -> tuple[dict[str, Path], str | None]:
     """:func:`ultralytics_onnx_exports` run by another interpreter (a venv with ultralytics): this
     script with ``--export-baselines``, which prints the result as one JSON line."""
@@ -188,7 +212,7 @@ def baseline_exports_in(python: str, folder: Path, imgsz: int, names=ORT_BASELIN
     import subprocess
 
     cmd = [python, str(Path(__file__).resolve()), "--export-baselines", str(folder), "--imgsz", str(imgsz),
-           "--baseline-names", ",".join(names)]
+           "--baseline-names", ",".join(names), *(["--formats", "onnx,openvino"] if openvino else [])]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
         result = json.loads(done.stdout.strip().splitlines()[-1])
@@ -229,6 +253,10 @@ def srrnet_ort_candidates(ckpt: Path, folder: Path, imgsz: int, threads: int, sp
         outputs = ", ".join(f"{o.name} {tuple(o.shape)}" for o in base.get_outputs())
         notes.append(f"{name} ONNX outputs: {outputs}")
         out[f"{name} onnxruntime"] = lambda base=base, feed=feed: base.run(None, feed)
+        if name + OV_SUFFIX in baselines:
+            from export_formats import ov_call
+
+            out[f"{name} openvino"] = ov_call(baselines[name + OV_SUFFIX], threads, x)
     return out, notes
 
 
@@ -263,7 +291,7 @@ def ort_ratios(timings: dict, cpu_ms: dict[str, float] | None = None, key: str =
     (``cpu …``; ``cpu_ms``: name → ms), which other processes on a loaded CPU distort less (they
     only ever add wall time; CPU time excludes the waiting). Printed by :func:`ratio_line`."""
     if ORT_OURS not in timings:
-        return {}
+        return ov_ratios(timings, cpu_ms, key)
     ours = MODELS[key][4]
     siblings = (sibling_name(key),) if key != "srrnet" else ()
     others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, *siblings)
@@ -280,6 +308,28 @@ def ort_ratios(timings: dict, cpu_ms: dict[str, float] | None = None, key: str =
     for other, name in others.items():
         label = f"ort {ours} / {other}"
         ratios[label] = timings[ORT_OURS].median_ms / timings[name].median_ms
+    return ratios | ov_ratios(timings, cpu_ms, key)
+
+
+def ov_ratios(timings: dict, cpu_ms: dict[str, float] | None = None, key: str = "srrnet") -> dict[str, float]:
+    """``ov <ours> / <baseline>``: SRR-Net's IR against ultralytics' IR of each baseline timed, both
+    compiled alike (:func:`export_formats.ov_call`), and ``ov <ours> / ort <ours>`` — with the
+    ``p10`` / ``cpu`` variants as in :func:`ort_ratios`."""
+    if OV_OURS not in timings:
+        return {}
+    ours = MODELS[key][4]
+    others = {name: f"{name} openvino" for name in (*ORT_BASELINES, ORT_E2E_BASELINE)
+              if f"{name} openvino" in timings}
+    if ORT_OURS in timings:
+        others[f"ort {ours}"] = ORT_OURS
+    ratios = {}
+    for other, name in others.items():
+        label = f"ov {ours} / {other}"
+        ratios[f"p10 {label}"] = timings[OV_OURS].p10_ms / timings[name].p10_ms
+        if cpu_ms and cpu_ms.get(OV_OURS) and cpu_ms.get(name):
+            ratios[f"cpu {label}"] = cpu_ms[OV_OURS] / cpu_ms[name]
+    for other, name in others.items():
+        ratios[f"ov {ours} / {other}"] = timings[OV_OURS].median_ms / timings[name].median_ms
     return ratios
 
 
@@ -311,7 +361,8 @@ def main(argv=None) -> None:
     parser.add_argument("--export-baselines", default=None, help=argparse.SUPPRESS)  # internal: see baseline_exports_in
     parser.add_argument("--baseline-names", default=",".join(ORT_BASELINES), help=argparse.SUPPRESS)
     parser.add_argument("--formats", default="torchscript,onnx",
-                        help="comma-separated: torchscript, onnx, exported, aoti, onnx-int8 (export_formats.py)")
+                        help="comma-separated: torchscript, onnx, exported, aoti, onnx-int8, openvino, openvino-int8 "
+                        "(export_formats.py; openvino also exports ultralytics' baselines to OpenVINO)")
     parser.add_argument("--name", default="export_latency", help="file name of the --results files")
     parser.add_argument("--srrnet-weights", default=None, help="time this SRR-Net checkpoint (and measure its INT8 "
                         "accuracy drop on --fault-data) instead of random weights")
@@ -324,7 +375,8 @@ def main(argv=None) -> None:
         import json
 
         paths, note = ultralytics_onnx_exports(Path(args.export_baselines), args.imgsz,
-                                               [n for n in args.baseline_names.split(",") if n])
+                                               [n for n in args.baseline_names.split(",") if n],
+                                               openvino="openvino" in args.formats.split(","))
         print(json.dumps({"paths": {k: str(v) for k, v in paths.items()}, "note": note}))
         return
     if args.quick:
@@ -358,8 +410,10 @@ def main(argv=None) -> None:
         if wanted and "onnx" in formats and not args.no_baselines:
             folder = Path(tmp, "baselines")
             folder.mkdir()
-            baselines, note = (baseline_exports_in(args.ultralytics_python, folder, args.imgsz, wanted)
-                               if args.ultralytics_python else ultralytics_onnx_exports(folder, args.imgsz, wanted))
+            openvino = "openvino" in formats
+            baselines, note = (baseline_exports_in(args.ultralytics_python, folder, args.imgsz, wanted, openvino)
+                               if args.ultralytics_python
+                               else ultralytics_onnx_exports(folder, args.imgsz, wanted, openvino))
             notes += [note] if note else []
         for key in keys:
             task = MODELS[key][0]

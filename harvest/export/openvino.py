@@ -178,6 +178,15 @@ class OpenVinoRunner:
         return tuple(torch.from_numpy(np.array(values[i])) for i in self.order)
 
 
+def compile_config(threads: int | None = None) -> dict:
+    """The CPU plugin settings every harvest IR is compiled with: f32 inference precision (so a CPU
+    with AMX/bf16 does not silently run bf16), the latency hint, ``threads`` inference threads
+    (default: torch's intra-op count). benchmarks/export_latency.py compiles ultralytics' IRs with
+    the same settings."""
+    return {"INFERENCE_PRECISION_HINT": "f32", "PERFORMANCE_HINT": "LATENCY",
+            "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads() or os.cpu_count() or 1)}
+
+
 def load_openvino(path: str | Path, threads: int | None = None) -> tuple[OpenVinoRunner, dict]:
     """(runner, metadata) of a ``harvest export --format openvino`` IR.
 
@@ -201,9 +210,7 @@ def load_openvino(path: str | Path, threads: int | None = None) -> tuple[OpenVin
                            "copy the pair together, or re-export", path)
     try:
         model = ov.Core().read_model(str(path), str(weights))
-        config = {"INFERENCE_PRECISION_HINT": "f32", "PERFORMANCE_HINT": "LATENCY",
-                  "INFERENCE_NUM_THREADS": int(threads or torch.get_num_threads() or os.cpu_count() or 1)}
-        compiled = ov.Core().compile_model(model, "CPU", config)
+        compiled = ov.Core().compile_model(model, "CPU", compile_config(threads))
     except RuntimeError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise HarvestError(f"OpenVINO cannot read this IR ({first[:200]}); re-export it", path) from None

@@ -14,7 +14,6 @@ from typing import Sequence
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 import torchvision
 
 from harvest.srrnet.ops import decode_boxes, make_anchors
@@ -153,6 +152,21 @@ def unletterbox_boxes(boxes: torch.Tensor, letterbox: Letterbox) -> torch.Tensor
     return out
 
 
+def _bilinear_weights(coords: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """1-d bilinear interpolation along one prototype axis of ``size`` cells, as ``F.grid_sample``
+    (bilinear, ``align_corners=False``, border padding) does it, for normalised coordinates in
+    [-1, 1]: the (len(coords), size) weight matrix (two non-zeros a row) and each coordinate's lower
+    and upper cell (int64)."""
+    u = (((coords + 1.0) * size - 1.0) / 2.0).clamp(0.0, size - 1.0)  # border padding clamps the coordinate
+    lo = u.floor().long().clamp(max=size - 1)
+    hi = (lo + 1).clamp(max=size - 1)
+    weights = torch.zeros(coords.numel(), size, dtype=torch.float32)
+    rows = torch.arange(coords.numel())
+    weights.index_put_((rows, lo), 1.0 - (u - lo), accumulate=True)
+    weights.index_put_((rows, hi), u - lo, accumulate=True)
+    return weights, lo, hi
+
+
 def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tensor, input_size: tuple[int, int],
                    letterbox: Letterbox) -> torch.Tensor:
     """Instance masks at the original resolution.
@@ -160,6 +174,14 @@ def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tens
     The mask logits (coefficients · prototypes) are sampled bilinearly at every original pixel's
     centre mapped through the letterbox into the prototype grid (one resampling, exact inverse
     letterbox), cropped to the detection's box and thresholded at logit 0 (probability 0.5).
+
+    The letterbox maps x and y independently, so the resampling is separable: a box's mask is
+    ``Wy · L · Wxᵀ``, with ``L`` the logits of the prototype cells under the box (cropped at
+    prototype resolution, before upsampling) and ``Wy`` / ``Wx`` the 1-d interpolation weights of
+    its pixel rows / columns — the values ``F.grid_sample`` gives (tests/srrnet/test_postprocess.py
+    compares them), in two small matrix products per box instead of a per-pixel 2-d sampling
+    (1.5× faster for 30 large boxes in a 640×480 frame, 1.15× for 8 fruit-sized ones, measured
+    once on this machine's CPU).
 
     Args:
         coeffs: (n, K). protos: (K, h, w) at stride input/h. boxes: (n, 4) xyxy original pixels.
@@ -174,14 +196,14 @@ def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tens
     sx, sy = letterbox.scale
     left, top = letterbox.pad
     hin, win = input_size
-    device = protos.device
+    hp, wp = protos.shape[-2:]
     # original pixel centre → input pixel → normalised [-1, 1] over the input (= over the proto grid)
-    xs = ((torch.arange(w0, device=device, dtype=torch.float32) + 0.5) * sx + left) * (2.0 / win) - 1.0
-    ys = ((torch.arange(h0, device=device, dtype=torch.float32) + 0.5) * sy + top) * (2.0 / hin) - 1.0
-    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]  # (1, H, W, 2) as (x, y)
-    logits = torch.einsum("nk,khw->nhw", coeffs.float(), protos.float())[:, None]  # (n, 1, h, w)
+    xs = ((torch.arange(w0, dtype=torch.float32) + 0.5) * sx + left) * (2.0 / win) - 1.0
+    ys = ((torch.arange(h0, dtype=torch.float32) + 0.5) * sy + top) * (2.0 / hin) - 1.0
+    (wx, x_lo, x_hi), (wy, y_lo, y_hi) = _bilinear_weights(xs, wp), _bilinear_weights(ys, hp)
+    logits = torch.einsum("nk,khw->nhw", coeffs.float(), protos.float()).cpu()  # (n, h, w)
     out = torch.zeros(n, h0, w0, dtype=torch.bool)
-    # only the pixels whose centres lie inside each box are sampled (crop_mask's rule:
+    # only the pixels whose centres lie inside each box are computed (crop_mask's rule:
     # x1 <= c + 0.5 < x2), so the cost grows with the boxes' area, not n × the image
     edges = boxes.detach().float().cpu() - 0.5
     cols = torch.stack([edges[:, 0], edges[:, 2]], 1).ceil().clamp(0, w0).long().tolist()
@@ -189,9 +211,9 @@ def assemble_masks(coeffs: torch.Tensor, protos: torch.Tensor, boxes: torch.Tens
     for i, ((c0, c1), (r0, r1)) in enumerate(zip(cols, rows)):
         if c1 <= c0 or r1 <= r0:
             continue
-        sampled = F.grid_sample(logits[i:i + 1], grid[:, r0:r1, c0:c1], mode="bilinear",
-                                padding_mode="border", align_corners=False)[0, 0]
-        out[i, r0:r1, c0:c1] = (sampled > 0).cpu()
+        y0, y1 = int(y_lo[r0]), int(y_hi[r1 - 1]) + 1  # the prototype rows / columns the box reads
+        x0, x1 = int(x_lo[c0]), int(x_hi[c1 - 1]) + 1
+        out[i, r0:r1, c0:c1] = wy[r0:r1, y0:y1] @ logits[i, y0:y1, x0:x1] @ wx[c0:c1, x0:x1].T > 0
     return out
 
 

@@ -122,3 +122,28 @@ def test_assemble_masks_equals_full_image_sampling_cropped_to_the_box():
     expected = crop_mask((full > 0).to(torch.uint8), boxes).bool()
     assert torch.equal(got, expected)
     assert not got[1].any()
+
+
+def test_assemble_masks_matches_grid_sample_at_an_odd_letterbox_scale():
+    """A 200×150 frame in a 96×96 input (scale 0.48, pad top 12): the separable resampling of each
+    box's prototype crop equals grid_sample over the whole frame, cropped to the box."""
+    import torch.nn.functional as F
+
+    from harvest.srrnet.ops import crop_mask
+    from harvest.srrnet.postprocess import Letterbox, assemble_masks
+
+    g = torch.Generator().manual_seed(1)
+    coeffs, protos = torch.randn(12, 32, generator=g), torch.randn(32, 24, 24, generator=g)
+    lb = Letterbox(scale=(0.48, 0.48), pad=(0.0, 12.0), orig_size=(150, 200))
+    xy = torch.rand(12, 2, generator=g) * torch.tensor([190.0, 140.0])
+    boxes = torch.cat([xy, xy + torch.rand(12, 2, generator=g) * 90 + 2], 1)
+    got = assemble_masks(coeffs, protos, boxes, (96, 96), lb)
+    xs = ((torch.arange(200) + 0.5) * 0.48) * (2 / 96) - 1
+    ys = ((torch.arange(150) + 0.5) * 0.48 + 12) * (2 / 96) - 1
+    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]
+    logits = torch.einsum("nk,khw->nhw", coeffs, protos)[:, None]
+    full = F.grid_sample(logits, grid.expand(12, -1, -1, -1), mode="bilinear", padding_mode="border",
+                         align_corners=False)[:, 0]
+    expected = crop_mask((full > 0).to(torch.uint8), boxes).bool()
+    assert got.any(1).any(1).sum() >= 10  # most boxes hold mask pixels: the comparison is not of empty masks
+    assert torch.equal(got, expected)
