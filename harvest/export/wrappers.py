@@ -179,12 +179,16 @@ class SubPixelTailExport(nn.Module):
 
     The eager tail removes the upsampling-bias taps that fall off the border by in-place writes into
     views (24 ScatterND in ONNX, slow in ONNX Runtime). Here that correction is the 3×3 conv of a
-    map of ones (zero outside, like the input) with the tail's ``border_taps``; by linearity it is
-    one more input channel of the tail's first conv: ``conv([x, 1], [K, border_taps]) + bias``.
-    The ones channel is computed from the input (``x[:, :1] * 0 + 1``), not stored: a conv whose
-    input is a constant (``conv(ones, border_taps)`` as a separate op) is folded by the exporters
-    into a (1, 4·o, H, W) constant of megabytes at 640 px, or kept as a Conv of a constant, which
-    OpenCV DNN cannot import ("ERROR during processing node [Conv] .../tail/Conv", OpenCV 4.10).
+    map of ones (zero outside, like the input) with the tail's ``border_taps``, added to the tail's
+    first conv: ``conv(x, K) + conv(1, border_taps) + bias``. The ones map is computed from the
+    input (``x[:, :1] * 0 + 1``), not stored: a conv whose input is a constant is folded by the
+    exporters into a (1, 4·o, H, W) constant of megabytes at 640 px, or kept as a Conv of a
+    constant, which OpenCV DNN cannot import ("ERROR during processing node [Conv] .../tail/Conv",
+    OpenCV 4.10). It is a conv of its own rather than one more input channel of the first conv
+    (the same sum by linearity): with c_in + 1 input channels that conv, the largest of the
+    network, fell out of ONNX Runtime's blocked NCHWc layout, which takes channel counts in
+    multiples of its block (docs/results/onnx_profile.md: the one node without ``_nchwc``,
+    24 ms of a 169 ms run on an AVX-512 CPU).
     The phases are interleaved by one NCHW ``reshape → permute → reshape`` with constant shapes
     (the batch left as -1; H and W given here, as the export's anchor grid fixes them anyway, since
     the legacy exporter would otherwise compute them with Shape ops), which
@@ -200,16 +204,19 @@ class SubPixelTailExport(nn.Module):
         super().__init__()
         self.num_masks, self.height, self.width = int(tail.num_masks), int(height), int(width)
         up = tail.up
-        self.conv = nn.Conv2d(up.in_channels + 1, up.out_channels, 3, 1, 1).to(up.weight)
+        self.conv = nn.Conv2d(up.in_channels, up.out_channels, 3, 1, 1).to(up.weight)
+        self.border = nn.Conv2d(1, up.out_channels, 3, 1, 1, bias=False).to(up.weight)
         with torch.no_grad():
-            self.conv.weight.copy_(torch.cat([up.weight, tail.border_taps], 1))
+            self.conv.weight.copy_(up.weight)
             self.conv.bias.copy_(up.bias + tail.border_bias)
+            self.border.weight.copy_(tail.border_taps)
         self.conv.requires_grad_(False)
+        self.border.requires_grad_(False)
         self.out, self.act = tail.out, tail.act
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         ones = x[:, :1] * 0 + 1
-        z = self.act(self.out(self.act(self.conv(torch.cat([x, ones], 1)))))  # (B, 4·m, H, W), phases major
+        z = self.act(self.out(self.act(self.conv(x) + self.border(ones))))  # (B, 4·m, H, W), phases major
         m, h, w = self.num_masks, self.height, self.width
         z = z.reshape(-1, 2, 2, m, h, w).permute(0, 3, 4, 1, 5, 2)
         return z.reshape(-1, m, 2 * h, 2 * w)

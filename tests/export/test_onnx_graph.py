@@ -38,6 +38,25 @@ def test_srrnet_onnx_graph_has_no_scatter_and_one_phase_interleave(checkpoints, 
     assert not transposes_6d
 
 
+
+def test_every_conv_runs_in_onnx_runtimes_blocked_layout(checkpoints, tmp_path):
+    """ONNX Runtime runs a Conv in its blocked NCHWc layout only when the channel counts fit its block:
+    the prototype tail's border correction was one more input channel of the tail's conv (c_in + 1),
+    which left the network's largest conv in plain NCHW (docs/results/onnx_profile.md). After ONNX
+    Runtime's own graph optimisation every Conv of the file must be an NCHWc one."""
+    import onnxruntime as ort
+
+    path = export_model("srrnet", checkpoints["srrnet"], "onnx", out=tmp_path / "m.onnx").path
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.optimized_model_filepath = str(tmp_path / "optimized.onnx")
+    ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    convs = [node for node in onnx.load(str(tmp_path / "optimized.onnx")).graph.node if node.op_type == "Conv"]
+    blocked = [node for node in convs if node.domain == "com.microsoft.nchwc"]
+    if not blocked:
+        pytest.skip("this CPU's ONNX Runtime does not use the NCHWc layout (no AVX2 kernels)")
+    assert len(blocked) == len(convs), [node.name for node in convs if node.domain != "com.microsoft.nchwc"]
+
 def test_fuse_depth_to_space_rewrites_only_the_dcr_chain():
     """The rewrite turns reshape → DCR permute → reshape into one DepthToSpace with equal outputs,
     and leaves a permutation that is not DCR alone."""
