@@ -35,6 +35,17 @@ def _minus(a: float | None, b: float | None) -> float | None:
     return None if a is None or b is None else a - b
 
 
+def accuracy_met(acc: dict, drops: dict) -> bool:
+    """Both mAP50-95 drops within :data:`MAP_TARGET` and the ripeness MAE's rise within
+    :data:`MAE_TARGET` — the MAE only where the model has one (variant ``seg`` has no ripeness
+    branch: both precisions report None, and there is nothing to hold to that target)."""
+    no_ripeness = acc["fp32"]["ripeness_MAE"] is None and acc["bf16"]["ripeness_MAE"] is None
+    maps = [drops["box_mAP50_95"], drops["mask_mAP50_95"]]
+    if None in maps or any(d > MAP_TARGET for d in maps):
+        return False
+    return no_ripeness or (drops["ripeness_MAE"] is not None and drops["ripeness_MAE"] <= MAE_TARGET)
+
+
 def _cell(value: float | None, sign: bool = False) -> str:
     return "n/a" if value is None else (f"{value:+.4f}" if sign else f"{value:.4f}")
 
@@ -130,8 +141,7 @@ def main(argv=None) -> None:
                      _cell(drops["mask_mAP50_95"], True), _cell(drops["ripeness_MAE"], True)])
         acc_table = markdown_table(["precision", "box mAP50", "box mAP50-95", "mask mAP50", "mask mAP50-95",
                                     "ripeness MAE"], rows)
-        met_acc = (None not in drops.values() and drops["box_mAP50_95"] <= MAP_TARGET
-                   and drops["mask_mAP50_95"] <= MAP_TARGET and drops["ripeness_MAE"] <= MAE_TARGET)
+        met_acc = accuracy_met(acc, drops)
         ckpt = load_checkpoint(args.weights, expect={"task": "srrnet"})
         model = build_from_checkpoint(ckpt, args.weights).fuse()
         x = torch.rand(1, 3, args.latency_imgsz, args.latency_imgsz, generator=torch.Generator().manual_seed(0))

@@ -132,10 +132,11 @@ def format_ratios(timings: dict) -> dict[str, float]:
     return ratios
 
 
-def int8_accuracy(weights: Path, data: Path, folder: Path, calib: int) -> dict:
+def int8_accuracy(weights: Path, data: Path, folder: Path, calib: int, openvino: bool = False) -> dict:
     """``harvest export srrnet --format onnx --int8`` of a trained checkpoint at its training size:
     the quantization record (fp32 and INT8 box/mask mAP50-95 on val, drop) and the checkpoint's
-    training budget (epochs, image size, train/val images)."""
+    training budget (epochs, image size, train/val images); with ``openvino`` also ``--format
+    openvino --int8`` (NNCF), its record under ``openvino_quantization``."""
     from harvest.datasets.seg_dataset import YoloSegDataset
     from harvest.engine.checkpoint import load_checkpoint
     from harvest.export.export import export_model
@@ -149,8 +150,13 @@ def int8_accuracy(weights: Path, data: Path, folder: Path, calib: int) -> dict:
               "batch": train.get("batch"), "seed": train.get("seed"), "warmup_min_steps": train.get("warmup_min_steps"),
               "train_images": len(YoloSegDataset(data, "train", 64, verbose=False).entries),
               "val_images": len(YoloSegDataset(data, "val", 64, verbose=False).entries)}
-    return {"checkpoint": Path(weights).name, "training": budget, "quantization": result.quantization,
-            "seconds": round(time.perf_counter() - start, 1)}
+    record = {"checkpoint": Path(weights).name, "training": budget, "quantization": result.quantization,
+              "seconds": round(time.perf_counter() - start, 1)}
+    if openvino:
+        ov = export_model("srrnet", weights, "openvino", out=folder / "srrnet_trained.int8.xml", int8=True,
+                          data=data, calib=calib)
+        record["openvino_quantization"] = ov.quantization
+    return record
 
 
 def int8_lines(record: dict) -> list[str]:
@@ -160,13 +166,19 @@ def int8_lines(record: dict) -> list[str]:
     lines = [f"INT8 accuracy (SRR-Net {budget['model']}, {record['checkpoint']}: trained {budget['epochs']} epochs "
              f"at {budget['imgsz']} px, batch {budget['batch']}, seed {budget['seed']}, warm-up "
              f"{budget['warmup_min_steps']} steps, on {budget['train_images']} "
-             f"synthetic FaultData train images; scored on {budget['val_images']} val images at {budget['imgsz']} px; "
-             f"calibrated on {q['calibration']['images']} train images):", "",
-             "| metric (all classes, val) | fp32 ONNX | INT8 ONNX | drop (fp32 - int8) |", "|---|---|---|---|"]
-    for key in ("box_mAP50_95", "mask_mAP50_95", "box_mAP50", "mask_mAP50"):
-        if key in ev["fp32"]:
-            lines.append(f"| {key} | {ev['fp32'][key]:.4f} | {ev['int8'][key]:.4f} | {ev['drop'][key]:+.4f} |")
-    if "ripeness_MAE" in ev["fp32"]:
-        lines.append(f"| ripeness_MAE (lower is better; drop = int8 - fp32) | {ev['fp32']['ripeness_MAE']:.4f} | "
-                     f"{ev['int8']['ripeness_MAE']:.4f} | {ev['drop']['ripeness_MAE']:+.4f} |")
+             f"train images of the --fault-data set; scored on {budget['val_images']} val images at {budget['imgsz']} px; "
+             f"calibrated on {q['calibration']['images']} train images):", ""]
+    tables = [("ONNX", ev)]
+    if record.get("openvino_quantization"):
+        tables.append(("OpenVINO", record["openvino_quantization"]["evaluation"]))
+    for runtime, ev in tables:
+        lines += [f"| metric (all classes, val) | fp32 {runtime} | INT8 {runtime} | drop (fp32 - int8) |", "|---|---|---|---|"]
+        for key in ("box_mAP50_95", "mask_mAP50_95", "box_mAP50", "mask_mAP50"):
+            if key in ev["fp32"]:
+                lines.append(f"| {key} | {ev['fp32'][key]:.4f} | {ev['int8'][key]:.4f} | {ev['drop'][key]:+.4f} |")
+        mae = ev["fp32"].get("ripeness_MAE")
+        if mae is not None and mae == mae:  # a seg model has no ripeness MAE (None or NaN)
+            lines.append(f"| ripeness_MAE (lower is better; drop = int8 - fp32) | {ev['fp32']['ripeness_MAE']:.4f} | "
+                         f"{ev['int8']['ripeness_MAE']:.4f} | {ev['drop']['ripeness_MAE']:+.4f} |")
+        lines.append("")
     return lines

@@ -465,7 +465,8 @@ def main(argv=None) -> None:
             from export_formats import int8_accuracy, int8_lines
 
             with torch.inference_mode(False):
-                int8_record = int8_accuracy(Path(args.srrnet_weights), Path(args.fault_data), Path(tmp), args.calib)
+                int8_record = int8_accuracy(Path(args.srrnet_weights), Path(args.fault_data), Path(tmp), args.calib,
+                                            openvino="openvino-int8" in formats)
             int8_md = "\n".join(int8_lines(int8_record))
     columns = ["model", "runtime", "median ms", "p10-p90 ms", "CPU ms/call (all threads)", "ratio vs eager"]
     table = markdown_table(columns, rows)

@@ -94,3 +94,38 @@ def test_export_latency_repeats_write_every_repeat_ratio(tmp_path):
     values = record["ratio_repeats"]["ort srrnet-n / eager srrnet-n"]
     assert len(values) == 2 and all(v > 0 for v in values)
     assert abs(record["ratios"]["ort srrnet-n / eager srrnet-n"] - sum(values) / 2) < 1e-9
+
+
+def test_bf16_accuracy_target_holds_a_seg_model_to_its_map_drops_only():
+    """A checkpoint without the ripeness branch reports no MAE in either precision: the accuracy target
+    is then the two mAP drops alone (it read as 'NOT met' for a seg checkpoint with drops of 0.002)."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bf16_cpu import accuracy_met
+
+    seg = {"fp32": {"ripeness_MAE": None}, "bf16": {"ripeness_MAE": None}}
+    srr = {"fp32": {"ripeness_MAE": 0.10}, "bf16": {"ripeness_MAE": 0.11}}
+    small = {"box_mAP50_95": 0.002, "mask_mAP50_95": -0.001, "ripeness_MAE": None}
+    assert accuracy_met(seg, small)
+    assert not accuracy_met(seg, small | {"mask_mAP50_95": 0.02})  # an mAP drop beyond 0.01 still fails
+    assert not accuracy_met(srr, small)  # a model with ripeness but no MAE drop measured: not met
+    assert accuracy_met(srr, small | {"ripeness_MAE": 0.004})
+    assert not accuracy_met(srr, small | {"ripeness_MAE": 0.01})
+
+
+def test_predict_e2e_times_forward_and_predict_per_runtime(tmp_path, checkpoints):
+    """Smoke run on a tiny checkpoint and two tiny photos: one row per runtime, the ratio lines, the
+    artifact with the detections per frame."""
+    import cv2
+    import numpy as np
+
+    images = tmp_path / "images"
+    images.mkdir()
+    for i in range(2):
+        cv2.imwrite(str(images / f"{i}.png"), np.random.default_rng(i).integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    out = _run("benchmarks/predict_e2e.py", "--weights", str(checkpoints["srrnet"]), "--images", str(images),
+               "--imgsz", "64", "--rounds", "2", "--warmup", "1", "--repeats", "1", "--threads", "1",
+               "--formats", "eager,onnx", "--results", str(tmp_path / "res"))
+    assert "ratio predict / forward" in out and out.count("ratio predict / forward") == 2
+    data = json.loads((tmp_path / "res" / "predict_e2e.json").read_text())["results"]
+    assert [row["runtime"] for row in data["rows"]] == ["eager", "onnx"]
+    assert len(data["models"][0]["detections"]) == 2
