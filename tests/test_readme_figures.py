@@ -241,8 +241,10 @@ def test_the_binding_itself():
     assert mutate("0.369", 1) == "0.370" and mutate("+0.017", -1) == "+0.016" and mutate("100.0", 1) == "100.1"
     assert mutate("\u22120.032", 1) == "-0.031" and mutate("2,842,998", -1) == "2842997"
     assert _pointer({"a/b": {"c": [1, 2.5]}}, "/a~1b/c/1") == 2.5 and _pointer({0: {"P": 1.0}}, "/0/P") == 1.0
-    text = "x 0.866<!-- fig: docs/results/demo/summary.json#/figures/slip macro-F1 (val) --> y"
-    assert check_bound(text) == [] and check_bound(text.replace("0.866", "0.867")) != []
+    value = artifact_value("docs/results/demo/summary.json", "/figures/slip macro-F1 (val)")
+    shown, off = f"{value:.3f}", f"{value + 0.001:.3f}"
+    text = f"x {shown}<!-- fig: docs/results/demo/summary.json#/figures/slip macro-F1 (val) --> y"
+    assert check_bound(text) == [] and check_bound(text.replace(shown, off)) != []
     assert check_bound("1<!-- fig: docs/results/demo/summary.json#/figures/nothing -->")  # a wrong key fails
     assert _reduce([1.0, 2.0, 3.0], "mean") == 2.0 and _reduce([1.0, 2.0, 3.0], "sd") == 1.0
     assert _reduce([0.2, 0.9], "max") == 0.9 and _reduce("1.01 \u00b1 0.03 (1.00)", "1") == 0.03

@@ -91,7 +91,7 @@ def export_slip_cmd(weights: Path = ExportWeights, fmt: str = ExportFormat, out:
 @app.command("demo")
 def demo_cmd(
     out: Optional[Path] = typer.Option(None, "--out", help="New or empty folder (default runs/demo, runs/demo2, ...)."),
-    profile: str = typer.Option("quick", "--profile", help="quick (2 CPU cores, ~15 min) | paper (paper's sizes, GPU)."),
+    profile: str = typer.Option("quick", "--profile", help="quick (2 CPU cores, about 20 min) | paper (paper's sizes, GPU)."),
     overrides: Optional[List[str]] = SetOption,
 ) -> None:
     """Generate the four synthetic datasets, train every model, reproduce every table (configs/demo.yaml)."""

@@ -2,7 +2,7 @@
 # Two profiles; `harvest demo --profile quick|paper`, any key overridable with
 # `--set quick.fault.train=200` (the profile name is the first part of the key).
 #
-# quick: sized to finish within ~15 minutes on 2 CPU cores with peak memory <= 6 GiB. The models
+# quick: sized for about 20 minutes on 2 CPU cores (docs/reproduction.md has a measured run), peak memory <= 6 GiB. The models
 #   are small-budget versions of the paper's: the tables show the method end to end, not its
 #   best figures (train longer with the same commands for those).
 # paper: the paper's dataset sizes and 640 px, for a GPU (hours on a CPU).
