@@ -128,6 +128,14 @@ def main(argv=None) -> None:
             for fmt, predictor in built.items():
                 calls[f"{fmt} forward"] = cycling(prepared[fmt], predictor.model)
                 calls[f"{fmt} predict"] = cycling(frames, predictor)
+            # what is timed as `predict` must be the whole call: detections in the photo's own pixels
+            sizes = {}
+            with torch.inference_mode():
+                for fmt in built:
+                    det = calls[f"{fmt} predict"]()  # the timed callable itself, on its first photo
+                    if not hasattr(det, "image_size") or tuple(det.image_size) != frames[0].shape[:2]:
+                        raise SystemExit(f"error: {fmt} predict did not return detections in the photo's pixels")
+                    sizes[fmt] = list(det.image_size)
             repeats = []
             with torch.inference_mode():
                 for _ in range(max(1, args.repeats)):
@@ -145,6 +153,7 @@ def main(argv=None) -> None:
             records.append({"weights": str(weights), "model": model_name, "label": label,
                             "epochs": int(ckpt.get("epoch", 0)),
                             "train_imgsz": int(((ckpt.get("config") or {}).get("train") or {}).get("imgsz", 0)),
+                            "predict_image_size": sizes,
                             "detections_median": statistics.median(detections),
                             "detections": detections})
             print(f"\n{label}: median {statistics.median(detections):g} detections per frame")

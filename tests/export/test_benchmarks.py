@@ -129,3 +129,5 @@ def test_predict_e2e_times_forward_and_predict_per_runtime(tmp_path, checkpoints
     data = json.loads((tmp_path / "res" / "predict_e2e.json").read_text())["results"]
     assert [row["runtime"] for row in data["rows"]] == ["eager", "onnx"]
     assert len(data["models"][0]["detections"]) == 2
+    # predict is the whole call: detections in the photo's pixels (48×64), in every runtime
+    assert data["models"][0]["predict_image_size"] == {"eager": [48, 64], "onnx": [48, 64]}
