@@ -100,8 +100,8 @@ def ov_call(xml: Path, threads: int, x):
     ours and for ultralytics' IRs, so the two are timed alike."""
     from harvest.export.openvino import compile_config, require_openvino
 
-    ov = require_openvino()
-    compiled = ov.Core().compile_model(ov.Core().read_model(str(xml)), "CPU", compile_config(threads))
+    core = require_openvino().Core()
+    compiled = core.compile_model(core.read_model(str(xml)), "CPU", compile_config(threads))
     request = compiled.create_infer_request()
     return lambda: request.infer([x])
 

@@ -284,30 +284,37 @@ def bf16_candidate(eager) -> tuple[dict, str | None]:
 RATIO_KINDS = {"p10": "ratio of 10th percentiles ", "cpu": "ratio of CPU time "}  # ratio key prefix → line text
 
 
+def _ratios_against(timings: dict, cpu_ms: dict[str, float] | None, mine: str, label: str,
+                    others: dict[str, str]) -> dict[str, float]:
+    """``p10 <label> / <other>`` and ``cpu <label> / <other>`` for every other, then the medians
+    ``<label> / <other>``: candidate ``mine`` against each ``others`` candidate (label → name)."""
+    ratios = {}
+    for other, name in others.items():
+        ratios[f"p10 {label} / {other}"] = timings[mine].p10_ms / timings[name].p10_ms
+        if cpu_ms and cpu_ms.get(mine) and cpu_ms.get(name):
+            ratios[f"cpu {label} / {other}"] = cpu_ms[mine] / cpu_ms[name]
+    for other, name in others.items():
+        ratios[f"{label} / {other}"] = timings[mine].median_ms / timings[name].median_ms
+    return ratios
+
+
 def ort_ratios(timings: dict, cpu_ms: dict[str, float] | None = None, key: str = "srrnet") -> dict[str, float]:
     """``ort <ours> / <baseline>`` per baseline timed (ours: ``srrnet-n``, ``srrnet26-n`` …, by
     ``key``) and ``... / eager <ours>``: medians of wall time, the figures the targets are stated
     in; before them the same ratios of the 10th percentiles (``p10 …``) and of the CPU time per call
     (``cpu …``; ``cpu_ms``: name → ms), which other processes on a loaded CPU distort less (they
-    only ever add wall time; CPU time excludes the waiting). Printed by :func:`ratio_line`."""
-    if ORT_OURS not in timings:
-        return ov_ratios(timings, cpu_ms, key)
-    ours = MODELS[key][4]
-    siblings = (sibling_name(key),) if key != "srrnet" else ()
-    others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, *siblings)
-              if f"{name} onnxruntime" in timings}
-    others[f"eager {ours}"] = "eager"
-    if "eager bf16" in timings:
-        others[f"eager bf16 {ours}"] = "eager bf16"
+    only ever add wall time; CPU time excludes the waiting). Then :func:`ov_ratios`. Printed by
+    :func:`ratio_line`."""
     ratios = {}
-    for other, name in others.items():
-        label = f"ort {ours} / {other}"
-        ratios[f"p10 {label}"] = timings[ORT_OURS].p10_ms / timings[name].p10_ms
-        if cpu_ms and cpu_ms.get(ORT_OURS) and cpu_ms.get(name):
-            ratios[f"cpu {label}"] = cpu_ms[ORT_OURS] / cpu_ms[name]
-    for other, name in others.items():
-        label = f"ort {ours} / {other}"
-        ratios[label] = timings[ORT_OURS].median_ms / timings[name].median_ms
+    if ORT_OURS in timings:
+        ours = MODELS[key][4]
+        siblings = (sibling_name(key),) if key != "srrnet" else ()
+        others = {name: f"{name} onnxruntime" for name in (*ORT_BASELINES, ORT_E2E_BASELINE, *siblings)
+                  if f"{name} onnxruntime" in timings}
+        others[f"eager {ours}"] = "eager"
+        if "eager bf16" in timings:
+            others[f"eager bf16 {ours}"] = "eager bf16"
+        ratios = _ratios_against(timings, cpu_ms, ORT_OURS, f"ort {ours}", others)
     return ratios | ov_ratios(timings, cpu_ms, key)
 
 
@@ -322,15 +329,7 @@ def ov_ratios(timings: dict, cpu_ms: dict[str, float] | None = None, key: str = 
               if f"{name} openvino" in timings}
     if ORT_OURS in timings:
         others[f"ort {ours}"] = ORT_OURS
-    ratios = {}
-    for other, name in others.items():
-        label = f"ov {ours} / {other}"
-        ratios[f"p10 {label}"] = timings[OV_OURS].p10_ms / timings[name].p10_ms
-        if cpu_ms and cpu_ms.get(OV_OURS) and cpu_ms.get(name):
-            ratios[f"cpu {label}"] = cpu_ms[OV_OURS] / cpu_ms[name]
-    for other, name in others.items():
-        ratios[f"ov {ours} / {other}"] = timings[OV_OURS].median_ms / timings[name].median_ms
-    return ratios
+    return _ratios_against(timings, cpu_ms, OV_OURS, f"ov {ours}", others)
 
 
 def ratio_line(name: str, values: list[float]) -> str:

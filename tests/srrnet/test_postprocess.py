@@ -98,11 +98,25 @@ def test_det_outputs_have_no_masks_and_nan_ripeness():
     np.testing.assert_allclose(d.boxes[0], [36, 0, 52, 12])
 
 
-def test_assemble_masks_equals_full_image_sampling_cropped_to_the_box():
-    """Sampling only inside each box gives exactly the full-image masks cropped by crop_mask."""
+def _grid_sample_masks(coeffs, protos, boxes, input_size, lb):
+    """The reference: the mask logits sampled with ``F.grid_sample`` at every original pixel's
+    centre through the letterbox, over the whole frame, thresholded, then cropped by crop_mask."""
     import torch.nn.functional as F
 
     from harvest.srrnet.ops import crop_mask
+
+    (hin, win), (h0, w0) = input_size, lb.orig_size
+    xs = ((torch.arange(w0) + 0.5) * lb.scale[0] + lb.pad[0]) * (2 / win) - 1
+    ys = ((torch.arange(h0) + 0.5) * lb.scale[1] + lb.pad[1]) * (2 / hin) - 1
+    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]
+    logits = torch.einsum("nk,khw->nhw", coeffs, protos)[:, None]
+    full = F.grid_sample(logits, grid.expand(len(coeffs), -1, -1, -1), mode="bilinear", padding_mode="border",
+                         align_corners=False)[:, 0]
+    return crop_mask((full > 0).to(torch.uint8), boxes).bool()
+
+
+def test_assemble_masks_equals_full_image_sampling_cropped_to_the_box():
+    """Sampling only inside each box gives exactly the full-image masks cropped by crop_mask."""
     from harvest.srrnet.postprocess import Letterbox, assemble_masks
 
     g = torch.Generator().manual_seed(0)
@@ -113,23 +127,13 @@ def test_assemble_masks_equals_full_image_sampling_cropped_to_the_box():
     boxes[0] = torch.tensor([-5.0, -5.0, 200.0, 200.0])  # beyond the image
     boxes[1] = torch.tensor([10.2, 10.7, 10.4, 10.9])    # no pixel centre inside
     got = assemble_masks(coeffs, protos, boxes, (64, 64), lb)
-    xs = ((torch.arange(128) + 0.5) * 0.5) * (2 / 64) - 1
-    ys = ((torch.arange(96) + 0.5) * 0.5 + 8) * (2 / 64) - 1
-    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]
-    logits = torch.einsum("nk,khw->nhw", coeffs, protos)[:, None]
-    full = F.grid_sample(logits, grid.expand(7, -1, -1, -1), mode="bilinear", padding_mode="border",
-                         align_corners=False)[:, 0]
-    expected = crop_mask((full > 0).to(torch.uint8), boxes).bool()
-    assert torch.equal(got, expected)
+    assert torch.equal(got, _grid_sample_masks(coeffs, protos, boxes, (64, 64), lb))
     assert not got[1].any()
 
 
 def test_assemble_masks_matches_grid_sample_at_an_odd_letterbox_scale():
     """A 200×150 frame in a 96×96 input (scale 0.48, pad top 12): the separable resampling of each
     box's prototype crop equals grid_sample over the whole frame, cropped to the box."""
-    import torch.nn.functional as F
-
-    from harvest.srrnet.ops import crop_mask
     from harvest.srrnet.postprocess import Letterbox, assemble_masks
 
     g = torch.Generator().manual_seed(1)
@@ -138,12 +142,5 @@ def test_assemble_masks_matches_grid_sample_at_an_odd_letterbox_scale():
     xy = torch.rand(12, 2, generator=g) * torch.tensor([190.0, 140.0])
     boxes = torch.cat([xy, xy + torch.rand(12, 2, generator=g) * 90 + 2], 1)
     got = assemble_masks(coeffs, protos, boxes, (96, 96), lb)
-    xs = ((torch.arange(200) + 0.5) * 0.48) * (2 / 96) - 1
-    ys = ((torch.arange(150) + 0.5) * 0.48 + 12) * (2 / 96) - 1
-    grid = torch.stack(torch.meshgrid(ys, xs, indexing="ij")[::-1], -1)[None]
-    logits = torch.einsum("nk,khw->nhw", coeffs, protos)[:, None]
-    full = F.grid_sample(logits, grid.expand(12, -1, -1, -1), mode="bilinear", padding_mode="border",
-                         align_corners=False)[:, 0]
-    expected = crop_mask((full > 0).to(torch.uint8), boxes).bool()
     assert got.any(1).any(1).sum() >= 10  # most boxes hold mask pixels: the comparison is not of empty masks
-    assert torch.equal(got, expected)
+    assert torch.equal(got, _grid_sample_masks(coeffs, protos, boxes, (96, 96), lb))
